@@ -1,0 +1,159 @@
+"""The airframe: physical parameters, rotor geometry and the mixer (paper eq 4).
+
+Frames: body FLU (x forward, y left, z up), as the paper's eq 1 implies
+(z up, thrust along +z_body). A rotor spinning counter-clockwise seen from
+above turns about +z_body; its spin sign is s = +1, clockwise s = -1.
+
+Mixer for rotor i at (x_i, y_i) with speed w_i [rad/s]:
+
+    U1 = b * sum(w_i^2)                  collective thrust [N], along +z_body
+    U2 = b * sum( y_i * w_i^2)           roll moment about +x_body [N m]
+    U3 = b * sum(-x_i * w_i^2)           pitch moment about +y_body [N m]
+    U4 = d * sum(-s_i * w_i^2)           yaw moment about +z_body [N m]
+    Omega_T = sum(s_i * w_i)             signed rotor speed sum of eq 2 [rad/s]
+
+A CCW rotor (s = +1) is driven by a +z motor torque, whose reaction on the
+body is -z: hence the -s_i in U4. The rotor angular momentum I_pz * Omega_T
+along +z_body gives the gyroscopic terms -I_pz q Omega_T, +I_pz p Omega_T of eq 2.
+
+Layouts:
+- ``plus`` (paper eq 4): rotor 1 left (0, +l), 2 rear (-l, 0), 3 right (0, -l),
+  4 front (+l, 0); 1 and 3 spin CCW, 2 and 4 CW. Then eq 4 reads
+  U2 = b l (w1^2 - w3^2), U3 = b l (w2^2 - w4^2) and, with the yaw-row misprint
+  corrected (ERRATA 1), U4 = d (-w1^2 + w2^2 - w3^2 + w4^2), and
+  Omega_T = w1 - w2 + w3 - w4 exactly as in eq 2.
+- ``quad_x`` (PX4 "Quadrotor x" motor order, used by HIL_ACTUATOR_CONTROLS):
+  1 front-right, 2 rear-left, 3 front-left, 4 rear-right at distance l from
+  the centre (45 degrees); 1 and 2 spin CCW, 3 and 4 CW.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from quadcore.config import spec
+
+LAYOUTS = ("plus", "quad_x")
+
+
+@dataclass(frozen=True)
+class Inertia:
+    x: float = spec(min=0.0, min_exclusive=True)
+    y: float = spec(min=0.0, min_exclusive=True)
+    z: float = spec(min=0.0, min_exclusive=True)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical parameters of one quadrotor (configs/vehicle/*.yaml)."""
+
+    mass_kg: float = spec(min=0.0, min_exclusive=True)
+    gravity_m_s2: float = spec(min=0.0, min_exclusive=True)
+    inertia_kg_m2: Inertia = spec()
+    rotor_inertia_kg_m2: float = spec(min=0.0)  # I_pz
+    thrust_coeff_N_s2: float = spec(min=0.0, min_exclusive=True)  # b
+    drag_coeff_N_m_s2: float = spec(min=0.0, min_exclusive=True)  # d
+    arm_length_m: float = spec(min=0.0, min_exclusive=True)  # l_a
+    layout: str = spec(choices=LAYOUTS)
+    esc_gain_1_s: float | None = spec(min=0.0, min_exclusive=True)  # K_m; null: ideal ESC
+    rotor_speed_min_rad_s: float = spec(min=0.0)
+    rotor_speed_max_rad_s: float = spec(min=0.0, min_exclusive=True)
+
+    def validate(self) -> str | None:
+        if self.rotor_speed_min_rad_s >= self.rotor_speed_max_rad_s:
+            return "rotor_speed_min_rad_s must be below rotor_speed_max_rad_s"
+        if self.thrust_max_N <= self.mass_kg * self.gravity_m_s2:
+            return (
+                f"the rotors cannot lift the vehicle: max thrust {self.thrust_max_N:.2f} N "
+                f"<= weight {self.mass_kg * self.gravity_m_s2:.2f} N"
+            )
+        return None
+
+    @property
+    def thrust_max_N(self) -> float:
+        return 4.0 * self.thrust_coeff_N_s2 * self.rotor_speed_max_rad_s**2
+
+    @property
+    def hover_rotor_speed_rad_s(self) -> float:
+        """Rotor speed at which the four rotors carry the weight (eq 4, U1 = m g)."""
+        return math.sqrt(self.mass_kg * self.gravity_m_s2 / (4.0 * self.thrust_coeff_N_s2))
+
+
+def rotor_geometry(layout: str, arm_length_m: float) -> tuple[tuple[float, float, float], ...]:
+    """(x_i [m], y_i [m], spin sign s_i) of the four rotors in body FLU."""
+    l = arm_length_m
+    if layout == "plus":
+        return ((0.0, l, 1.0), (-l, 0.0, -1.0), (0.0, -l, 1.0), (l, 0.0, -1.0))
+    if layout == "quad_x":
+        a = l / math.sqrt(2.0)
+        return ((a, -a, 1.0), (-a, a, 1.0), (a, a, -1.0), (-a, -a, -1.0))
+    raise ValueError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+
+
+class Mixer:
+    """Eq 4 for a given geometry, its inverse and the rotor speed saturation."""
+
+    def __init__(self, params: VehicleParams) -> None:
+        self.params = params
+        geo = rotor_geometry(params.layout, params.arm_length_m)
+        b, d = params.thrust_coeff_N_s2, params.drag_coeff_N_m_s2
+        self.spin = tuple(s for (_x, _y, s) in geo)
+        # Rows: U1, U2, U3, U4; columns: w_i^2.
+        self.matrix = (
+            tuple(b for _ in geo),
+            tuple(b * y for (_x, y, _s) in geo),
+            tuple(-b * x for (x, _y, _s) in geo),
+            tuple(-d * s for (_x, _y, s) in geo),
+        )
+        self.inverse = _invert4(self.matrix)
+        self.w_min = params.rotor_speed_min_rad_s
+        self.w_max = params.rotor_speed_max_rad_s
+
+    def forward(self, w: tuple[float, ...] | list[float]) -> tuple[float, float, float, float]:
+        """Rotor speeds [rad/s] -> (U1 [N], U2, U3, U4 [N m])."""
+        sq = [wi * wi for wi in w]
+        return tuple(sum(m * s for m, s in zip(row, sq, strict=True)) for row in self.matrix)
+
+    def signed_speed_sum(self, w: tuple[float, ...] | list[float]) -> float:
+        """Omega_T of eq 2."""
+        return sum(s * wi for s, wi in zip(self.spin, w, strict=True))
+
+    def rotor_speeds(self, U: tuple[float, ...] | list[float]) -> tuple[tuple[float, ...], bool]:
+        """Inverse of eq 4 with saturation: (U1..U4) -> (w_1..w_4 [rad/s], saturated).
+
+        Each squared speed is clipped to [w_min^2, w_max^2]; ``saturated`` says
+        whether any clip was active (the applied U then differs from the request).
+        """
+        lo, hi = self.w_min * self.w_min, self.w_max * self.w_max
+        out = []
+        saturated = False
+        for row in self.inverse:
+            sq = row[0] * U[0] + row[1] * U[1] + row[2] * U[2] + row[3] * U[3]
+            if sq < lo:
+                sq, saturated = lo, True
+            elif sq > hi:
+                sq, saturated = hi, True
+            out.append(math.sqrt(sq))
+        return tuple(out), saturated
+
+    def clamp_speeds(self, w: tuple[float, ...] | list[float]) -> tuple[float, ...]:
+        return tuple(min(max(wi, self.w_min), self.w_max) for wi in w)
+
+
+def _invert4(m: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
+    """Inverse of a 4x4 matrix by Gauss-Jordan elimination with partial pivoting."""
+    n = 4
+    a = [list(row) + [1.0 if i == j else 0.0 for j in range(n)] for i, row in enumerate(m)]
+    for col in range(n):
+        pivot = max(range(col, n), key=lambda r: abs(a[r][col]))
+        if abs(a[pivot][col]) < 1e-300:
+            raise ValueError("mixer matrix is singular: check the rotor layout and spin signs")
+        a[col], a[pivot] = a[pivot], a[col]
+        inv_p = 1.0 / a[col][col]
+        a[col] = [v * inv_p for v in a[col]]
+        for r in range(n):
+            if r != col:
+                f = a[r][col]
+                a[r] = [vr - f * vc for vr, vc in zip(a[r], a[col], strict=True)]
+    return tuple(tuple(row[n:]) for row in a)
