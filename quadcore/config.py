@@ -125,9 +125,7 @@ def _convert(value: Any, tp: Any, meta: Mapping[str, Any], source: str, key: str
             raise ConfigError(f"{source}: key '{key}' must be a list, got {type(value).__name__}")
         if meta.get("length") is not None and len(value) != meta["length"]:
             raise ConfigError(f"{source}: key '{key}' must have {meta['length']} entries")
-        return tuple(
-            _convert(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value)
-        )
+        return tuple(_convert(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: key '{key}' must be true or false, got {value!r}")

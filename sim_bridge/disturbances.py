@@ -43,7 +43,9 @@ class Disturbances:
             if not active:
                 continue
             if spec.kind == "sine":
-                f = math.sin(2.0 * math.pi * spec.frequency_hz * (t - spec.start_s) + spec.phase_rad)
+                f = math.sin(
+                    2.0 * math.pi * spec.frequency_hz * (t - spec.start_s) + spec.phase_rad
+                )
             else:  # constant, step
                 f = 1.0
             out = [o + f * v for o, v in zip(out, vec, strict=True)]
