@@ -1,0 +1,179 @@
+"""sim_bridge configuration: configs/sim_bridge/*.yaml -> :class:`SimBridgeConfig`.
+
+Everything goes through :mod:`quadcore.config` (strict: unknown, missing,
+wrongly typed or out-of-range keys are errors naming file and key). Units are
+in the key names. The CLI overrides single keys after loading (see cli.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadcore.config import spec
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    bind_address: str = spec(doc="local address to bind (loopback by default)")
+    bind_port: int = spec(min=0, max=65535, doc="UDP port the vehicle listens on (PX4: 14580)")
+    api_port: int = spec(min=1, max=65535, doc="offboard/API peer port on 127.0.0.1 (14540)")
+    gcs_port: int = spec(min=0, max=65535, doc="GCS peer port on 127.0.0.1 (14550); 0 disables")
+    peer_address: str = spec(doc="address the vehicle sends to before any peer spoke")
+
+
+@dataclass(frozen=True)
+class DirectionImpairment:
+    latency_s: float = spec(min=0.0, max=10.0)
+    jitter_s: float = spec(min=0.0, max=10.0, doc="uniform extra delay in [0, jitter_s]")
+    loss_prob: float = spec(min=0.0, max=1.0)
+
+
+@dataclass(frozen=True)
+class ImpairmentSpec:
+    seed: int = spec(min=0)
+    uplink: DirectionImpairment = spec(doc="client -> vehicle")
+    downlink: DirectionImpairment = spec(doc="vehicle -> client")
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Gaussian noise on the *published* state (the onboard loops use truth)."""
+
+    enabled: bool = spec()
+    seed: int = spec(min=0)
+    position_std_m: float = spec(min=0.0)
+    velocity_std_m_s: float = spec(min=0.0)
+    attitude_std_rad: float = spec(min=0.0)
+    rate_std_rad_s: float = spec(min=0.0)
+
+
+@dataclass(frozen=True)
+class LockstepSpec:
+    enabled: bool = spec()
+    rate_hz: float | None = spec(min=1.0, max=2000.0, doc="null: the scenario's control_rate_hz")
+
+
+@dataclass(frozen=True)
+class TelemetryRatesSpec:
+    """Default stream rates [Hz]; 0 = off. SET_MESSAGE_INTERVAL changes them at run time."""
+
+    heartbeat_hz: float = spec(min=0.0, max=2000.0)
+    attitude_hz: float = spec(min=0.0, max=2000.0)
+    attitude_quaternion_hz: float = spec(min=0.0, max=2000.0)
+    local_position_ned_hz: float = spec(min=0.0, max=2000.0)
+    odometry_hz: float = spec(min=0.0, max=2000.0)
+    global_position_int_hz: float = spec(min=0.0, max=2000.0)
+    gps_raw_int_hz: float = spec(min=0.0, max=2000.0)
+    highres_imu_hz: float = spec(min=0.0, max=2000.0)
+    timesync_hz: float = spec(min=0.0, max=2000.0)
+    sys_status_hz: float = spec(min=0.0, max=2000.0)
+    extended_sys_state_hz: float = spec(min=0.0, max=2000.0)
+    altitude_hz: float = spec(min=0.0, max=2000.0)
+    home_position_hz: float = spec(min=0.0, max=2000.0)
+    battery_status_hz: float = spec(min=0.0, max=2000.0)
+    actuator_output_status_hz: float = spec(
+        min=0.0, max=2000.0, doc="rotor speeds [rpm] in ACTUATOR_OUTPUT_STATUS (375)"
+    )
+
+
+@dataclass(frozen=True)
+class LoopRatesSpec:
+    position_hz: float = spec(min=1.0, max=20000.0)
+    attitude_hz: float = spec(min=1.0, max=20000.0)
+    rate_hz: float = spec(min=1.0, max=20000.0)
+
+
+@dataclass(frozen=True)
+class Vec3Gains:
+    x: float = spec(min=0.0)
+    y: float = spec(min=0.0)
+    z: float = spec(min=0.0)
+
+
+@dataclass(frozen=True)
+class GainsSpec:
+    """PX4-shaped gains (MPC_*, MC_*); rate-loop gains are per unit inertia [1/s, 1/s^2, -]."""
+
+    position_p_1_s: Vec3Gains = spec(doc="MPC_XY_P / MPC_Z_P (x, y horizontal, z vertical)")
+    velocity_p_1_s: Vec3Gains = spec()
+    velocity_i_1_s2: Vec3Gains = spec()
+    velocity_d: Vec3Gains = spec()
+    velocity_integral_limit_m_s2: float = spec(min=0.0)
+    max_speed_xy_m_s: float = spec(min=0.0, min_exclusive=True)
+    max_speed_up_m_s: float = spec(min=0.0, min_exclusive=True)
+    max_speed_down_m_s: float = spec(min=0.0, min_exclusive=True)
+    max_tilt_rad: float = spec(min=0.05, max=1.5)
+    attitude_p_1_s: Vec3Gains = spec(doc="MC_ROLL_P, MC_PITCH_P, MC_YAW_P")
+    max_rate_rad_s: Vec3Gains = spec()
+    rate_p_1_s: Vec3Gains = spec(doc="angular acceleration per rate error")
+    rate_i_1_s2: Vec3Gains = spec()
+    rate_d: Vec3Gains = spec()
+    rate_integral_limit_rad_s2: float = spec(min=0.0)
+
+
+@dataclass(frozen=True)
+class FcSpec:
+    """Flight-controller parameters (the PX4 names they stand for are in docs/sim_bridge.md)."""
+
+    offboard_loss_timeout_s: float = spec(min=0.05, max=60.0, doc="COM_OF_LOSS_T")
+    offboard_loss_action: str = spec(choices=("hold", "land"), doc="COM_OBL_RC_ACT 5 / 4")
+    disarm_after_land_s: float = spec(min=0.0, max=60.0, doc="COM_DISARM_LAND; 0 = off")
+    disarm_preflight_s: float = spec(min=0.0, max=600.0, doc="COM_DISARM_PRFLT; 0 = off")
+    takeoff_altitude_m: float = spec(min=0.5, max=100.0, doc="MIS_TAKEOFF_ALT")
+    takeoff_speed_m_s: float = spec(min=0.1, max=10.0, doc="MPC_TKO_SPEED")
+    land_speed_m_s: float = spec(min=0.1, max=5.0, doc="MPC_LAND_SPEED")
+    start_mode: str = spec(choices=("hold", "offboard"), doc="mode at start when airborne")
+    home_lat_deg: float = spec(min=-90.0, max=90.0)
+    home_lon_deg: float = spec(min=-180.0, max=180.0)
+    home_alt_m: float = spec(min=-500.0, max=9000.0, doc="home altitude AMSL")
+    loops: LoopRatesSpec = spec()
+    gains: GainsSpec = spec()
+
+
+@dataclass(frozen=True)
+class LogSpec:
+    directory: str | None = spec(doc="null: no logs; else a .tlog and truth.csv go there")
+    truth_rate_hz: float = spec(min=1.0, max=20000.0, doc="truth CSV row rate (sim time)")
+
+
+@dataclass(frozen=True)
+class SimBridgeConfig:
+    """Top-level sim_bridge config (configs/sim_bridge/default.yaml)."""
+
+    vehicle_config: str = spec(doc="path of the vehicle YAML (configs/vehicle/)")
+    scenario_config: str = spec(doc="path of the scenario YAML (configs/scenario/)")
+    start_condition: str | None = spec(
+        choices=("hover", "landed"), doc="overrides the scenario's start.condition; null: keep"
+    )
+    link: LinkSpec = spec()
+    lockstep: LockstepSpec = spec()
+    impairment: ImpairmentSpec = spec()
+    noise: NoiseSpec = spec()
+    telemetry: TelemetryRatesSpec = spec()
+    fc: FcSpec = spec()
+    log: LogSpec = spec()
+
+    def validate(self) -> str | None:
+        if self.link.gcs_port and self.link.gcs_port == self.link.api_port:
+            return "link.gcs_port must differ from link.api_port"
+        return None
+
+
+def resolve_path(path: str) -> Path:
+    """A config-relative path: as given if it exists, else relative to the repository."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    return REPO_ROOT / p
+
+
+def replace_nested(cfg: SimBridgeConfig, dotted: str, value: object) -> SimBridgeConfig:
+    """``cfg`` with one (dotted) key replaced, e.g. ``link.bind_port``."""
+    head, _, rest = dotted.partition(".")
+    if not rest:
+        return dataclasses.replace(cfg, **{head: value})
+    return dataclasses.replace(cfg, **{head: replace_nested(getattr(cfg, head), rest, value)})

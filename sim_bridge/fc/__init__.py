@@ -1,0 +1,1 @@
+"""Flight-controller emulation (PX4-shaped): pure state machines and loops, no I/O."""

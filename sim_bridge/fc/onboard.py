@@ -1,0 +1,157 @@
+"""Onboard control: mode + setpoint + state -> commanded rotor speeds.
+
+Runs the PX4-shaped loops of fc/loops.py, each decimated from the physics
+step to its configured rate (position, attitude, rate), then the mixer
+(quadcore.airframe.Mixer, saturating). Pure: driven by the physics step index.
+
+Setpoint -> actuator semantics (docs/sim_bridge.md):
+- MotorsSetpoint: w_cmd_i = w_min + u_i (w_max - w_min), no loops.
+- ThrustTorqueSetpoint: tau_frd = (c0 TQ_RP, c1 TQ_RP, c2 TQ_Y), U1 = c3 thrust_max_N,
+  TQ_RP = b l_a w_max^2, TQ_Y = 2 d w_max^2; mixed.
+- RatesSetpoint: rate loop -> mixer; AttitudeSetpoint: attitude -> rate -> mixer;
+  PositionSetpoint: position/velocity -> attitude -> rate -> mixer.
+- Disarmed: rotors at w_min. Armed on the ground in Hold/Land: idle (w_min).
+"""
+
+from __future__ import annotations
+
+from quadcore.airframe import Mixer, VehicleParams
+from sim_bridge.config import FcSpec
+from sim_bridge.fc.commander import Commander
+from sim_bridge.fc.loops import AttitudeControl, PositionControl, RateControl, StateNed, yaw_of
+from sim_bridge.fc.modes import Mode
+from sim_bridge.fc.setpoints import (
+    AttitudeSetpoint,
+    MotorsSetpoint,
+    PositionSetpoint,
+    RatesSetpoint,
+    Setpoint,
+    ThrustTorqueSetpoint,
+)
+
+Vec3 = tuple[float, float, float]
+
+
+def _divisor(physics_rate_hz: float, loop_rate_hz: float) -> int:
+    return max(1, round(physics_rate_hz / loop_rate_hz))
+
+
+class OnboardControl:
+    def __init__(self, fc: FcSpec, params: VehicleParams, physics_rate_hz: float) -> None:
+        self.params = params
+        self.mixer = Mixer(params)
+        self.dt = 1.0 / physics_rate_hz
+        self.div_pos = _divisor(physics_rate_hz, fc.loops.position_hz)
+        self.div_att = _divisor(physics_rate_hz, fc.loops.attitude_hz)
+        self.div_rate = _divisor(physics_rate_hz, fc.loops.rate_hz)
+        self.pos_ctl = PositionControl(fc.gains, params)
+        self.att_ctl = AttitudeControl(fc.gains)
+        self.rate_ctl = RateControl(fc.gains, params)
+        r = fc.gains.max_rate_rad_s
+        self.max_rate_rad_s = (r.x, r.y, r.z)
+        w_max = params.rotor_speed_max_rad_s
+        self.tq_rp_N_m = params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2
+        self.tq_y_N_m = 2.0 * params.drag_coeff_N_m_s2 * w_max**2
+        self.thrust_max_N = params.thrust_max_N
+        self.hover_thrust_norm = params.mass_kg * params.gravity_m_s2 / params.thrust_max_N
+        self.w_idle = (params.rotor_speed_min_rad_s,) * 4
+        self.reset()
+
+    def reset(self) -> None:
+        self.pos_ctl.reset()
+        self.rate_ctl.reset()
+        self.q_sp = None
+        self.thrust_norm = 0.0
+        self.yaw_ff = 0.0
+        self.rate_sp: Vec3 = (0.0, 0.0, 0.0)
+        self.torque_frd: Vec3 = (0.0, 0.0, 0.0)
+        self.saturated = False
+        self.w_cmd: tuple[float, ...] = self.w_idle
+        self._source: str | None = None
+
+    def _chain(self, name: str) -> None:
+        """Reset the inner state when the kind of control source changes."""
+        if name != self._source:
+            self.pos_ctl.reset()
+            self.rate_ctl.reset()
+            self._source = name
+
+    def update(
+        self,
+        k: int,
+        state: StateNed,
+        cmd: Commander,
+        setpoint: Setpoint | None,
+        landed: bool,
+    ) -> tuple[float, ...]:
+        """Commanded rotor speeds [rad/s] for physics step k."""
+        if not cmd.armed:
+            self.reset()
+            return self.w_idle
+        mode = cmd.mode
+        if mode is Mode.OFFBOARD and setpoint is not None:
+            if isinstance(setpoint, MotorsSetpoint):
+                self._chain("motors")
+                lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
+                self.w_cmd = tuple(lo + u * (hi - lo) for u in setpoint.u_norm)
+                return self.w_cmd
+            if isinstance(setpoint, ThrustTorqueSetpoint):
+                self._chain("thrust_torque")
+                c = setpoint.torque_norm_frd
+                self.torque_frd = (c[0] * self.tq_rp_N_m, c[1] * self.tq_rp_N_m, c[2] * self.tq_y_N_m)
+                self.thrust_norm = setpoint.thrust_norm
+                return self._mix()
+            if isinstance(setpoint, RatesSetpoint):
+                self._chain("rates")
+                self.q_sp = None
+                self.rate_sp = setpoint.omega_frd_rad_s
+                self.thrust_norm = setpoint.thrust_norm
+            elif isinstance(setpoint, AttitudeSetpoint):
+                self._chain("attitude")
+                self.q_sp = setpoint.q_ned_frd
+                self.yaw_ff = setpoint.yaw_rate_ff_rad_s
+                self.thrust_norm = setpoint.thrust_norm
+            elif isinstance(setpoint, PositionSetpoint):
+                self._chain("position")
+                if k % self.div_pos == 0:
+                    yaw = setpoint.yaw_rad
+                    if yaw is None:
+                        yaw = yaw_of(state.q_ned_frd) if setpoint.yaw_rate_rad_s else cmd.hold_yaw_rad
+                    self.yaw_ff = setpoint.yaw_rate_rad_s or 0.0
+                    self.q_sp, self.thrust_norm = self.pos_ctl.update(
+                        state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos
+                    )
+        else:
+            if landed and mode in (Mode.HOLD, Mode.LAND):
+                self.reset()
+                return self.w_idle
+            self._chain(mode.name)
+            if k % self.div_pos == 0:
+                hx, hy, hz = cmd.hold_pos_ned_m
+                if mode is Mode.LAND:
+                    pos_sp, vel_ff = (hx, hy, None), (None, None, cmd.params.land_speed_m_s)
+                elif mode is Mode.TAKEOFF:
+                    if state.pos_ned_m[2] - cmd.takeoff_z_ned_m > 0.3:
+                        pos_sp, vel_ff = (hx, hy, None), (None, None, -cmd.params.takeoff_speed_m_s)
+                    else:
+                        pos_sp, vel_ff = (hx, hy, cmd.takeoff_z_ned_m), (None, None, None)
+                else:
+                    pos_sp, vel_ff = (hx, hy, hz), (None, None, None)
+                self.yaw_ff = 0.0
+                self.q_sp, self.thrust_norm = self.pos_ctl.update(
+                    state, pos_sp, vel_ff, cmd.hold_yaw_rad, self.dt * self.div_pos
+                )
+        if self.q_sp is not None and k % self.div_att == 0:
+            self.rate_sp = self.att_ctl.update(state.q_ned_frd, self.q_sp, self.yaw_ff)
+        if k % self.div_rate == 0:
+            self.torque_frd = self.rate_ctl.update(
+                state.omega_frd_rad_s, self.rate_sp, self.dt * self.div_rate, self.saturated, landed
+            )
+            return self._mix()
+        return self.w_cmd
+
+    def _mix(self) -> tuple[float, ...]:
+        tx, ty, tz = self.torque_frd
+        U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)  # FRD -> FLU moments
+        self.w_cmd, self.saturated = self.mixer.rotor_speeds(U)
+        return self.w_cmd

@@ -1,0 +1,176 @@
+"""The vehicle core: plant + ground + disturbances + commander + onboard loops.
+
+Pure and clock-free: time is the physics step index ``k`` (t = k / physics
+rate). The I/O shell (link/server.py, runner.py) feeds setpoints and commands
+stamped with ``t_s`` and calls :meth:`Vehicle.step`.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from quadcore.airframe import VehicleParams
+from quadcore.rotations import enu_to_ned, flu_to_frd, q_enu_flu_to_ned_frd
+from quadcore.scenario import ScenarioSpec
+from sim_bridge.config import FcSpec
+from sim_bridge.disturbances import Disturbances
+from sim_bridge.dynamics.ground import GroundedPlant
+from sim_bridge.dynamics.plant import QuadrotorPlant
+from sim_bridge.fc.commander import Commander, FcParams
+from sim_bridge.fc.loops import StateNed, yaw_of
+from sim_bridge.fc.modes import Mode
+from sim_bridge.fc.setpoints import AttitudeSetpoint, Setpoint, SetpointStats
+
+LANDED_UNDEFINED, LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 0, 1, 2, 3, 4
+
+
+def scenario_start_enu(scenario: ScenarioSpec) -> tuple[tuple[float, float, float], float]:
+    """Where the reference starts (ENU) and its yaw."""
+    ref = scenario.reference
+    if ref.kind == "hover":
+        return tuple(ref.hover.position_enu_m), ref.hover.yaw_rad
+    if ref.kind == "helix":
+        h = ref.helix
+        return (h.center_enu_m[0] + h.radius_m, h.center_enu_m[1], h.z_start_m), h.yaw_rad
+    p = ref.point_to_point
+    return tuple(p.start_enu_m), p.yaw_rad
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One sampled state for telemetry, stamped with its sample time."""
+
+    t_s: float
+    pos_ned_m: tuple[float, float, float]
+    vel_ned_m_s: tuple[float, float, float]
+    q_ned_frd: tuple[float, float, float, float]
+    omega_frd_rad_s: tuple[float, float, float]
+    accel_frd_m_s2: tuple[float, float, float]  # specific force
+    rotor_rad_s: tuple[float, ...]
+
+
+class Vehicle:
+    def __init__(
+        self,
+        params: VehicleParams,
+        scenario: ScenarioSpec,
+        fc: FcSpec,
+        start_condition: str,
+    ) -> None:
+        self.params = params
+        self.scenario = scenario
+        self.physics_rate_hz = scenario.physics_rate_hz
+        self.dt = 1.0 / scenario.physics_rate_hz
+        self.plant = QuadrotorPlant(params)
+        self.ground = GroundedPlant(self.plant)
+        self.disturbances = Disturbances(scenario.disturbances, random.Random(scenario.seed))
+        start_enu, yaw_enu = scenario_start_enu(scenario)
+        airborne = start_condition == "hover" and start_enu[2] > 0.0
+        if airborne:
+            self.x = self.plant.hover_state(start_enu, yaw_enu)
+        else:
+            self.x = self.ground.landed_state(start_enu, yaw_enu)
+        self.on_ground = not airborne
+        self.k = 0
+        self.home_ned_m = (start_enu[1], start_enu[0], 0.0)
+        self.fc_params = FcParams(
+            offboard_loss_timeout_s=fc.offboard_loss_timeout_s,
+            offboard_loss_action=fc.offboard_loss_action,
+            disarm_after_land_s=fc.disarm_after_land_s,
+            disarm_preflight_s=fc.disarm_preflight_s,
+            takeoff_altitude_m=fc.takeoff_altitude_m,
+            takeoff_speed_m_s=fc.takeoff_speed_m_s,
+            land_speed_m_s=fc.land_speed_m_s,
+        )
+        st = self.state_ned()
+        yaw = yaw_of(st.q_ned_frd)
+        start_mode = Mode.OFFBOARD if airborne and fc.start_mode == "offboard" else Mode.HOLD
+        self.commander = Commander(
+            self.fc_params, st.pos_ned_m, yaw, armed=airborne, mode=start_mode, airborne=airborne
+        )
+        from sim_bridge.fc.onboard import OnboardControl  # local: avoids a cycle at import
+
+        self.onboard = OnboardControl(fc, params, self.physics_rate_hz)
+        self.setpoint: Setpoint | None = None
+        if start_mode is Mode.OFFBOARD:
+            self.setpoint = AttitudeSetpoint(st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0)
+            self.commander.on_setpoint(0.0)
+        self.setpoint_stats = SetpointStats()
+        self.w_cmd: tuple[float, ...] = tuple(self.x[13:17])
+        self.dist: tuple[float, ...] = (0.0,) * 6
+        self._vel_prev = tuple(self.x[3:6])
+        self._accel_enu = (0.0, 0.0, 0.0)
+        self.max_rate_rad_s = self.onboard.max_rate_rad_s
+
+    # ---------------------------------------------------------------- time
+    @property
+    def t_s(self) -> float:
+        return self.k * self.dt
+
+    # --------------------------------------------------------------- state
+    def state_ned(self) -> StateNed:
+        x = self.x
+        return StateNed(
+            enu_to_ned((x[0], x[1], x[2])),
+            enu_to_ned((x[3], x[4], x[5])),
+            q_enu_flu_to_ned_frd((x[6], x[7], x[8], x[9])),
+            flu_to_frd((x[10], x[11], x[12])),
+        )
+
+    def snapshot(self) -> Snapshot:
+        s = self.state_ned()
+        a_enu = self._accel_enu
+        # specific force = R^T (a - g) in FLU, then FRD
+        sf_enu = (a_enu[0], a_enu[1], a_enu[2] + self.params.gravity_m_s2)
+        from quadcore.rotations import quat_conj, quat_rotate
+
+        q_enu_flu = (self.x[6], self.x[7], self.x[8], self.x[9])
+        sf_flu = quat_rotate(quat_conj(q_enu_flu), sf_enu)
+        return Snapshot(
+            self.t_s,
+            s.pos_ned_m,
+            s.vel_ned_m_s,
+            s.q_ned_frd,
+            s.omega_frd_rad_s,
+            flu_to_frd(sf_flu),
+            tuple(self.x[13:17]),
+        )
+
+    @property
+    def landed(self) -> bool:
+        return self.on_ground
+
+    def landed_state(self) -> int:
+        if self.on_ground:
+            return LANDED_ON_GROUND
+        if self.commander.mode is Mode.TAKEOFF:
+            return LANDED_TAKEOFF
+        if self.commander.mode is Mode.LAND:
+            return LANDED_LANDING
+        return LANDED_IN_AIR
+
+    # ------------------------------------------------------------- inputs
+    def submit_setpoint(self, sp: Setpoint) -> None:
+        """A validated setpoint, applied now (the shell handles link latency)."""
+        self.setpoint = sp
+        self.commander.on_setpoint(self.t_s)
+
+    # --------------------------------------------------------------- step
+    def step(self) -> None:
+        """Integrate [t_k, t_k+1) and advance the FC rules to t_k+1."""
+        st = self.state_ned()
+        cmd = self.commander
+        self.w_cmd = self.onboard.update(self.k, st, cmd, self.setpoint, self.on_ground)
+        self.dist = self.disturbances.sample(self.t_s)
+        x_next, self.on_ground = self.ground.step(self.x, self.w_cmd, self.dt, self.dist)
+        if not all(math.isfinite(v) for v in x_next):  # never happens with validated inputs
+            raise FloatingPointError(f"non-finite plant state at t={self.t_s}")
+        self.x = x_next
+        self.k += 1
+        v = (x_next[3], x_next[4], x_next[5])
+        self._accel_enu = tuple((a - b) / self.dt for a, b in zip(v, self._vel_prev, strict=True))
+        self._vel_prev = v
+        st = self.state_ned()
+        cmd.update(self.t_s, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))
