@@ -1,0 +1,139 @@
+"""``sim_bridge``: a PX4-like software vehicle on MAVLink 2 / UDP.
+
+Parses arguments, applies them as overrides to the config file (validated
+by the same strict loader), and hands over to the runner.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from typing import Any
+
+from quadcore.config import ConfigError, from_mapping, load_yaml
+from sim_bridge.config import SimBridgeConfig, resolve_path
+
+DEFAULT_CONFIG = "configs/sim_bridge/default.yaml"
+
+# (flag, dotted config key(s), type, help)
+OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
+    ("--udp", ("link.api_port",), int,
+     "offboard/API port on the peer address to send to (PX4: 14540)"),
+    ("--gcs-port", ("link.gcs_port",), int, "GCS port to send to (14550); 0 disables the GCS link"),
+    ("--bind", ("link.bind_address",), str, "local address to bind (default loopback 127.0.0.1)"),
+    ("--bind-port", ("link.bind_port",), int, "local UDP port to listen on (default 14580)"),
+    ("--peer-address", ("link.peer_address",), str, "address the API/GCS ports are on"),
+    ("--vehicle", ("vehicle_config",), str, "vehicle YAML (configs/vehicle/px4_quad_x.yaml)"),
+    ("--scenario", ("scenario_config",), str,
+     "scenario YAML: physics/control rates, start point, disturbances, seed"),
+    ("--lockstep-rate-hz", ("lockstep.rate_hz",), float,
+     "lockstep control period rate (default: the scenario's control_rate_hz)"),
+    ("--latency-s", ("impairment.uplink.latency_s", "impairment.downlink.latency_s"), float,
+     "link latency [s], both directions"),
+    ("--jitter-s", ("impairment.uplink.jitter_s", "impairment.downlink.jitter_s"), float,
+     "extra uniform delay in [0, jitter] [s], both directions"),
+    ("--loss-prob", ("impairment.uplink.loss_prob", "impairment.downlink.loss_prob"), float,
+     "probability that a datagram/message is lost, both directions"),
+    ("--impairment-seed", ("impairment.seed",), int, "seed of the link impairment"),
+    ("--noise-seed", ("noise.seed",), int, "seed of the state noise"),
+    ("--odometry-hz", ("telemetry.odometry_hz",), float, "default ODOMETRY rate [Hz]"),
+    ("--offboard-loss-timeout-s", ("fc.offboard_loss_timeout_s",), float,
+     "COM_OF_LOSS_T: offboard setpoint timeout [s]"),
+    ("--offboard-loss-action", ("fc.offboard_loss_action",), str,
+     "failsafe on offboard loss: hold or land"),
+    ("--disarm-preflight-s", ("fc.disarm_preflight_s",), float,
+     "COM_DISARM_PRFLT: disarm when armed on the ground without takeoff [s]; 0 off"),
+    ("--disarm-land-s", ("fc.disarm_after_land_s",), float,
+     "COM_DISARM_LAND: disarm this long after landing [s]; 0 off"),
+    ("--log", ("log.directory",), str, "write sim_bridge.tlog and truth.csv into this directory"),
+]  # fmt: skip
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="sim_bridge",
+        description="A PX4-like software quadrotor speaking MAVLink 2 over UDP "
+        "(sysid 1, compid 1). Settings come from --config; each option below "
+        "overrides one key of it. Runs until SIGINT/SIGTERM.",
+    )
+    ap.add_argument("--config", default=DEFAULT_CONFIG, help=f"sim_bridge YAML ({DEFAULT_CONFIG})")
+    for flag, _keys, tp, help_text in OVERRIDES:
+        ap.add_argument(flag, type=tp, default=None, help=help_text)
+    ap.add_argument("--start", choices=("hover", "landed", "scenario"), default=None,
+                    help="start landed, airborne in hover, or as the scenario says")  # fmt: skip
+    ap.add_argument("--lockstep", action="store_true", default=None,
+                    help="lockstep mode: the vehicle advances one control period per "
+                    "setpoint it receives (see docs/sim_bridge.md)")  # fmt: skip
+    ap.add_argument("--noise", action=argparse.BooleanOptionalAction, default=None,
+                    help="seeded Gaussian noise on the published state")  # fmt: skip
+    ap.add_argument("--max-time-s", type=float, default=None,
+                    help="stop after this much simulated time")  # fmt: skip
+    return ap
+
+
+def _set(data: dict, dotted: str, value: Any) -> None:
+    *heads, last = dotted.split(".")
+    for h in heads:
+        nxt = data.get(h)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            data[h] = nxt
+        data = nxt
+    data[last] = value
+
+
+def load(args: argparse.Namespace) -> SimBridgeConfig:
+    path = resolve_path(args.config)
+    data = load_yaml(path)
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping")
+    for flag, keys, _tp, _h in OVERRIDES:
+        value = getattr(args, flag.lstrip("-").replace("-", "_"))
+        if value is not None:
+            for k in keys:
+                _set(data, k, value)
+    if args.start is not None:
+        _set(data, "start_condition", None if args.start == "scenario" else args.start)
+    if args.lockstep:
+        _set(data, "lockstep.enabled", True)
+    if args.noise is not None:
+        _set(data, "noise.enabled", args.noise)
+    return from_mapping(data, SimBridgeConfig, source=f"{path} (with command-line overrides)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = load(args)
+        from sim_bridge.runner import Runner
+
+        runner = Runner(cfg)
+    except (ConfigError, OSError) as exc:
+        print(f"sim_bridge: {exc}", file=sys.stderr)
+        return 2
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        runner.stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    print(runner.describe(), flush=True)
+    if args.max_time_s is not None:
+        max_steps = round(args.max_time_s * runner.vehicle.physics_rate_hz)
+        try:
+            if runner.lockstep:
+                n_sub = max(1, round(runner.vehicle.physics_rate_hz / runner.lockstep_rate_hz))
+                runner.run_lockstep(max_steps=max(1, max_steps // n_sub))
+            else:
+                runner.run_realtime(max_steps=max_steps)
+        finally:
+            runner.close()
+    else:
+        runner.run()
+    print(f"sim_bridge: stats {runner.statistics_json()}", file=sys.stderr, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

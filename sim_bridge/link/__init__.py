@@ -1,0 +1,1 @@
+"""MAVLink edge of the vehicle: codec, transport, impairment, telemetry, params, server."""

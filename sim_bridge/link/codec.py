@@ -1,0 +1,75 @@
+"""Sans-I/O MAVLink 2 codec through pymavlink (bytes <-> pymavlink messages).
+
+The vehicle speaks as sysid 1 / compid 1 (PX4 autopilot). Decoding is robust:
+garbage, bad CRCs, truncated frames and MAVLink 1 frames never raise; they
+are counted in :class:`CodecStats`.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from dataclasses import dataclass  # noqa: E402
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+SYSID, COMPID = 1, 1
+
+
+@dataclass
+class CodecStats:
+    rx_messages: int = 0
+    rx_bad: int = 0  # bad CRC, unknown id, garbage bytes
+    rx_mavlink1: int = 0  # MAVLink 1 frames (accepted)
+    tx_messages: int = 0
+
+
+class _Sink:
+    """pymavlink wants a file; the codec never writes through it."""
+
+    def write(self, _data: bytes) -> None:  # pragma: no cover - unused
+        pass
+
+
+class Codec:
+    def __init__(self, sysid: int = SYSID, compid: int = COMPID) -> None:
+        self.mav = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self.rx = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
+        self.rx.robust_parsing = True
+        self.stats = CodecStats()
+
+    def encode(self, msg: mavlink.MAVLink_message) -> bytes:
+        """One MAVLink 2 frame (sequence numbers advance)."""
+        self.stats.tx_messages += 1
+        return msg.pack(self.mav)
+
+    def decode(self, data: bytes) -> list[mavlink.MAVLink_message]:
+        """All valid MAVLink 2 messages in ``data``; everything else is counted."""
+        out = []
+        try:
+            msgs = self.rx.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some malformed input; never crash
+            self.stats.rx_bad += 1
+            self._reset_parser()
+            return out
+        for m in msgs:
+            if isinstance(m, mavlink.MAVLink_bad_data) or m.get_type() in ("BAD_DATA", "UNKNOWN"):
+                self.stats.rx_bad += 1
+                continue
+            if m.get_msgbuf()[:1] == b"\xfe":
+                self.stats.rx_mavlink1 += 1  # accepted, as PX4 does, but counted
+            self.stats.rx_messages += 1
+            out.append(m)
+        # A datagram holds whole frames: drop any partial tail so it cannot
+        # swallow the next datagram.
+        self._reset_parser()
+        return out
+
+    def _reset_parser(self) -> None:
+        self.rx.buf = bytearray()
+        self.rx.buf_index = 0
+        self.rx.expected_length = mavlink.HEADER_LEN_V1 + 2
+        self.rx.have_prefix_error = False

@@ -1,0 +1,120 @@
+"""The vehicle's parameters (PARAM protocol), backed by the live FC parameters.
+
+Names are PX4's. REAL32 values travel as floats; INT32 values travel
+"bytewise" as PX4 does (the int's 4 bytes reinterpreted as the float field);
+PARAM_SET for an INT32 also accepts a plain integral float (pymavlink/MAVProxy
+style). Read-only parameters and out-of-range values are refused: the reply
+is a PARAM_VALUE with the unchanged value plus a STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sim_bridge.fc.commander import FcParams
+
+MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    name: str
+    ptype: int
+    get: Callable[[], float]
+    set: Callable[[float], None] | None  # None: read-only
+    lo: float
+    hi: float
+    choices: tuple[int, ...] = ()
+
+
+def int_to_bytewise_float(v: int) -> float:
+    return struct.unpack("<f", struct.pack("<i", int(v)))[0]
+
+
+def bytewise_float_to_int(f: float) -> int:
+    return struct.unpack("<i", struct.pack("<f", f))[0]
+
+
+class ParamTable:
+    def __init__(self, fc: FcParams, hover_thrust_norm: float, sysid: int = 1) -> None:
+        def setter(attr: str) -> Callable[[float], None]:
+            return lambda v: setattr(fc, attr, float(v))
+
+        def set_obl(v: float) -> None:
+            fc.offboard_loss_action = "land" if int(v) == 4 else "hold"
+
+        self.defs: list[ParamDef] = [
+            ParamDef(
+                "COM_OF_LOSS_T", MAV_PARAM_TYPE_REAL32,
+                lambda: fc.offboard_loss_timeout_s, setter("offboard_loss_timeout_s"), 0.05, 60.0,
+            ),
+            ParamDef(
+                "COM_OBL_RC_ACT", MAV_PARAM_TYPE_INT32,
+                lambda: 4 if fc.offboard_loss_action == "land" else 5, set_obl, 4, 5, (4, 5),
+            ),
+            ParamDef(
+                "COM_DISARM_LAND", MAV_PARAM_TYPE_REAL32,
+                lambda: fc.disarm_after_land_s, setter("disarm_after_land_s"), 0.0, 60.0,
+            ),
+            ParamDef(
+                "COM_DISARM_PRFLT", MAV_PARAM_TYPE_REAL32,
+                lambda: fc.disarm_preflight_s, setter("disarm_preflight_s"), 0.0, 600.0,
+            ),
+            ParamDef(
+                "MIS_TAKEOFF_ALT", MAV_PARAM_TYPE_REAL32,
+                lambda: fc.takeoff_altitude_m, setter("takeoff_altitude_m"), 0.5, 100.0,
+            ),
+            ParamDef(
+                "MPC_TKO_SPEED", MAV_PARAM_TYPE_REAL32,
+                lambda: fc.takeoff_speed_m_s, setter("takeoff_speed_m_s"), 0.1, 10.0,
+            ),
+            ParamDef(
+                "MPC_LAND_SPEED", MAV_PARAM_TYPE_REAL32,
+                lambda: fc.land_speed_m_s, setter("land_speed_m_s"), 0.1, 5.0,
+            ),
+            ParamDef(
+                "MPC_THR_HOVER", MAV_PARAM_TYPE_REAL32, lambda: hover_thrust_norm, None, 0.0, 1.0
+            ),
+            ParamDef("MAV_SYS_ID", MAV_PARAM_TYPE_INT32, lambda: sysid, None, 1, 255),
+        ]  # fmt: skip
+        self.by_name = {d.name: d for d in self.defs}
+
+    def __len__(self) -> int:
+        return len(self.defs)
+
+    def index_of(self, name: str) -> int:
+        return [d.name for d in self.defs].index(name)
+
+    def wire_value(self, d: ParamDef) -> float:
+        v = d.get()
+        return int_to_bytewise_float(int(v)) if d.ptype == MAV_PARAM_TYPE_INT32 else float(v)
+
+    def lookup(self, name: str, index: int) -> ParamDef | None:
+        if index >= 0:
+            return self.defs[index] if index < len(self.defs) else None
+        return self.by_name.get(name)
+
+    def set(self, name: str, wire_value: float) -> tuple[ParamDef | None, str | None]:
+        """Apply a PARAM_SET; (definition or None if unknown, refusal text or None)."""
+        d = self.by_name.get(name)
+        if d is None:
+            return None, None
+        if d.set is None:
+            return d, f"Param {name} is read-only"
+        if d.ptype == MAV_PARAM_TYPE_INT32:
+            candidates = [bytewise_float_to_int(wire_value)]
+            if math.isfinite(wire_value) and wire_value == int(wire_value):
+                candidates.append(int(wire_value))
+            ok = [c for c in candidates if (c in d.choices if d.choices else d.lo <= c <= d.hi)]
+            if not ok:
+                return d, f"Param {name}: value out of range"
+            d.set(ok[0])
+            return d, None
+        if not math.isfinite(wire_value) or not d.lo <= wire_value <= d.hi:
+            return d, f"Param {name}: {wire_value} out of range [{d.lo}, {d.hi}]"
+        d.set(wire_value)
+        return d, None

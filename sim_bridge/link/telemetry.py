@@ -1,0 +1,232 @@
+"""Telemetry: per-message schedules in vehicle time and the message builders.
+
+Every state message is stamped with the sample time of the state it carries
+(vehicle boot time: ``time_boot_ms`` / ``time_usec``). Frames: world NED,
+body FRD (the plant's ENU/FLU is converted in vehicle.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from quadcore.rotations import euler_from_quat, quat_conj, quat_rotate
+from sim_bridge.config import TelemetryRatesSpec
+from sim_bridge.link.codec import mavlink
+from sim_bridge.vehicle import Snapshot
+
+M = mavlink
+EARTH_RADIUS_M = 6378137.0
+MAG_NED_GAUSS = (0.21, 0.015, 0.43)  # roughly Zurich
+
+# message id -> TelemetryRatesSpec field
+STREAMS: dict[int, str] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: "heartbeat_hz",
+    M.MAVLINK_MSG_ID_ATTITUDE: "attitude_hz",
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "attitude_quaternion_hz",
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "local_position_ned_hz",
+    M.MAVLINK_MSG_ID_ODOMETRY: "odometry_hz",
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global_position_int_hz",
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: "gps_raw_int_hz",
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: "highres_imu_hz",
+    M.MAVLINK_MSG_ID_TIMESYNC: "timesync_hz",
+    M.MAVLINK_MSG_ID_SYS_STATUS: "sys_status_hz",
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "extended_sys_state_hz",
+    M.MAVLINK_MSG_ID_ALTITUDE: "altitude_hz",
+    M.MAVLINK_MSG_ID_HOME_POSITION: "home_position_hz",
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: "battery_status_hz",
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: "actuator_output_status_hz",
+}
+STATE_MESSAGES = frozenset(
+    {
+        M.MAVLINK_MSG_ID_ATTITUDE,
+        M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        M.MAVLINK_MSG_ID_ODOMETRY,
+        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT,
+        M.MAVLINK_MSG_ID_HIGHRES_IMU,
+        M.MAVLINK_MSG_ID_ALTITUDE,
+        M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+    }
+)
+REQUESTABLE = frozenset(STREAMS) | {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
+
+SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
+CONTROL = 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x8000 | 0x200000
+PREARM_CHECK = 0x10000000
+
+
+class TelemetryScheduler:
+    """Per-message intervals; ``due(t)`` says which streams to send at time t."""
+
+    def __init__(self, rates: TelemetryRatesSpec) -> None:
+        self.default_interval_s: dict[int, float | None] = {}
+        for msg_id, field_name in STREAMS.items():
+            hz = getattr(rates, field_name)
+            self.default_interval_s[msg_id] = 1.0 / hz if hz > 0 else None
+        self.interval_s = dict(self.default_interval_s)
+        self.next_due = {m: 0.0 for m in STREAMS}
+        self._active = [m for m, i in self.interval_s.items() if i is not None]
+
+    def set_interval_us(self, msg_id: int, interval_us: float, t: float) -> bool:
+        """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval [us]."""
+        if msg_id not in STREAMS or not math.isfinite(interval_us):
+            return False
+        if interval_us < 0:
+            self.interval_s[msg_id] = None
+        elif interval_us == 0:
+            self.interval_s[msg_id] = self.default_interval_s[msg_id]
+        else:
+            self.interval_s[msg_id] = max(interval_us * 1e-6, 1e-4)
+        self.next_due[msg_id] = t
+        self._active = [m for m, i in self.interval_s.items() if i is not None]
+        return True
+
+    def interval_us(self, msg_id: int) -> int:
+        i = self.interval_s.get(msg_id)
+        return -1 if i is None else round(i * 1e6)
+
+    def due(self, t: float) -> list[int]:
+        out = []
+        eps = 1e-9
+        for m in self._active:
+            nd = self.next_due[m]
+            if t + eps >= nd:
+                out.append(m)
+                nd += self.interval_s[m]
+                if nd <= t + eps:  # fell behind (or the rate exceeds the tick rate)
+                    nd = t + self.interval_s[m]
+                self.next_due[m] = nd
+        return out
+
+
+@dataclass(frozen=True)
+class Status:
+    armed: bool
+    custom_mode: int
+    system_status: int
+    landed_state: int
+    prearm_ok: bool
+
+
+class TelemetryBuilder:
+    def __init__(
+        self, mav: M.MAVLink, home_lat_deg: float, home_lon_deg: float, home_alt_m: float,
+        home_ned_m: tuple[float, float, float],
+    ) -> None:  # fmt: skip
+        self.mav = mav
+        self.lat0 = home_lat_deg
+        self.lon0 = home_lon_deg
+        self.alt0 = home_alt_m
+        self.home_ned = home_ned_m
+        self._coslat = math.cos(math.radians(home_lat_deg))
+
+    def latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
+        lat = self.lat0 + math.degrees(north_m / EARTH_RADIUS_M)
+        lon = self.lon0 + math.degrees(east_m / (EARTH_RADIUS_M * self._coslat))
+        return round(lat * 1e7), round(lon * 1e7)
+
+    def heartbeat(self, st: Status) -> M.MAVLink_message:
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+            M.MAV_MODE_FLAG_SAFETY_ARMED if st.armed else 0
+        )
+        return M.MAVLink_heartbeat_message(
+            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, st.custom_mode, st.system_status, 3
+        )
+
+    def autopilot_version(self) -> M.MAVLink_message:
+        caps = (
+            M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+            | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        )
+        version = (1 << 24) | (15 << 16) | (0 << 8) | 255  # "1.15.0 release"
+        return M.MAVLink_autopilot_version_message(
+            caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1, [0] * 18
+        )
+
+    def home_position(self, t_s: float) -> M.MAVLink_message:
+        n, e, d = self.home_ned
+        lat, lon = self.latlon_e7(n, e)
+        return M.MAVLink_home_position_message(
+            lat, lon, round((self.alt0 - d) * 1000), n, e, d, [1.0, 0.0, 0.0, 0.0],
+            0.0, 0.0, 0.0, int(t_s * 1e6),
+        )  # fmt: skip
+
+    def stream(self, msg_id: int, s: Snapshot, st: Status) -> M.MAVLink_message:
+        t_ms = int(s.t_s * 1000.0)
+        t_us = int(round(s.t_s * 1e6))
+        n, e, d = s.pos_ned_m
+        vn, ve, vd = s.vel_ned_m_s
+        p, q, r = s.omega_frd_rad_s
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat(st)
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
+            roll, pitch, yaw = euler_from_quat(s.q_ned_frd)
+            return M.MAVLink_attitude_message(t_ms, roll, pitch, yaw, p, q, r)
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            return M.MAVLink_attitude_quaternion_message(t_ms, *s.q_ned_frd, p, q, r, [0.0] * 4)
+        if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return M.MAVLink_local_position_ned_message(t_ms, n, e, d, vn, ve, vd)
+        if msg_id == M.MAVLINK_MSG_ID_ODOMETRY:
+            v_frd = quat_rotate(quat_conj(s.q_ned_frd), s.vel_ned_m_s)
+            nan21 = [math.nan] * 21
+            return M.MAVLink_odometry_message(
+                t_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, n, e, d, list(s.q_ned_frd),
+                *v_frd, p, q, r, nan21, nan21, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100,
+            )  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            lat, lon = self.latlon_e7(n, e)
+            yaw = euler_from_quat(s.q_ned_frd)[2]
+            hdg = round(math.degrees(yaw) * 100.0) % 36000
+            return M.MAVLink_global_position_int_message(
+                t_ms, lat, lon, round((self.alt0 - d) * 1000), round(-d * 1000),
+                _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg,
+            )  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            lat, lon = self.latlon_e7(n, e)
+            vel = round(math.hypot(vn, ve) * 100)
+            cog = round(math.degrees(math.atan2(ve, vn)) * 100) % 36000 if vel > 0 else 0
+            return M.MAVLink_gps_raw_int_message(
+                t_us, 3, lat, lon, round((self.alt0 - d) * 1000), 100, 100, min(vel, 65534),
+                cog, 12,
+            )  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_HIGHRES_IMU:
+            mag = quat_rotate(quat_conj(s.q_ned_frd), MAG_NED_GAUSS)
+            alt = self.alt0 - d
+            press_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+            ax, ay, az = s.accel_frd_m_s2
+            return M.MAVLink_highres_imu_message(
+                t_us, ax, ay, az, p, q, r, *mag, press_hpa, 0.0, alt, 25.0, 0x1FFF, 0
+            )
+        if msg_id == M.MAVLINK_MSG_ID_TIMESYNC:
+            return M.MAVLink_timesync_message(0, int(round(s.t_s * 1e9)))
+        if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
+            present = SENSORS | CONTROL | PREARM_CHECK
+            health = SENSORS | CONTROL | (PREARM_CHECK if st.prearm_ok else 0)
+            return M.MAVLink_sys_status_message(
+                present, present, health, 200, 16200, -1, 100, 0, 0, 0, 0, 0, 0
+            )
+        if msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return M.MAVLink_extended_sys_state_message(0, st.landed_state)
+        if msg_id == M.MAVLINK_MSG_ID_ALTITUDE:
+            amsl = self.alt0 - d
+            return M.MAVLink_altitude_message(t_us, amsl, amsl, -d, -d, math.nan, -d)
+        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            return self.home_position(s.t_s)
+        if msg_id == M.MAVLINK_MSG_ID_BATTERY_STATUS:
+            cells = [16200] + [65535] * 9
+            return M.MAVLink_battery_status_message(0, 1, 1, 32767, cells, -1, -1, -1, 100)
+        if msg_id == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
+            rpm = [w * 60.0 / (2.0 * math.pi) for w in s.rotor_rad_s]
+            return M.MAVLink_actuator_output_status_message(
+                t_us, (1 << len(rpm)) - 1, rpm + [0.0] * (32 - len(rpm))
+            )
+        raise KeyError(msg_id)
+
+
+def _i16(v: float) -> int:
+    return max(-32767, min(32767, round(v)))

@@ -1,0 +1,66 @@
+"""UDP transport: one socket bound to the vehicle port, a set of peers.
+
+Datagrams go to the configured peers (API link 127.0.0.1:14540, GCS link
+127.0.0.1:14550 unless disabled) and to every address that has sent us a
+datagram ("reply to whoever talks"), at most ``max_peers`` of them.
+"""
+
+from __future__ import annotations
+
+import errno
+import select
+import socket
+
+Address = tuple[str, int]
+
+
+class UdpTransport:
+    def __init__(
+        self, bind: Address, peers: list[Address], max_peers: int = 8, rcvbuf: int = 1 << 20
+    ) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.bound: Address = self.sock.getsockname()
+        self.peers: list[Address] = list(dict.fromkeys(peers))
+        self.max_peers = max_peers
+        self.rx_datagrams = 0
+        self.tx_datagrams = 0
+        self.tx_errors = 0
+
+    def learn(self, addr: Address) -> None:
+        if addr not in self.peers and len(self.peers) < self.max_peers:
+            self.peers.append(addr)
+
+    def recv_all(self, limit: int = 256) -> list[tuple[bytes, Address]]:
+        out = []
+        for _ in range(limit):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except BlockingIOError:
+                break
+            except OSError:  # e.g. ICMP port unreachable reported on Linux
+                continue
+            self.rx_datagrams += 1
+            self.learn(addr)
+            out.append((data, addr))
+        return out
+
+    def wait_readable(self, timeout_s: float) -> bool:
+        r, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
+        return bool(r)
+
+    def send(self, data: bytes) -> None:
+        for addr in self.peers:
+            try:
+                self.sock.sendto(data, addr)
+                self.tx_datagrams += 1
+            except OSError as exc:  # nobody listening (ECONNREFUSED) or buffer full
+                if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS):
+                    self.tx_errors += 1
+                else:
+                    self.tx_errors += 1
+
+    def close(self) -> None:
+        self.sock.close()

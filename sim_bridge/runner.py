@@ -1,0 +1,280 @@
+"""Composition root: builds vehicle, server, link and logs from config and runs a loop.
+
+The only place that reads the wall clock (injected, so tests may replace it).
+
+- Real time: physics steps on absolute deadlines t0 + k * dt (sleep to the
+  deadline; timer slack 1 us via prctl), each tick: receive -> handle ->
+  telemetry of the state at t_k -> one physics step.
+- Lockstep: the vehicle owns time; see docs/sim_bridge.md for the handshake.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import random
+import time
+from collections import deque
+from collections.abc import Callable
+
+from quadcore.airframe import VehicleParams
+from quadcore.config import load_config
+from quadcore.scenario import ScenarioSpec
+from sim_bridge.config import SimBridgeConfig, resolve_path
+from sim_bridge.link.codec import Codec, mavlink
+from sim_bridge.link.impairment import Impairment
+from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
+from sim_bridge.link.transport import UdpTransport
+from sim_bridge.logs import Logs
+from sim_bridge.vehicle import Vehicle
+
+M = mavlink
+LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated time
+HANDSHAKE = (M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS)
+REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
+
+
+def set_timer_slack_ns(ns: int = 1) -> bool:
+    """prctl(PR_SET_TIMERSLACK): sleeps wake closer to their deadline (Linux)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(29, ctypes.c_ulong(ns), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def build_vehicle(cfg: SimBridgeConfig) -> Vehicle:
+    params = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
+    scenario = load_config(resolve_path(cfg.scenario_config), ScenarioSpec)
+    start = cfg.start_condition or scenario.start.condition
+    return Vehicle(params, scenario, cfg.fc, start)
+
+
+def _percentile(sorted_vals: list[float], p: float) -> float:
+    if not sorted_vals:
+        return math.nan
+    i = min(len(sorted_vals) - 1, max(0, math.ceil(p / 100.0 * len(sorted_vals)) - 1))
+    return sorted_vals[i]
+
+
+class Runner:
+    def __init__(
+        self,
+        cfg: SimBridgeConfig,
+        monotonic: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+        unix_time: Callable[[], float] = time.time,
+    ) -> None:
+        self.cfg = cfg
+        self.monotonic, self.sleep, self.unix_time = monotonic, sleep, unix_time
+        self.vehicle = build_vehicle(cfg)
+        self.server = VehicleServer(self.vehicle, cfg)
+        self.codec = Codec()
+        link = cfg.link
+        peers = [(link.peer_address, link.api_port)]
+        if link.gcs_port:
+            peers.append((link.peer_address, link.gcs_port))
+        self.transport = UdpTransport((link.bind_address, link.bind_port), peers)
+        imp = cfg.impairment
+        self.uplink: Impairment = Impairment(imp.uplink, random.Random(imp.seed))
+        self.downlink: Impairment = Impairment(imp.downlink, random.Random(imp.seed + 1))
+        self.logs = Logs(cfg.log.directory) if cfg.log.directory else None
+        self.lockstep = cfg.lockstep.enabled
+        self.lockstep_rate_hz = cfg.lockstep.rate_hz or self.vehicle.scenario.control_rate_hz
+        self.truth_div = max(1, round(self.vehicle.physics_rate_hz / cfg.log.truth_rate_hz))
+        self.stop = False
+        self.lateness_s: deque[float] = deque(maxlen=120_000)
+        self.overruns = 0
+        self.steps = 0
+        self.lockstep_steps = 0
+        self._wall0 = monotonic()
+
+    # ------------------------------------------------------------ shared
+    def describe(self) -> str:
+        b = self.transport.bound
+        dests = " and ".join(f"{a}:{p}" for a, p in self.transport.peers)
+        if self.lockstep:
+            mode = f"lockstep at {self.lockstep_rate_hz:g} Hz"
+        else:
+            mode = "real-time"
+        return (
+            f"sim_bridge: listening on udp {b[0]}:{b[1]}, sending to {dests}; "
+            f"mode {mode}, physics {self.vehicle.physics_rate_hz:g} Hz, "
+            f"start {'airborne' if not self.vehicle.landed else 'landed'}"
+        )
+
+    def _link_time_unix(self, t_sim: float) -> float:
+        return LOCKSTEP_EPOCH_S + t_sim if self.lockstep else self.unix_time()
+
+    def _flush_outbox(self, t_link: float, t_sim: float, exempt: tuple[int, ...] = ()) -> None:
+        outbox, self.server.outbox = self.server.outbox, []
+        for msg in outbox:
+            frame = self.codec.encode(msg)
+            if self.logs:
+                self.logs.tlog.write(self._link_time_unix(t_sim), frame)
+            if self.downlink.passthrough or msg.get_msgId() in exempt:
+                self.transport.send(frame)
+            else:
+                self.downlink.push(t_link, frame)
+        for frame in self.downlink.pop_due(t_link):
+            self.transport.send(frame)
+
+    def _decode(self, data: bytes, t_sim: float) -> list[M.MAVLink_message]:
+        msgs = self.codec.decode(data)
+        if self.logs:
+            for m in msgs:
+                self.logs.tlog.write(self._link_time_unix(t_sim), bytes(m.get_msgbuf()))
+        return msgs
+
+    def _truth_row(self) -> None:
+        if self.logs and self.vehicle.k % self.truth_div == 0:
+            v = self.vehicle
+            c = v.commander
+            self.logs.truth.write(
+                v.t_s, c.mode.label, c.armed, v.landed, v.x, tuple(v.w_cmd), tuple(v.dist)
+            )
+
+    def run(self) -> None:
+        try:
+            if self.lockstep:
+                self.run_lockstep()
+            else:
+                self.run_realtime()
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self.logs:
+            self.logs.close()
+            self.logs = None
+        self.transport.close()
+
+    # --------------------------------------------------------- real time
+    def run_realtime(self, max_steps: int | None = None) -> None:
+        set_timer_slack_ns(1)
+        v, server, tr = self.vehicle, self.server, self.transport
+        dt = v.dt
+        t0 = self.monotonic() - v.k * dt
+        next_flush = 0.0
+        n = 0
+        while not self.stop and (max_steps is None or n < max_steps):
+            deadline = t0 + v.k * dt
+            now = self.monotonic()
+            if now < deadline:
+                self.sleep(deadline - now)
+                now = self.monotonic()
+            late = now - deadline
+            self.lateness_s.append(late)
+            if late > dt:
+                self.overruns += 1
+            if late > REANCHOR_S:
+                t0 += late
+            t_sim = v.t_s
+            for data, _addr in tr.recv_all():
+                if self.uplink.passthrough:
+                    self._deliver(data, t_sim)
+                else:
+                    self.uplink.push(now, data)
+            if not self.uplink.passthrough:
+                for data in self.uplink.pop_due(now):
+                    self._deliver(data, t_sim)
+            server.after_change()
+            server.telemetry(t_sim)
+            self._flush_outbox(now, t_sim)
+            self._truth_row()
+            v.step()
+            self.steps += 1
+            n += 1
+            if self.logs and now >= next_flush:
+                self.logs.flush()
+                next_flush = now + 0.5
+
+    def _deliver(self, data: bytes, t_sim: float) -> None:
+        for msg in self._decode(data, t_sim):
+            sp = self.server.handle(msg, t_sim)
+            if sp is not None:
+                self.vehicle.submit_setpoint(sp)
+
+    # ---------------------------------------------------------- lockstep
+    def run_lockstep(self, max_steps: int | None = None) -> None:
+        v, server, tr = self.vehicle, self.server, self.transport
+        n_sub = max(1, round(v.physics_rate_hz / self.lockstep_rate_hz))
+        pending: deque[M.MAVLink_message] = deque()
+        queue: Impairment = self.uplink  # setpoints, in simulated time
+        last_hb = self.monotonic()
+        n = 0
+        while not self.stop and (max_steps is None or n < max_steps):
+            t_k = v.t_s
+            server.after_change()
+            server.telemetry(t_k, force=HANDSHAKE)
+            self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+            answered = False
+            while not answered and not self.stop:
+                if not pending:
+                    now = self.monotonic()
+                    if now - last_hb >= 1.0:
+                        server.heartbeat()
+                        self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+                        last_hb = now
+                    if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now))):
+                        for data, _addr in tr.recv_all():
+                            pending.extend(self._decode(data, t_k))
+                    continue
+                msg = pending.popleft()
+                sp = server.handle(msg, t_k)
+                if msg.get_type() in SETPOINT_TYPES:
+                    answered = True
+                    last_hb = self.monotonic()
+                    if sp is not None:
+                        queue.push(t_k, sp)
+                else:
+                    server.after_change()
+                    self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+            if not answered:
+                break
+            for _ in range(n_sub):
+                for s in queue.pop_due(v.t_s + 1e-12):
+                    v.submit_setpoint(s)
+                self._truth_row()
+                v.step()
+                self.steps += 1
+            self.lockstep_steps += 1
+            n += 1
+        if self.logs:
+            self.logs.flush()
+
+    # -------------------------------------------------------- statistics
+    def statistics(self) -> dict:
+        late = sorted(self.lateness_s)
+        v = self.vehicle
+        return {
+            "sim_time_s": v.t_s,
+            "physics_steps": self.steps,
+            "lockstep_steps": self.lockstep_steps,
+            "lateness_p50_ms": _percentile(late, 50) * 1e3 if late else None,
+            "lateness_p99_ms": _percentile(late, 99) * 1e3 if late else None,
+            "lateness_max_ms": late[-1] * 1e3 if late else None,
+            "overruns": self.overruns,
+            "codec": vars(self.codec.stats),
+            "setpoints": {
+                "accepted": v.setpoint_stats.accepted,
+                "clamped": v.setpoint_stats.clamped,
+                "dropped": v.setpoint_stats.dropped,
+            },
+            "server": {
+                "ignored_other_target": self.server.stats.ignored_other_target,
+                "unsupported_commands": self.server.stats.unsupported_commands,
+                "handler_errors": self.server.stats.handler_errors,
+                "setpoint_state_age_s_last": self.server.stats.setpoint_state_age_s_last,
+            },
+            "link": {
+                "rx_datagrams": self.transport.rx_datagrams,
+                "tx_datagrams": self.transport.tx_datagrams,
+                "uplink_lost": self.uplink.lost,
+                "downlink_lost": self.downlink.lost,
+            },
+        }
+
+    def statistics_json(self) -> str:
+        return json.dumps(self.statistics(), default=str)
