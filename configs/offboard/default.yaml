@@ -1,0 +1,59 @@
+# offboard defaults: fly the paper helix against the bundled software vehicle.
+# Every key is documented in offboard/config.py and docs/offboard.md.
+controller: ibs_cf
+controller_config: null            # null: configs/controller/<controller>.yaml
+vehicle_config: configs/vehicle/px4_quad_x.yaml   # nominal vehicle; PX4 motor order (motors level)
+scenario_config: configs/scenario/paper_helix.yaml
+output: motors                     # motors | thrust_torque | rates | attitude
+vehicle: bundled                   # bundled: start sim_bridge as a child; external: use what talks
+lockstep: false
+link:
+  bind_address: 127.0.0.1
+  port: 14540                      # the vehicle sends here (PX4 SITL offboard/API link)
+  sysid: 245                       # a GCS/companion id distinct from the vehicle's 1
+  compid: 191                      # MAV_COMP_ID_ONBOARD_COMPUTER
+  target_sysid: 1
+  target_compid: 1
+  actuator_output_is_rpm: true     # sim_bridge sends rotor rpm in ACTUATOR_OUTPUT_STATUS; false for PX4
+session:
+  heartbeat_timeout_s: 5.0         # no autopilot heartbeat in this time: exit 3
+  command_timeout_s: 0.5           # per attempt (PX4 answers within 0.5 s)
+  command_attempts: 3
+  param_timeout_s: 0.5
+  timesync_samples: 5
+  prestream_s: 1.2                 # PX4 docs: stream > 1 s before switching to OFFBOARD
+  takeoff_speed_m_s: 0.8           # transfer to the reference start (min-jerk)
+  takeoff_min_duration_s: 2.0
+  settle_time_s: 1.0
+  settle_pos_tol_m: 0.1
+  settle_vel_tol_m_s: 0.1
+  settle_timeout_s: 20.0
+  end_action: land                 # land: Land then disarm; hold: Hold (stays armed, airborne)
+  land_timeout_s: 30.0
+  link_timeout_s: 1.0              # no telemetry for 1 s (= PX4 COM_OF_LOSS_T): exit 6
+  divergence_error_m: 5.0          # tracking error above this: abort to the safe state, exit 7
+  hover_thrust_param: MPC_THR_HOVER
+scheduler:
+  rate_hz: null                    # null: the scenario's control_rate_hz
+  stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
+  align_to_state: true             # deadlines 'align_margin_s' after the state arrivals
+  align_margin_s: 0.0002
+  timer_slack_ns: 1                # PERFORMANCE_NOTES: 50 us default slack -> ~13 us lateness
+compensation:
+  enabled: false
+  latency_s: null                  # null: use the measured end-to-end latency
+bundled:
+  command: sim_bridge              # python -m sim_bridge
+  config: null
+  bind_port: 0                     # 0: a free port
+  gcs_port: 0                      # no GCS stream from the child vehicle
+  start_condition: null            # null: the sim_bridge default (landed); hover: airborne at the start
+  start_mode: null                 # airborne start in: hold | offboard (null: sim default, hold)
+  latency_s: 0.0                   # injected latency, each direction (sim_bridge --latency-s)
+  jitter_s: 0.0
+  loss_prob: 0.0
+  startup_timeout_s: 10.0
+log:
+  directory: runs
+  tlog: true
+  figures: true

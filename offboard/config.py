@@ -1,0 +1,152 @@
+"""offboard configuration: configs/offboard/*.yaml -> :class:`OffboardConfig`.
+
+Loaded strictly through :mod:`quadcore.config` (unknown, missing, mistyped or
+out-of-range keys are errors naming file and key); units are in the key names.
+The CLI overrides single keys after loading (:func:`replace_nested`); every
+value is documented in docs/offboard.md and next to it in
+configs/offboard/default.yaml.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadcore.config import ConfigError, from_mapping, load_config, spec, to_dict
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG = REPO_ROOT / "configs" / "offboard" / "default.yaml"
+OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    bind_address: str = spec(doc="local address offboard binds (loopback by default)")
+    port: int = spec(min=1, max=65535, doc="UDP port offboard binds; the vehicle sends to it")
+    sysid: int = spec(min=1, max=255, doc="our MAVLink system id")
+    compid: int = spec(min=1, max=255, doc="our component id (191 = ONBOARD_COMPUTER)")
+    target_sysid: int = spec(min=1, max=255)
+    target_compid: int = spec(min=1, max=255)
+    actuator_output_is_rpm: bool = spec(
+        doc="ACTUATOR_OUTPUT_STATUS carries rotor rpm (sim_bridge); false on a real PX4"
+    )
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    heartbeat_timeout_s: float = spec(min=0.1, max=120.0, doc="no autopilot heartbeat: exit 3")
+    command_timeout_s: float = spec(min=0.05, max=10.0, doc="COMMAND_ACK wait per attempt")
+    command_attempts: int = spec(min=1, max=10)
+    param_timeout_s: float = spec(min=0.05, max=10.0, doc="PARAM_VALUE wait per attempt")
+    timesync_samples: int = spec(min=1, max=100, doc="TIMESYNC round trips before arming")
+    prestream_s: float = spec(min=0.0, max=10.0, doc="setpoint stream before the mode switch")
+    takeoff_speed_m_s: float = spec(min=0.05, max=5.0, doc="mean speed of the transfer to start")
+    takeoff_min_duration_s: float = spec(min=0.1, max=60.0)
+    settle_time_s: float = spec(min=0.0, max=60.0, doc="time inside the tolerances")
+    settle_pos_tol_m: float = spec(min=0.0, min_exclusive=True)
+    settle_vel_tol_m_s: float = spec(min=0.0, min_exclusive=True)
+    settle_timeout_s: float = spec(min=0.1, max=600.0, doc="not settled in time: exit 8")
+    end_action: str = spec(choices=("land", "hold"), doc="after the scenario: Land+disarm, Hold")
+    land_timeout_s: float = spec(min=0.1, max=600.0, doc="not landed in time: warn")
+    link_timeout_s: float = spec(min=0.05, max=60.0, doc="no telemetry for this long: exit 6")
+    divergence_error_m: float = spec(min=0.0, min_exclusive=True, doc="tracking error: exit 7")
+    hover_thrust_param: str = spec(doc="PX4 parameter holding the hover thrust (MPC_THR_HOVER)")
+
+
+@dataclass(frozen=True)
+class SchedulerSpec:
+    rate_hz: float | None = spec(min=1.0, max=2000.0, doc="null: scenario control_rate_hz")
+    stale_state_s: float = spec(min=0.0, min_exclusive=True, doc="older state is stale")
+    align_to_state: bool = spec(doc="real time: put deadlines just after the state arrivals")
+    align_margin_s: float = spec(min=0.0, max=0.1)
+    timer_slack_ns: int = spec(min=1, max=1000000, doc="prctl(PR_SET_TIMERSLACK) value")
+
+
+@dataclass(frozen=True)
+class CompensationSpec:
+    enabled: bool = spec(doc="predict the state forward by the latency (nominal model)")
+    latency_s: float | None = spec(min=0.0, max=1.0, doc="null: the measured end-to-end p50")
+
+
+@dataclass(frozen=True)
+class BundledVehicleSpec:
+    """The sim_bridge child process offboard starts with --vehicle bundled."""
+
+    command: str = spec(doc="how to start it: a python -m module name")
+    config: str | None = spec(doc="sim_bridge --config FILE; null: its default")
+    bind_port: int = spec(min=0, max=65535, doc="its --bind-port; 0 picks a free port")
+    gcs_port: int = spec(min=0, max=65535, doc="its --gcs-port; 0 disables the GCS link")
+    start_condition: str | None = spec(choices=("hover", "landed"), doc="null: sim default")
+    start_mode: str | None = spec(choices=("hold", "offboard"), doc="airborne start mode")
+    latency_s: float = spec(min=0.0, max=10.0, doc="injected link latency, each direction")
+    jitter_s: float = spec(min=0.0, max=10.0)
+    loss_prob: float = spec(min=0.0, max=1.0)
+    startup_timeout_s: float = spec(min=0.1, max=120.0)
+
+
+@dataclass(frozen=True)
+class LogSpec:
+    directory: str = spec(doc="run folders are created below it")
+    tlog: bool = spec()
+    figures: bool = spec(doc="paper-style figures (needs matplotlib)")
+
+
+@dataclass(frozen=True)
+class OffboardConfig:
+    """Top-level offboard config (configs/offboard/default.yaml)."""
+
+    controller: str = spec(choices=("ibs", "ibs_cf"))
+    controller_config: str | None = spec(doc="null: configs/controller/<controller>.yaml")
+    vehicle_config: str = spec(doc="the controller's nominal vehicle (motor order!)")
+    scenario_config: str = spec()
+    output: str = spec(choices=OUTPUT_LEVELS)
+    vehicle: str = spec(choices=("bundled", "external"))
+    lockstep: bool = spec()
+    link: LinkSpec = spec()
+    session: SessionSpec = spec()
+    scheduler: SchedulerSpec = spec()
+    compensation: CompensationSpec = spec()
+    bundled: BundledVehicleSpec = spec()
+    log: LogSpec = spec()
+
+
+def resolve_path(path: str) -> Path:
+    """As given if it exists (or is absolute), else relative to the repository."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    return REPO_ROOT / p
+
+
+def load_offboard_config(path: str | Path | None = None) -> OffboardConfig:
+    return load_config(path or DEFAULT_CONFIG, OffboardConfig)
+
+
+def replace_nested(cfg, dotted: str, value: object):
+    """``cfg`` with one dotted key replaced, re-validated like a file value."""
+    data = to_dict(cfg)
+    node = data
+    *heads, last = dotted.split(".")
+    for h in heads:
+        node = node[h]
+    if last not in node:
+        raise ConfigError(f"<command line>: unknown key '{dotted}'")
+    node[last] = value
+    return from_mapping(data, type(cfg), source="<command line>")
+
+
+def controller_config_path(cfg: OffboardConfig) -> Path:
+    if cfg.controller_config is not None:
+        return resolve_path(cfg.controller_config)
+    return REPO_ROOT / "configs" / "controller" / f"{cfg.controller}.yaml"
+
+
+__all__ = [
+    "OUTPUT_LEVELS",
+    "ConfigError",
+    "OffboardConfig",
+    "controller_config_path",
+    "load_offboard_config",
+    "replace_nested",
+    "resolve_path",
+]

@@ -1,0 +1,650 @@
+"""The offboard session: a pure state machine driven by timestamps.
+
+No sockets and no clock: the application feeds it received messages
+(:meth:`Session.on_message`), decoded states (:meth:`Session.on_state`) and
+control ticks (:meth:`Session.on_tick`), and polls it (:meth:`Session.poll`)
+for the messages to send. Two time bases are passed in explicitly:
+
+- ``now_s``: the local (wall) clock, for link-level timeouts (heartbeat,
+  COMMAND_ACK, PARAM_VALUE, link loss);
+- the control timeline of the ticks (tick index ``k`` x ``period_s``), for
+  phase durations (prestream, transfer, settle, flight). In real time it is
+  the local clock; in lockstep it is the vehicle's simulated time, which does
+  not advance while commands are exchanged.
+
+Sequence (docs/offboard.md):
+
+    WAIT_HEARTBEAT -> CONFIGURE (SET_MESSAGE_INTERVAL ODOMETRY, read hover
+    thrust, TIMESYNC) -> WAIT_STATE -> PRESTREAM (>= prestream_s of
+    setpoints) -> ARM -> SWITCH (OFFBOARD / GUIDED) -> TAKEOFF (min-jerk
+    transfer to the reference start) -> SETTLE -> FLY (scenario t = 0) ->
+    SAFE (Hold or Land) -> LANDING (wait on the ground) -> DISARM -> DONE
+
+A vehicle that is already armed in OFFBOARD when the first state arrives
+(sim_bridge started airborne with start_mode offboard) goes straight to FLY:
+the first answered state is the scenario's t = 0.
+
+Every command is a COMMAND_LONG to the target, retried ``command_attempts``
+times every ``command_timeout_s``; the result must be ACCEPTED. Any failure
+leads to the safe state (if airborne/armed) and a non-zero :class:`ExitCode`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from offboard.config import SessionSpec
+from offboard.link.telemetry import (
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    PX4_HOLD,
+    PX4_LAND,
+    PX4_OFFBOARD,
+    Heartbeat,
+    StateSample,
+    decode_heartbeat,
+    mode_name,
+)
+from offboard.reference import RefSample, make_trajectory
+from offboard.timing.latency import TimesyncEstimator
+from quadcore.scenario import HoverSpec, PointToPointSpec, ReferenceSpec
+
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_NAMES = {
+    0: "ACCEPTED",
+    1: "TEMPORARILY_REJECTED",
+    2: "DENIED",
+    3: "UNSUPPORTED",
+    4: "FAILED",
+    5: "IN_PROGRESS",
+    6: "CANCELLED",
+}
+MSG_ID_ODOMETRY = 331
+MAV_LANDED_STATE_ON_GROUND = 1
+APM_GUIDED, APM_LAND, APM_LOITER = 4, 9, 5
+
+
+class ExitCode(enum.IntEnum):
+    """Process exit codes of ``offboard`` (docs/offboard.md)."""
+
+    OK = 0
+    INTERNAL_ERROR = 1
+    USAGE = 2  # bad command line or config file
+    NO_VEHICLE = 3  # no autopilot heartbeat on the port
+    COMMAND_FAILED = 4  # a command was rejected or never acknowledged
+    LEFT_OFFBOARD = 5  # the vehicle left OFFBOARD / disarmed on its own (failsafe, pilot)
+    LINK_LOST = 6  # the vehicle stopped talking
+    DIVERGED = 7  # tracking error above session.divergence_error_m
+    NOT_SETTLED = 8  # did not settle at the reference start in time
+    VEHICLE_START_FAILED = 9  # the bundled vehicle did not start
+    INTERRUPTED = 130  # SIGINT (Ctrl-C); safe state reached
+    TERMINATED = 143  # SIGTERM; safe state reached
+
+
+class Phase(enum.Enum):
+    WAIT_HEARTBEAT = "wait_heartbeat"
+    CONFIGURE = "configure"
+    WAIT_STATE = "wait_state"
+    PRESTREAM = "prestream"
+    ARM = "arm"
+    SWITCH = "switch"
+    TAKEOFF = "takeoff"
+    SETTLE = "settle"
+    FLY = "fly"
+    SAFE = "safe"
+    LANDING = "landing"
+    DISARM = "disarm"
+    DONE = "done"
+
+
+STREAMING_PHASES = {
+    Phase.PRESTREAM,
+    Phase.ARM,
+    Phase.SWITCH,
+    Phase.TAKEOFF,
+    Phase.SETTLE,
+    Phase.FLY,
+    Phase.SAFE,
+    Phase.LANDING,
+    Phase.DISARM,
+}
+CONTROLLED_PHASES = {Phase.TAKEOFF, Phase.SETTLE, Phase.FLY}
+
+
+@dataclass
+class _Command:
+    name: str
+    command: int
+    params: tuple[float, ...]
+    sent_at_s: float = -math.inf
+    attempts: int = 0
+    result: int | None = None
+
+
+@dataclass(frozen=True)
+class TickPlan:
+    """What the application does at one control tick."""
+
+    control: bool  # True: run the controller on ``reference``; False: hold setpoint
+    reference: RefSample
+    reset_controller: bool  # reset the controller's internal states first
+    phase: Phase
+    t_scenario_s: float | None  # scenario time in FLY, else None
+
+
+@dataclass
+class SessionEvents:
+    """Human-readable log of what happened (the app prints and logs it)."""
+
+    lines: list[tuple[float, str]] = field(default_factory=list)
+
+    def add(self, t: float, text: str) -> None:
+        self.lines.append((t, text))
+
+
+class Session:
+    def __init__(
+        self,
+        spec: SessionSpec,
+        mav,
+        reference: ReferenceSpec,
+        duration_s: float,
+        period_s: float,
+        odometry_rate_hz: float,
+        target: tuple[int, int] = (1, 1),
+        lockstep: bool = False,
+    ) -> None:
+        self.spec = spec
+        self.mav = mav
+        self.reference_spec = reference
+        self.trajectory = make_trajectory(reference)
+        self.ref_start = self.trajectory.sample(0.0)
+        self.duration_s = duration_s
+        self.period_s = period_s
+        self.odometry_rate_hz = odometry_rate_hz
+        self.target = target
+        self.lockstep = lockstep
+        self.phase = Phase.WAIT_HEARTBEAT
+        self.exit_code: ExitCode | None = None
+        self.exit_reason = ""
+        self.events = SessionEvents()
+        self.timesync = TimesyncEstimator()
+        self.hover_thrust_norm: float | None = None
+        self.heartbeat: Heartbeat | None = None
+        self.autopilot = "unknown"
+        self.landed_state: int | None = None
+        self.was_offboard = False
+        self.last_rx_s: float | None = None
+        self.start_s: float | None = None
+        self.latest: StateSample | None = None
+        self._outbox: list = []
+        self._cmd: _Command | None = None
+        self._queue: list[_Command] = []
+        self._phase_tick_t: float | None = None  # control time the phase began
+        self._phase_wall_t: float | None = None
+        self._hold_ref: RefSample | None = None
+        self._transfer = None
+        self._transfer_s = 0.0
+        self._transfer_t0 = 0.0
+        self._settled_since: float | None = None
+        self._fly_k0: int | None = None
+        self._reset_pending = False
+        self._param_sent_at = -math.inf
+        self._param_attempts = 0
+        self._timesync_sent_at = -math.inf
+        self._stop_code: ExitCode | None = None
+        self._stop_reason = ""
+        self._ctrl_t = 0.0
+        self.stats = {"commands_sent": 0, "commands_retried": 0, "state_samples": 0}
+
+    # ------------------------------------------------------------ properties
+    @property
+    def done(self) -> bool:
+        return self.phase is Phase.DONE
+
+    @property
+    def streaming(self) -> bool:
+        return self.phase in STREAMING_PHASES
+
+    # ------------------------------------------------------------ inputs
+    def on_message(self, msg, now_s: float) -> None:
+        if msg.get_srcSystem() != self.target[0]:
+            return
+        self.last_rx_s = now_s
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.get_srcComponent() == self.target[1]:
+                self._on_heartbeat(msg, now_s)
+        elif kind == "COMMAND_ACK":
+            c = self._cmd
+            if c is not None and msg.command == c.command and c.result is None:
+                if msg.result != 5:  # IN_PROGRESS: keep waiting
+                    c.result = msg.result
+        elif kind == "PARAM_VALUE":
+            pid = msg.param_id
+            pid = pid.decode() if isinstance(pid, bytes) else pid
+            if pid.rstrip("\x00") == self.spec.hover_thrust_param:
+                v = float(msg.param_value)
+                if math.isfinite(v) and 0.0 < v < 1.0:
+                    self.hover_thrust_norm = v
+        elif kind == "TIMESYNC":
+            if msg.tc1 == 0:  # a request from the vehicle: answer it (PX4 does)
+                self._send(self.mav.timesync_encode(int(now_s * 1e9), msg.ts1))
+            else:
+                self.timesync.on_response(msg.tc1, msg.ts1, int(now_s * 1e9))
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_state = msg.landed_state
+        elif kind == "STATUSTEXT":
+            text = msg.text.decode() if isinstance(msg.text, bytes) else msg.text
+            self.events.add(now_s, f"vehicle says: {text.rstrip(chr(0))}")
+
+    def on_state(self, sample: StateSample, now_s: float) -> None:
+        self.latest = sample
+        self.last_rx_s = now_s
+        self.stats["state_samples"] += 1
+
+    def request_stop(self, code: ExitCode, reason: str, now_s: float) -> None:
+        """Ctrl-C, SIGTERM or an application failure: end in the safe state."""
+        if self._stop_code is None:
+            self._stop_code, self._stop_reason = code, reason
+            self.events.add(now_s, f"stop requested: {reason}")
+
+    # ------------------------------------------------------------ outputs
+    def poll(self, now_s: float) -> list:
+        """Advance on the wall clock; returns the messages to send now."""
+        if self.start_s is None:
+            self.start_s = now_s
+        self._poll(now_s)
+        out, self._outbox = self._outbox, []
+        return out
+
+    def on_tick(self, k: int, now_s: float) -> TickPlan:
+        """Plan control tick ``k`` (control time k * period_s)."""
+        t = k * self.period_s
+        self._ctrl_t = t
+        ph = self.phase
+        if self._phase_tick_t is None:
+            self._phase_tick_t = t
+        st = self.latest.state if self.latest is not None else None
+        if self._hold_ref is None and st is not None:
+            self._hold_ref = _hold(st.pos_enu, st.euler_rad[2])
+        reset = False
+        if ph is Phase.FLY:
+            if self._fly_k0 is None:
+                self._fly_k0 = k
+                self._reset_pending = True
+            t_s = (k - self._fly_k0) * self.period_s
+            if t_s >= self.duration_s - 1e-9:
+                self._finish(ExitCode.OK, "scenario complete", now_s)
+                return self._hold_plan()
+            ref = self.trajectory.sample(t_s)
+            if st is not None:
+                err = math.dist(st.pos_enu, ref.pos_enu)
+                if not math.isfinite(err) or err > self.spec.divergence_error_m:
+                    self._finish(
+                        ExitCode.DIVERGED,
+                        f"tracking error {err:.2f} m > {self.spec.divergence_error_m} m",
+                        now_s,
+                    )
+                    return self._hold_plan()
+            reset, self._reset_pending = self._reset_pending, False
+            return TickPlan(True, ref, reset, ph, t_s)
+        if ph in (Phase.SWITCH, Phase.TAKEOFF):
+            # The transfer starts when the switch is requested: the vehicle may
+            # enter OFFBOARD before its heartbeat tells us, and must then find
+            # a meaningful setpoint (not an idle one).
+            if self._transfer is None:
+                self._start_transfer(st, now_s)
+                self._transfer_t0 = t
+                self._reset_pending = True
+            tt = t - self._transfer_t0
+            if ph is Phase.TAKEOFF and tt >= self._transfer_s:
+                self._set_phase(Phase.SETTLE, now_s)
+                self._settled_since = None
+            reset, self._reset_pending = self._reset_pending, False
+            return TickPlan(True, self._transfer.sample(tt), reset, ph, None)
+        if ph is Phase.SETTLE:
+            ref = self.ref_start
+            if st is not None:
+                pos_ok = math.dist(st.pos_enu, ref.pos_enu) <= self.spec.settle_pos_tol_m
+                vel_ok = math.hypot(*st.vel_enu) <= self.spec.settle_vel_tol_m_s
+                if pos_ok and vel_ok:
+                    if self._settled_since is None:
+                        self._settled_since = t
+                    if t - self._settled_since >= self.spec.settle_time_s:
+                        self.events.add(now_s, "settled at the reference start: flight t = 0")
+                        self._set_phase(Phase.FLY, now_s)
+                else:
+                    self._settled_since = None
+            if t - self._phase_tick_t > self.spec.settle_timeout_s:
+                self._finish(
+                    ExitCode.NOT_SETTLED,
+                    f"not settled within {self.spec.settle_timeout_s} s at the start",
+                    now_s,
+                )
+            return TickPlan(True, ref, False, ph, None)
+        if ph is Phase.PRESTREAM and t - self._phase_tick_t >= self.spec.prestream_s:
+            self._begin_arming(now_s)
+        if ph in (Phase.PRESTREAM, Phase.ARM):
+            # hold where the vehicle is: the setpoint is valid if it is applied
+            return TickPlan(True, self._hold_ref or self.ref_start, False, ph, None)
+        return self._hold_plan()
+
+    # ------------------------------------------------------------ internals
+    def _hold_plan(self) -> TickPlan:
+        ref = self._hold_ref or self.ref_start
+        return TickPlan(False, ref, False, self.phase, None)
+
+    def _send(self, msg) -> None:
+        self._outbox.append(msg)
+
+    def _set_phase(self, phase: Phase, now_s: float) -> None:
+        self.events.add(now_s, f"phase {self.phase.value} -> {phase.value}")
+        self.phase = phase
+        self._phase_tick_t = None
+        self._phase_wall_t = now_s
+
+    def _on_heartbeat(self, msg, now_s: float) -> None:
+        hb = decode_heartbeat(msg)
+        if hb is None:
+            return
+        first = self.heartbeat is None
+        self.heartbeat = hb
+        if first:
+            self.autopilot = hb.autopilot
+            self.events.add(
+                now_s,
+                f"autopilot heartbeat: {hb.autopilot}, mode {hb.mode_name}, "
+                f"{'armed' if hb.armed else 'disarmed'}",
+            )
+        if hb.in_offboard and hb.armed:
+            self.was_offboard = True
+        if self.phase in CONTROLLED_PHASES and self.was_offboard and self._stop_code is None:
+            if not hb.armed:
+                self._fail(ExitCode.LEFT_OFFBOARD, "the vehicle disarmed on its own", now_s)
+            elif not hb.in_offboard:
+                self._fail(
+                    ExitCode.LEFT_OFFBOARD,
+                    f"the vehicle left OFFBOARD on its own (now {hb.mode_name}; failsafe or pilot)",
+                    now_s,
+                )
+
+    def _fail(self, code: ExitCode, reason: str, now_s: float) -> None:
+        """The vehicle took over: record and stop (do not fight its failsafe)."""
+        self.events.add(now_s, f"FAILED: {reason}")
+        self.exit_code, self.exit_reason = code, reason
+        self._cmd = None
+        self._queue = []
+        self._set_phase(Phase.DONE, now_s)
+
+    def _finish(self, code: ExitCode, reason: str, now_s: float) -> None:
+        """End of the flight (normal or not): go to the safe state, keep the code."""
+        if self.exit_code is None:
+            self.exit_code, self.exit_reason = code, reason
+        self.events.add(now_s, f"end of flight: {reason}")
+        armed = self.heartbeat is not None and self.heartbeat.armed
+        if not armed and self.phase not in CONTROLLED_PHASES:
+            self._cmd = None
+            self._queue = []
+            self._set_phase(Phase.DONE, now_s)
+            return
+        if self.phase in (Phase.PRESTREAM, Phase.ARM) and not self.was_offboard:
+            # armed on the ground, never flew: disarm only
+            self._cmd, self._queue = None, []
+            self._set_phase(Phase.DISARM, now_s)
+            self._command("disarm", MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
+            return
+        self._cmd, self._queue = None, []
+        self._set_phase(Phase.SAFE, now_s)
+        self._command(self.spec.end_action, MAV_CMD_DO_SET_MODE, self._safe_mode_params())
+
+    def _safe_mode_params(self) -> tuple[float, ...]:
+        land = self.spec.end_action == "land"
+        if self.autopilot == "ardupilot":
+            return (
+                float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                float(APM_LAND if land else APM_LOITER),
+            )
+        cm = PX4_LAND if land else PX4_HOLD
+        return (
+            float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            float((cm >> 16) & 0xFF),
+            float((cm >> 24) & 0xFF),
+        )
+
+    def _offboard_mode_params(self) -> tuple[float, ...]:
+        if self.autopilot == "ardupilot":
+            return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(APM_GUIDED))
+        return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)
+
+    def _command(self, name: str, command: int, params: tuple[float, ...]) -> None:
+        self._queue.append(_Command(name, command, params))
+
+    def _pump_commands(self, now_s: float) -> bool | None:
+        """Drive the command queue: True when all done and accepted, False on
+        failure (sets the failure), None while in progress."""
+        sp = self.spec
+        while True:
+            if self._cmd is None:
+                if not self._queue:
+                    return True
+                self._cmd = self._queue.pop(0)
+            c = self._cmd
+            if c.result is not None:
+                if c.result != MAV_RESULT_ACCEPTED:
+                    name = MAV_RESULT_NAMES.get(c.result, str(c.result))
+                    self._command_failed(c, f"{c.name}: vehicle answered {name}", now_s)
+                    return False
+                self.events.add(now_s, f"{c.name}: ACCEPTED")
+                self._cmd = None
+                continue
+            if now_s - c.sent_at_s >= sp.command_timeout_s:
+                if c.attempts >= sp.command_attempts:
+                    self._command_failed(
+                        c, f"{c.name}: no COMMAND_ACK after {c.attempts} attempts", now_s
+                    )
+                    return False
+                p = [*c.params, *([math.nan] * (7 - len(c.params)))]
+                if c.command == MAV_CMD_COMPONENT_ARM_DISARM:
+                    p[1] = 0.0
+                self._send(
+                    self.mav.command_long_encode(
+                        self.target[0], self.target[1], c.command, c.attempts, *p
+                    )
+                )
+                self.stats["commands_sent"] += 1
+                self.stats["commands_retried"] += c.attempts > 0
+                c.attempts += 1
+                c.sent_at_s = now_s
+            return None
+
+    def _command_failed(self, c: _Command, reason: str, now_s: float) -> None:
+        self.events.add(now_s, f"command failed: {reason}")
+        self._cmd, self._queue = None, []
+        if self.phase in (Phase.SAFE, Phase.DISARM, Phase.LANDING):
+            if self.exit_code is None:
+                self.exit_code, self.exit_reason = ExitCode.COMMAND_FAILED, reason
+            self._set_phase(Phase.DONE, now_s)
+            return
+        if self.phase is Phase.CONFIGURE:
+            self.exit_code, self.exit_reason = ExitCode.COMMAND_FAILED, reason
+            self._set_phase(Phase.DONE, now_s)
+            return
+        self._finish(ExitCode.COMMAND_FAILED, reason, now_s)
+
+    def _begin_arming(self, now_s: float) -> None:
+        hb = self.heartbeat
+        if hb is not None and hb.armed:
+            self._set_phase(Phase.SWITCH, now_s)
+            self._command("switch to OFFBOARD", MAV_CMD_DO_SET_MODE, self._offboard_mode_params())
+        else:
+            self._set_phase(Phase.ARM, now_s)
+            self._command("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+
+    def _start_transfer(self, st, now_s: float) -> None:
+        start = st.pos_enu if st is not None else self.ref_start.pos_enu
+        end = self.ref_start.pos_enu
+        dist = math.dist(start, end)
+        self._transfer_s = max(self.spec.takeoff_min_duration_s, dist / self.spec.takeoff_speed_m_s)
+        yaw = self.ref_start.yaw_rad
+        self._transfer = make_trajectory(
+            ReferenceSpec(
+                kind="point_to_point",
+                point_to_point=PointToPointSpec(
+                    start_enu_m=tuple(start),
+                    end_enu_m=tuple(end),
+                    start_time_s=0.0,
+                    duration_s=self._transfer_s,
+                    yaw_rad=yaw,
+                ),
+            )
+        )
+        self.events.add(
+            now_s,
+            f"transfer to the reference start {tuple(round(v, 3) for v in end)} "
+            f"({dist:.2f} m in {self._transfer_s:.1f} s)",
+        )
+
+    def _poll(self, now_s: float) -> None:
+        sp = self.spec
+        ph = self.phase
+        if ph is Phase.DONE:
+            return
+        # link loss (after the first heartbeat)
+        link_timeout = sp.link_timeout_s + (1.5 if self.lockstep else 0.0)
+        if (
+            self.heartbeat is not None
+            and self.last_rx_s is not None
+            and now_s - self.last_rx_s > link_timeout
+        ):
+            was = self.phase.value
+            self._fail(
+                ExitCode.LINK_LOST,
+                f"the vehicle stopped talking: nothing received for "
+                f"{now_s - self.last_rx_s:.1f} s (phase {was})",
+                now_s,
+            )
+            return
+        if self._stop_code is not None and self.exit_code is None:
+            if ph in (Phase.WAIT_HEARTBEAT, Phase.CONFIGURE, Phase.WAIT_STATE):
+                self.exit_code, self.exit_reason = self._stop_code, self._stop_reason
+                self._cmd, self._queue = None, []
+                self._set_phase(Phase.DONE, now_s)
+                return
+            self._finish(self._stop_code, self._stop_reason, now_s)
+            ph = self.phase
+        if ph is Phase.WAIT_HEARTBEAT:
+            if self.heartbeat is not None:
+                self._set_phase(Phase.CONFIGURE, now_s)
+                self._command(
+                    "SET_MESSAGE_INTERVAL ODOMETRY",
+                    MAV_CMD_SET_MESSAGE_INTERVAL,
+                    (float(MSG_ID_ODOMETRY), 1e6 / self.odometry_rate_hz),
+                )
+            elif now_s - self.start_s > sp.heartbeat_timeout_s:
+                self.exit_code = ExitCode.NO_VEHICLE
+                self.exit_reason = "no autopilot heartbeat"
+                self._set_phase(Phase.DONE, now_s)
+            return
+        if ph is Phase.CONFIGURE:
+            r = self._pump_commands(now_s)
+            if r is None or r is False:
+                return
+            # hover thrust parameter
+            if self.hover_thrust_norm is None:
+                if self._param_attempts < sp.command_attempts:
+                    if now_s - self._param_sent_at >= sp.param_timeout_s:
+                        pid = sp.hover_thrust_param.encode()
+                        self._send(
+                            self.mav.param_request_read_encode(
+                                self.target[0], self.target[1], pid, -1
+                            )
+                        )
+                        self._param_sent_at = now_s
+                        self._param_attempts += 1
+                    return
+                if not getattr(self, "_param_warned", False):
+                    self._param_warned = True
+                    self.events.add(
+                        now_s,
+                        f"WARNING: no {sp.hover_thrust_param} from the vehicle: "
+                        "using the nominal vehicle's m g / thrust_max",
+                    )
+            # TIMESYNC round trips
+            if self.timesync.samples < sp.timesync_samples:
+                if now_s - self._timesync_sent_at >= 0.02:
+                    self._send(self.mav.timesync_encode(0, int(now_s * 1e9)))
+                    self._timesync_sent_at = now_s
+                if now_s - self._phase_wall_t < 2.0:
+                    return
+                self.events.add(now_s, "WARNING: TIMESYNC unanswered; state ages unknown")
+            self._set_phase(Phase.WAIT_STATE, now_s)
+            return
+        if ph is Phase.WAIT_STATE:
+            if self.latest is not None:
+                hb = self.heartbeat
+                if hb is not None and hb.armed and hb.in_offboard:
+                    self.was_offboard = True
+                    self.events.add(now_s, "vehicle already armed in OFFBOARD: flight t = 0 now")
+                    self._set_phase(Phase.FLY, now_s)
+                else:
+                    self._set_phase(Phase.PRESTREAM, now_s)
+            elif now_s - self._phase_wall_t > sp.heartbeat_timeout_s:
+                self.exit_code = ExitCode.NO_VEHICLE
+                self.exit_reason = "heartbeat but no ODOMETRY state stream"
+                self._set_phase(Phase.DONE, now_s)
+            return
+        if ph in (Phase.ARM, Phase.SWITCH, Phase.SAFE, Phase.DISARM):
+            r = self._pump_commands(now_s)
+            if r is not True:
+                return
+            hb = self.heartbeat
+            if ph is Phase.ARM:
+                if hb is not None and hb.armed:
+                    self._set_phase(Phase.SWITCH, now_s)
+                    self._command(
+                        "switch to OFFBOARD", MAV_CMD_DO_SET_MODE, self._offboard_mode_params()
+                    )
+                elif now_s - self._phase_wall_t > sp.heartbeat_timeout_s:
+                    self._finish(ExitCode.COMMAND_FAILED, "arm accepted but never armed", now_s)
+            elif ph is Phase.SWITCH:
+                if hb is not None and hb.in_offboard and hb.armed:
+                    self.was_offboard = True
+                    self._set_phase(Phase.TAKEOFF, now_s)
+                elif now_s - self._phase_wall_t > 3.0:
+                    self._finish(
+                        ExitCode.COMMAND_FAILED, "OFFBOARD accepted but not shown in 3 s", now_s
+                    )
+            elif ph is Phase.SAFE:
+                self._set_phase(Phase.LANDING if sp.end_action == "land" else Phase.DONE, now_s)
+            elif ph is Phase.DISARM:
+                self._set_phase(Phase.DONE, now_s)
+            return
+        if ph is Phase.LANDING:
+            hb = self.heartbeat
+            on_ground = self.landed_state == MAV_LANDED_STATE_ON_GROUND
+            if hb is not None and not hb.armed:
+                self.events.add(now_s, "landed and disarmed by the vehicle")
+                self._set_phase(Phase.DONE, now_s)
+            elif on_ground:
+                self._set_phase(Phase.DISARM, now_s)
+                self._command("disarm", MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
+            elif self._phase_tick_t is not None and self._ctrl_t - self._phase_tick_t > (
+                sp.land_timeout_s
+            ):
+                self.events.add(now_s, f"WARNING: not landed after {sp.land_timeout_s} s")
+                self._set_phase(Phase.DONE, now_s)
+            return
+
+
+def _hold(pos_enu, yaw_rad: float) -> RefSample:
+    return make_trajectory(
+        ReferenceSpec(kind="hover", hover=HoverSpec(position_enu_m=tuple(pos_enu), yaw_rad=yaw_rad))
+    ).sample(0.0)
+
+
+__all__ = ["ExitCode", "Phase", "Session", "TickPlan", "mode_name"]

@@ -1,0 +1,105 @@
+"""Datagram transports: UDP (the real link) and an in-memory pair (tests).
+
+A transport moves whole datagrams and knows nothing of MAVLink. The UDP
+transport binds ``bind_address:port`` and replies to the last sender (as a
+MAVSDK ``udpin://`` link does); before anyone spoke it has no peer and
+:meth:`send` drops (and counts) the datagram.
+"""
+
+from __future__ import annotations
+
+import collections
+import select
+import socket
+from typing import Protocol
+
+
+class Transport(Protocol):
+    def send(self, data: bytes) -> bool: ...
+    def recv_all(self) -> list[bytes]: ...
+    def wait_readable(self, timeout_s: float) -> bool: ...
+    def close(self) -> None: ...
+
+
+class UdpTransport:
+    def __init__(self, bind_address: str, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((bind_address, port))
+        except OSError as exc:
+            self.sock.close()
+            raise OSError(f"cannot bind UDP {bind_address}:{port}: {exc.strerror}") from exc
+        self.sock.setblocking(False)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        self.peer: tuple[str, int] | None = None
+        self.sent = 0
+        self.dropped_no_peer = 0
+        self.send_errors = 0
+
+    @property
+    def port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def send(self, data: bytes) -> bool:
+        if self.peer is None:
+            self.dropped_no_peer += 1
+            return False
+        try:
+            self.sock.sendto(data, self.peer)
+        except OSError:  # e.g. ECONNREFUSED after the peer died
+            self.send_errors += 1
+            return False
+        self.sent += 1
+        return True
+
+    def recv_all(self) -> list[bytes]:
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:  # ICMP port unreachable from a dead peer
+                continue
+            self.peer = addr
+            out.append(data)
+
+    def wait_readable(self, timeout_s: float) -> bool:
+        try:
+            r, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
+        except InterruptedError:
+            return False
+        return bool(r)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class MemoryTransport:
+    """One end of an in-memory datagram pair (see :func:`memory_pair`)."""
+
+    def __init__(self) -> None:
+        self.inbox: collections.deque[bytes] = collections.deque()
+        self.other: MemoryTransport | None = None
+
+    def send(self, data: bytes) -> bool:
+        assert self.other is not None
+        self.other.inbox.append(data)
+        return True
+
+    def recv_all(self) -> list[bytes]:
+        out = list(self.inbox)
+        self.inbox.clear()
+        return out
+
+    def wait_readable(self, timeout_s: float) -> bool:
+        return bool(self.inbox)
+
+    def close(self) -> None:
+        pass
+
+
+def memory_pair() -> tuple[MemoryTransport, MemoryTransport]:
+    a, b = MemoryTransport(), MemoryTransport()
+    a.other, b.other = b, a
+    return a, b

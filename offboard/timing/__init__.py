@@ -1,0 +1,1 @@
+"""Clocks, the fixed-rate scheduler and latency estimation/compensation."""

@@ -1,0 +1,136 @@
+"""Clock offset / round trip (TIMESYNC), timing statistics and latency
+compensation (pure).
+
+TIMESYNC: we send (tc1 = 0, ts1 = local ns); the vehicle answers with tc1 =
+its clock [ns] and ts1 echoed. rtt = now - ts1; offset = tc1 + rtt/2 - now
+(vehicle minus local). The estimate keeps the sample with the smallest
+round trip of the last ``window`` (least queueing, least asymmetry).
+A vehicle time maps to local as ``t_local = t_vehicle - offset``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from offboard.controllers import VehicleState
+from quadcore.airframe import VehicleParams
+
+
+class TimesyncEstimator:
+    def __init__(self, window: int = 20) -> None:
+        self._window: deque[tuple[float, float]] = deque(maxlen=window)  # (rtt_s, offset_s)
+        self.samples = 0
+        self.rtt_s: float | None = None
+        self.offset_s: float | None = None
+        self.rtts: list[float] = []
+
+    def on_response(self, tc1_ns: int, ts1_ns: int, now_ns: int) -> None:
+        rtt = (now_ns - ts1_ns) * 1e-9
+        if not (0.0 <= rtt < 5.0):
+            return  # not one of ours / stale
+        offset = tc1_ns * 1e-9 + rtt / 2.0 - now_ns * 1e-9
+        self._window.append((rtt, offset))
+        self.samples += 1
+        self.rtts.append(rtt)
+        best = min(self._window)
+        self.rtt_s, self.offset_s = best
+
+    def vehicle_to_local_s(self, vehicle_time_s: float) -> float | None:
+        if self.offset_s is None:
+            return None
+        return vehicle_time_s - self.offset_s
+
+
+def percentile(xs, q: float) -> float:
+    if not xs:
+        return math.nan
+    s = sorted(xs)
+    i = min(len(s) - 1, max(0, int(math.ceil(q / 100.0 * len(s))) - 1))
+    return s[i]
+
+
+class TimingStats:
+    """Per-tick timing samples and their summary (``statistics()``)."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.tick_times_s: list[float] = []
+        self.lateness_s: list[float] = []
+        self.state_age_s: list[float] = []
+        self.e2e_s: list[float] = []
+        self.compute_s: list[float] = []
+        self.stale = 0
+        self.no_state = 0
+
+    def statistics(self, overruns: int = 0) -> dict[str, float]:
+        n = len(self.tick_times_s)
+        span = self.tick_times_s[-1] - self.tick_times_s[0] if n > 1 else 0.0
+        rate = (n - 1 + overruns) / span if span > 0 else math.nan
+        served = (n - 1) / span if span > 0 else math.nan
+        ms = 1e3
+        return {
+            "ticks": n,
+            "target_rate_hz": 1.0 / self.period_s,
+            "achieved_rate_hz": served,
+            "deadline_rate_hz": rate,
+            "lateness_p50_ms": percentile(self.lateness_s, 50) * ms,
+            "lateness_p99_ms": percentile(self.lateness_s, 99) * ms,
+            "lateness_max_ms": max(self.lateness_s) * ms if self.lateness_s else math.nan,
+            "overruns": overruns,
+            "state_age_p50_ms": percentile(self.state_age_s, 50) * ms,
+            "state_age_p99_ms": percentile(self.state_age_s, 99) * ms,
+            "e2e_latency_p50_ms": percentile(self.e2e_s, 50) * ms,
+            "e2e_latency_p99_ms": percentile(self.e2e_s, 99) * ms,
+            "compute_p50_us": percentile(self.compute_s, 50) * 1e6,
+            "compute_p99_us": percentile(self.compute_s, 99) * 1e6,
+            "stale_ticks": self.stale,
+            "no_state_ticks": self.no_state,
+        }
+
+
+class LatencyCompensator:
+    """Predict a state forward by ``horizon_s`` with the controller's nominal
+    model (eqs 1-3 without disturbances), holding the last command U.
+
+    Explicit Euler in sub-steps of at most 1 ms; position/velocity from the
+    thrust along body z, Euler angles from the body rates (eq 3), body rates
+    from the moments (eq 2 without the gyroscopic term).
+    """
+
+    def __init__(self, vehicle: VehicleParams, max_substep_s: float = 1e-3) -> None:
+        self.m = vehicle.mass_kg
+        self.g = vehicle.gravity_m_s2
+        I = vehicle.inertia_kg_m2
+        self.I = (I.x, I.y, I.z)
+        self.max_substep_s = max_substep_s
+
+    def predict(self, s: VehicleState, U: tuple[float, ...], horizon_s: float) -> VehicleState:
+        if horizon_s <= 0.0:
+            return s
+        n = max(1, math.ceil(horizon_s / self.max_substep_s))
+        h = horizon_s / n
+        (x, y, z), (vx, vy, vz) = s.pos_enu, s.vel_enu
+        (phi, th, psi), (p, q, r) = s.euler_rad, s.omega_flu
+        Ix, Iy, Iz = self.I
+        f = U[0] / self.m
+        for _ in range(n):
+            cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
+            cps, sps = math.cos(psi), math.sin(psi)
+            ax = (cph * sth * cps + sph * sps) * f  # eq 1
+            ay = (cph * sth * sps - sph * cps) * f
+            az = cph * cth * f - self.g
+            x, y, z = x + h * vx, y + h * vy, z + h * vz
+            vx, vy, vz = vx + h * ax, vy + h * ay, vz + h * az
+            ct = max(abs(cth), 1e-3) * (1.0 if cth >= 0 else -1.0)
+            dphi = p + (sph * q + cph * r) * sth / ct  # eq 3
+            dth = cph * q - sph * r
+            dpsi = (sph * q + cph * r) / ct
+            dp = ((Iy - Iz) * q * r + U[1]) / Ix  # eq 2 (no I_pz term)
+            dq = ((Iz - Ix) * p * r + U[2]) / Iy
+            dr = ((Ix - Iy) * p * q + U[3]) / Iz
+            phi, th, psi = phi + h * dphi, th + h * dth, psi + h * dpsi
+            p, q, r = p + h * dp, q + h * dq, r + h * dr
+        return VehicleState(
+            (x, y, z), (vx, vy, vz), (phi, th, psi), (p, q, r), s.rotor_speed_sum_rad_s
+        )
