@@ -107,6 +107,10 @@ class Mixer:
             tuple(-d * s for (_x, _y, s) in geo),
         )
         self.inverse = _invert4(self.matrix)
+        shares = [row[0] for row in self.inverse]
+        if max(shares) - min(shares) > 1e-9 * abs(shares[0]):
+            raise ValueError("the collective thrust must be shared equally by the rotors")
+        self._thrust_share = shares[0]
         self.w_min = params.rotor_speed_min_rad_s
         self.w_max = params.rotor_speed_max_rad_s
 
@@ -120,22 +124,49 @@ class Mixer:
         return sum(s * wi for s, wi in zip(self.spin, w, strict=True))
 
     def rotor_speeds(self, U: tuple[float, ...] | list[float]) -> tuple[tuple[float, ...], bool]:
-        """Inverse of eq 4 with saturation: (U1..U4) -> (w_1..w_4 [rad/s], saturated).
+        """Inverse of eq 4 with prioritised saturation: (U1..U4) -> (w_1..w_4 [rad/s], saturated).
 
-        Each squared speed is clipped to [w_min^2, w_max^2]; ``saturated`` says
-        whether any clip was active (the applied U then differs from the request).
+        When the exact inverse asks for a squared speed outside [w_min^2, w_max^2],
+        the request is reduced in this order, as a flight controller's mixer does:
+        1. yaw (U4) is scaled down until the moments fit the available spread;
+        2. if roll and pitch alone do not fit, they are scaled down together
+           (direction kept) and yaw is dropped;
+        3. the collective thrust is shifted (up or down) so that every rotor is
+           within its limits: attitude has priority over thrust.
+        ``saturated`` says that the applied U differs from the request.
         """
         lo, hi = self.w_min * self.w_min, self.w_max * self.w_max
-        out = []
-        saturated = False
-        for row in self.inverse:
-            sq = row[0] * U[0] + row[1] * U[1] + row[2] * U[2] + row[3] * U[3]
-            if sq < lo:
-                sq, saturated = lo, True
-            elif sq > hi:
-                sq, saturated = hi, True
-            out.append(math.sqrt(sq))
-        return tuple(out), saturated
+        inv = self.inverse
+        sq = [row[0] * U[0] + row[1] * U[1] + row[2] * U[2] + row[3] * U[3] for row in inv]
+        tol = 1e-12 * hi  # round-off is not saturation
+        if min(sq) >= lo - tol and max(sq) <= hi + tol:
+            return tuple(math.sqrt(min(max(v, lo), hi)) for v in sq), False
+        span = hi - lo
+        rp = [row[1] * U[1] + row[2] * U[2] for row in inv]
+        yw = [row[3] * U[3] for row in inv]
+        if not math.isfinite(sum(rp) + sum(yw) + U[0]):  # moments beyond float range
+            c = (
+                math.sqrt(min(max(self._thrust_share * U[0], lo), hi))
+                if math.isfinite(U[0])
+                else 0.0
+            )
+            return (c, c, c, c), True
+        rp_range = max(rp) - min(rp)
+        if rp_range > span:
+            k_rp, k_yaw = span / rp_range, 0.0
+        else:
+            # largest k in [0, 1] with range(rp + k yw) <= span (pairwise bounds)
+            k_rp, k_yaw = 1.0, 1.0
+            for i in range(4):
+                for j in range(4):
+                    dy = yw[i] - yw[j]
+                    if dy > 0.0:
+                        k_yaw = min(k_yaw, (span - (rp[i] - rp[j])) / dy)
+            k_yaw = max(k_yaw, 0.0)
+        att = [k_rp * r + k_yaw * y for r, y in zip(rp, yw, strict=True)]
+        collective = self._thrust_share * U[0]  # equal share per rotor
+        collective = min(max(collective, lo - min(att)), hi - max(att))
+        return tuple(math.sqrt(min(max(collective + a, lo), hi)) for a in att), True
 
     def clamp_speeds(self, w: tuple[float, ...] | list[float]) -> tuple[float, ...]:
         return tuple(min(max(wi, self.w_min), self.w_max) for wi in w)

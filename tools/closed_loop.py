@@ -79,9 +79,11 @@ def run_closed_loop(
     *,
     nominal_vehicle: VehicleParams | None = None,
     control_rate_hz: float | None = None,
+    x0: list[float] | None = None,
 ) -> RunLog:
     """Fly ``scenario`` with the true ``vehicle``; the controller is built on
-    ``nominal_vehicle`` (default: the true one, as in the paper)."""
+    ``nominal_vehicle`` (default: the true one, as in the paper). ``x0``
+    overrides the scenario's start state (plant state layout)."""
     plant = QuadrotorPlant(vehicle)
     ctrl = make_controller(nominal_vehicle or vehicle, controller_params)
     traj = make_trajectory(scenario.reference)
@@ -97,7 +99,7 @@ def run_closed_loop(
     dt_phys = 1.0 / scenario.physics_rate_hz
     dt_ctrl = n_sub * dt_phys
     n_ticks = int(round(scenario.duration_s / dt_ctrl))
-    x = initial_state(plant, scenario)
+    x = list(x0) if x0 is not None else initial_state(plant, scenario)
 
     rows: dict[str, list] = {
         k: [] for k in ("t", "pos", "vel", "eul", "om", "rp", "rv", "Uc", "Ua", "x1d", "w", "sat")

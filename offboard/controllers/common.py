@@ -222,8 +222,12 @@ class TranslationalLaw:
         dx3d: Vec3,
         ddx3d: Vec3,
         psi_d: float,
-    ) -> tuple[float, float, float, Vec3, Vec3]:
-        """-> (U1, phi_d, theta_d, z3, z4); does not change the state."""
+    ) -> tuple[float, float, float, Vec3, Vec3, Vec3]:
+        """-> (U1, phi_d, theta_d, z3, z4, a_cmd); does not change the state.
+
+        a_cmd is the acceleration eq 37 asks of the thrust vector, g2 v4 + f2
+        (world ENU, gravity removed), before the domain clamps.
+        """
         L2, A3, A4 = self.gains.Lambda2_1_s2, self.gains.A3_1_s, self.gains.A4_1_s
         xi2 = self.xi2
         z3 = (x3d[0] - x3[0], x3d[1] - x3[1], x3d[2] - x3[2])  # eq 25
@@ -248,7 +252,7 @@ class TranslationalLaw:
         smax = self.sin_tilt_max
         phi_d = math.asin(min(max(v41, -smax), smax))  # eq 39
         theta_d = math.asin(min(max(v42 / math.cos(phi_d), -smax), smax))  # eq 39
-        return U1, phi_d, theta_d, z3, z4
+        return U1, phi_d, theta_d, z3, z4, (a_x, a_y, a_z - self.g)
 
     def advance(self, z3: Vec3, dt: float) -> None:
         """xi2 += z3 dt (eq 25), clamped (anti-windup)."""
@@ -281,7 +285,7 @@ class Cascade:
 
     def step(self, x: VehicleState, ref: RefSample, dt: float) -> ControlOutput:
         """One control period of length dt [s] (the state is held over it)."""
-        U1, phi_d, theta_d, z3, z4 = self.translational.compute(
+        U1, phi_d, theta_d, z3, z4, a_cmd = self.translational.compute(
             x.pos_enu, x.vel_enu, x.euler_rad, ref.pos_enu, ref.vel_enu, ref.acc_enu, ref.yaw_rad
         )
         x1d = (phi_d, theta_d, ref.yaw_rad)
@@ -294,6 +298,7 @@ class Cascade:
         w, saturated = self.mixer.rotor_speeds(U)
         diag["z3"] = z3
         diag["z4"] = z4
+        diag["a_cmd"] = a_cmd
         diag["xi2"] = self.translational.xi2
         return ControlOutput(U, x1d, rates_cmd, w, saturated, False, diag)
 
