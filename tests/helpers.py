@@ -60,6 +60,12 @@ class SimBridge:
         return self.proc.returncode
 
 
+def _wanted(m, types: str | list[str] | None) -> bool:  # noqa: ANN001
+    if types is None:
+        return True
+    return m.get_type() == types if isinstance(types, str) else m.get_type() in types
+
+
 class Client:
     """A pymavlink GCS-like client (sysid 255, compid 190) on the API port."""
 
@@ -68,21 +74,46 @@ class Client:
             f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=compid
         )
         self.mav = self.conn.mav
+        self.history: list = []  # every message recv()/collect() has seen
+
+    def seen(self, msg_type: str, cond=None) -> list:  # noqa: ANN001
+        return [m for m in self.history if m.get_type() == msg_type and (cond is None or cond(m))]
 
     def recv(self, types: str | list[str] | None = None, timeout: float = 3.0, cond=None):  # noqa: ANN001, ANN201
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            m = self.conn.recv_match(type=types, blocking=True, timeout=0.05)
-            if m is not None and (cond is None or cond(m)):
+            m = self.conn.recv_match(blocking=True, timeout=0.05)
+            if m is None:
+                continue
+            self.history.append(m)
+            if _wanted(m, types) and (cond is None or cond(m)):
                 return m
         return None
+
+    def wait_for(self, msg_type: str, timeout: float = 2.0, cond=None):  # noqa: ANN001, ANN201
+        """Like recv, but a matching message seen since the last drain() also counts."""
+        old = self.seen(msg_type, cond)
+        return old[0] if old else self.recv(msg_type, timeout, cond)
+
+    def drain(self) -> None:
+        """Discard everything received so far (pymavlink queues old messages)."""
+        while self.conn.recv_match(blocking=False) is not None:
+            pass
+        self.history.clear()
+
+    def param(self, name: str, timeout: float = 2.0):  # noqa: ANN201
+        self.mav.param_request_read_send(1, 1, name.encode(), -1)
+        return self.recv("PARAM_VALUE", timeout, lambda m: m.param_id == name)
 
     def collect(self, seconds: float, types: str | list[str] | None = None) -> list:
         out = []
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
-            m = self.conn.recv_match(type=types, blocking=True, timeout=0.02)
-            if m is not None:
+            m = self.conn.recv_match(blocking=True, timeout=0.02)
+            if m is None:
+                continue
+            self.history.append(m)
+            if _wanted(m, types):
                 out.append(m)
         return out
 

@@ -248,9 +248,9 @@ class VehicleServer:
         )
 
     def _outcome(self, msg: M.MAVLink_message, command: int, o: Outcome) -> None:
+        self._ack(msg, command, o.result)
         if o.text:
             self._text(*o.text)
-        self._ack(msg, command, o.result)
 
     def _command(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
         self.stats.commands[command] = self.stats.commands.get(command, 0) + 1
