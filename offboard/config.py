@@ -51,6 +51,9 @@ class SessionSpec:
     link_timeout_s: float = spec(min=0.05, max=60.0, doc="no telemetry for this long: exit 6")
     divergence_error_m: float = spec(min=0.0, min_exclusive=True, doc="tracking error: exit 7")
     hover_thrust_param: str = spec(doc="PX4 parameter holding the hover thrust (MPC_THR_HOVER)")
+    streams_off_ids: tuple[int, ...] = spec(
+        min=0, max=65535, doc="message ids whose streams offboard turns off (decode cost)"
+    )
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ body FLU like the controllers):
   e2e_ms (estimated state-sample -> setpoint-applied latency), compute_us
   (controller + encode + send), stale (1: the state was older than the bound,
   the previous setpoint was resent), controlled (1: controller ran this tick)
+- numbers are written with 9 significant digits; "nan" means "not applicable"
 - state: x_m, y_m, z_m, vx_m_s, vy_m_s, vz_m_s, phi_rad, theta_rad, psi_rad,
   p_rad_s, q_rad_s, r_rad_s, Omega_T_rad_s
 - reference: ref_x_m .. ref_z_m, ref_vx_m_s .. ref_vz_m_s, ref_yaw_rad
@@ -64,7 +65,7 @@ def diag_values(diag: dict, cols: list[str]) -> list:
                 flat[f"diag_{name}_{i}"] = x
         elif isinstance(v, (int, float)):
             flat[f"diag_{name}"] = v
-    return [flat.get(c, "") for c in cols]
+    return [flat.get(c, math.nan) for c in cols]
 
 
 class TlogWriter:
@@ -90,8 +91,9 @@ class RunLog:
         self.columns = BASE_COLUMNS + diag_cols
         self.diag_cols = diag_cols
         self._csv_file = (run_dir / "ticks.csv").open("w", newline="")
-        self.csv = csv.writer(self._csv_file)
-        self.csv.writerow(self.columns)
+        self._csv_file.write(",".join(self.columns) + "\n")
+        # k, phase, t_ctrl, t_scenario, vehicle_time_us, then numbers (nan = empty)
+        self._fmt = "%d,%s,%.6f,%.6f,%d," + ",".join(["%.9g"] * (len(self.columns) - 5)) + "\n"
         self.tlog = TlogWriter(run_dir / "offboard.tlog") if tlog else None
         self._events = (run_dir / "events.log").open("w")
         self.rows = 0
@@ -100,8 +102,8 @@ class RunLog:
         with (self.dir / "config.yaml").open("w") as f:
             yaml.safe_dump(resolved, f, sort_keys=False)
 
-    def row(self, values: list) -> None:
-        self.csv.writerow(values)
+    def row(self, values: tuple) -> None:
+        self._csv_file.write(self._fmt % values)
         self.rows += 1
 
     def event(self, t_s: float, text: str) -> None:
@@ -142,5 +144,5 @@ def read_ticks(path: Path) -> dict[str, list]:
                 try:
                     cols[h].append(float(v))
                 except ValueError:
-                    cols[h].append(v)
+                    cols[h].append(v)  # phase
     return cols

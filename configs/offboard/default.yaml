@@ -33,6 +33,11 @@ session:
   link_timeout_s: 1.0              # no telemetry for 1 s (= PX4 COM_OF_LOSS_T): exit 6
   divergence_error_m: 5.0          # tracking error above this: abort to the safe state, exit 7
   hover_thrust_param: MPC_THR_HOVER
+  # Streams offboard does not use, turned off (best effort) to save decode time:
+  # ATTITUDE 30, ATTITUDE_QUATERNION 31, LOCAL_POSITION_NED 32, GLOBAL_POSITION_INT 33,
+  # GPS_RAW_INT 24, HIGHRES_IMU 105, ALTITUDE 141. The GCS link is not affected on PX4
+  # (SET_MESSAGE_INTERVAL acts on the link it arrives on).
+  streams_off_ids: [30, 31, 32, 33, 24, 105, 141]
 scheduler:
   rate_hz: null                    # null: the scenario's control_rate_hz
   stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
@@ -43,7 +48,7 @@ compensation:
   enabled: false
   latency_s: null                  # null: use the measured end-to-end latency
 bundled:
-  command: sim_bridge              # python -m sim_bridge
+  command: sim_bridge.cli          # python -m sim_bridge.cli (= the sim_bridge console script)
   config: null
   bind_port: 0                     # 0: a free port
   gcs_port: 0                      # no GCS stream from the child vehicle

@@ -120,6 +120,7 @@ class _Command:
     name: str
     command: int
     params: tuple[float, ...]
+    required: bool = True  # False: a refusal is logged, not a failure
     sent_at_s: float = -math.inf
     attempts: int = 0
     result: int | None = None
@@ -196,6 +197,7 @@ class Session:
         self._param_sent_at = -math.inf
         self._param_attempts = 0
         self._timesync_sent_at = -math.inf
+        self._timesync_pending: set[int] = set()
         self._stop_code: ExitCode | None = None
         self._stop_reason = ""
         self._ctrl_t = 0.0
@@ -232,10 +234,11 @@ class Session:
                 if math.isfinite(v) and 0.0 < v < 1.0:
                     self.hover_thrust_norm = v
         elif kind == "TIMESYNC":
-            if msg.tc1 == 0:  # a request from the vehicle: answer it (PX4 does)
-                self._send(self.mav.timesync_encode(int(now_s * 1e9), msg.ts1))
-            else:
+            if msg.ts1 in self._timesync_pending:  # the answer to one of ours
+                self._timesync_pending.discard(msg.ts1)
                 self.timesync.on_response(msg.tc1, msg.ts1, int(now_s * 1e9))
+            elif msg.tc1 == 0:  # a request from the vehicle: answer it (PX4 does)
+                self._send(self.mav.timesync_encode(int(now_s * 1e9), msg.ts1))
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
         elif kind == "STATUSTEXT":
@@ -309,6 +312,13 @@ class Session:
             return TickPlan(True, self._transfer.sample(tt), reset, ph, None)
         if ph is Phase.SETTLE:
             ref = self.ref_start
+            if t - self._phase_tick_t > self.spec.settle_timeout_s:
+                self._finish(
+                    ExitCode.NOT_SETTLED,
+                    f"not settled within {self.spec.settle_timeout_s} s at the start",
+                    now_s,
+                )
+                return TickPlan(True, ref, False, ph, None)
             if st is not None:
                 pos_ok = math.dist(st.pos_enu, ref.pos_enu) <= self.spec.settle_pos_tol_m
                 vel_ok = math.hypot(*st.vel_enu) <= self.spec.settle_vel_tol_m_s
@@ -320,12 +330,6 @@ class Session:
                         self._set_phase(Phase.FLY, now_s)
                 else:
                     self._settled_since = None
-            if t - self._phase_tick_t > self.spec.settle_timeout_s:
-                self._finish(
-                    ExitCode.NOT_SETTLED,
-                    f"not settled within {self.spec.settle_timeout_s} s at the start",
-                    now_s,
-                )
             return TickPlan(True, ref, False, ph, None)
         if ph is Phase.PRESTREAM and t - self._phase_tick_t >= self.spec.prestream_s:
             self._begin_arming(now_s)
@@ -421,8 +425,10 @@ class Session:
             return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(APM_GUIDED))
         return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)
 
-    def _command(self, name: str, command: int, params: tuple[float, ...]) -> None:
-        self._queue.append(_Command(name, command, params))
+    def _command(
+        self, name: str, command: int, params: tuple[float, ...], required: bool = True
+    ) -> None:
+        self._queue.append(_Command(name, command, params, required))
 
     def _pump_commands(self, now_s: float) -> bool | None:
         """Drive the command queue: True when all done and accepted, False on
@@ -434,7 +440,11 @@ class Session:
                     return True
                 self._cmd = self._queue.pop(0)
             c = self._cmd
-            if c.result is not None:
+            if c.result is not None or (not c.required and c.attempts >= sp.command_attempts):
+                if not c.required and c.result != MAV_RESULT_ACCEPTED:
+                    self.events.add(now_s, f"{c.name}: not accepted ({c.result}); continuing")
+                    self._cmd = None
+                    continue
                 if c.result != MAV_RESULT_ACCEPTED:
                     name = MAV_RESULT_NAMES.get(c.result, str(c.result))
                     self._command_failed(c, f"{c.name}: vehicle answered {name}", now_s)
@@ -443,7 +453,7 @@ class Session:
                 self._cmd = None
                 continue
             if now_s - c.sent_at_s >= sp.command_timeout_s:
-                if c.attempts >= sp.command_attempts:
+                if c.attempts >= sp.command_attempts and c.required:
                     self._command_failed(
                         c, f"{c.name}: no COMMAND_ACK after {c.attempts} attempts", now_s
                     )
@@ -545,6 +555,13 @@ class Session:
                     MAV_CMD_SET_MESSAGE_INTERVAL,
                     (float(MSG_ID_ODOMETRY), 1e6 / self.odometry_rate_hz),
                 )
+                for msg_id in sp.streams_off_ids:
+                    self._command(
+                        f"SET_MESSAGE_INTERVAL {msg_id} off",
+                        MAV_CMD_SET_MESSAGE_INTERVAL,
+                        (float(msg_id), -1.0),
+                        required=False,
+                    )
             elif now_s - self.start_s > sp.heartbeat_timeout_s:
                 self.exit_code = ExitCode.NO_VEHICLE
                 self.exit_reason = "no autopilot heartbeat"
@@ -577,7 +594,9 @@ class Session:
             # TIMESYNC round trips
             if self.timesync.samples < sp.timesync_samples:
                 if now_s - self._timesync_sent_at >= 0.02:
-                    self._send(self.mav.timesync_encode(0, int(now_s * 1e9)))
+                    ts1 = int(now_s * 1e9)
+                    self._timesync_pending.add(ts1)
+                    self._send(self.mav.timesync_encode(0, ts1))
                     self._timesync_sent_at = now_s
                 if now_s - self._phase_wall_t < 2.0:
                     return

@@ -1,0 +1,136 @@
+"""``offboard``: fly IBS / IBS-CF over MAVLink (see docs/offboard.md).
+
+Parses arguments, applies them as overrides to the config file (validated by
+the same strict loader), and hands over to :func:`offboard.app.run`.
+Exit codes: :class:`offboard.link.session.ExitCode`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from offboard.config import DEFAULT_CONFIG, OUTPUT_LEVELS, load_offboard_config, replace_nested
+from offboard.link.session import ExitCode
+from quadcore.config import ConfigError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse exits 2 = ExitCode.USAGE
+        self.print_usage(sys.stderr)
+        self.exit(int(ExitCode.USAGE), f"offboard: error: {message}\n")
+
+
+def _rate(v: str) -> float:
+    try:
+        f = float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {v!r}") from None
+    if not 1.0 <= f <= 2000.0:
+        raise argparse.ArgumentTypeError(f"must be in [1, 2000] Hz, got {v}")
+    return f
+
+
+def _port(v: str) -> int:
+    try:
+        p = int(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {v!r}") from None
+    if not 1 <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in [1, 65535], got {v}")
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(
+        prog="offboard",
+        description="Fly the paper's IBS / IBS-CF controllers over MAVLink 2 / UDP at a fixed "
+        "rate, as a companion computer would. By default it starts the bundled software "
+        "vehicle (sim_bridge) on the port and flies the paper's helix.",
+        epilog="Exit codes: "
+        + ", ".join(f"{c.value} {c.name.lower()}" for c in ExitCode)
+        + ". See docs/offboard.md.",
+    )
+    ap.add_argument("--controller", choices=("ibs", "ibs_cf"), help="default: from --config")
+    ap.add_argument("--udp", type=_port, metavar="PORT", help="UDP port to bind (14540)")
+    ap.add_argument("--vehicle", choices=("bundled", "external"), help="default bundled")
+    ap.add_argument("--output", choices=OUTPUT_LEVELS, help="output level (default motors)")
+    ap.add_argument("--rate-hz", type=_rate, help="control rate (default: the scenario's)")
+    ap.add_argument("--scenario", metavar="FILE", help="scenario YAML (paper_helix.yaml)")
+    ap.add_argument("--config", metavar="FILE", help=f"offboard YAML ({DEFAULT_CONFIG.name})")
+    ap.add_argument("--controller-config", metavar="FILE", help="controller gains YAML")
+    ap.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None)
+    ap.add_argument("--compensate", action=argparse.BooleanOptionalAction, default=None,
+                    help="latency compensation (predict the state forward)")  # fmt: skip
+    ap.add_argument("--latency-ms", type=float, help="bundled vehicle: injected link latency")
+    ap.add_argument("--jitter-ms", type=float, help="bundled vehicle: uniform extra delay")
+    ap.add_argument("--loss", type=float, help="bundled vehicle: datagram loss probability")
+    ap.add_argument("--start", choices=("landed", "hover"),
+                    help="bundled vehicle start (hover: airborne at the start)")  # fmt: skip
+    ap.add_argument("--start-mode", choices=("hold", "offboard"),
+                    help="bundled vehicle: mode when starting airborne")  # fmt: skip
+    ap.add_argument("--end", choices=("land", "hold"), help="after the flight (default land)")
+    ap.add_argument("--log-dir", metavar="DIR", help="parent of the run folder (runs/)")
+    ap.add_argument("--no-figures", action="store_true", help="skip the figures")
+    ap.add_argument("--heartbeat-timeout-s", type=float, help="wait this long for a vehicle")
+    return ap
+
+
+OVERRIDES = (
+    ("controller", "controller"),
+    ("controller_config", "controller_config"),
+    ("udp", "link.port"),
+    ("vehicle", "vehicle"),
+    ("output", "output"),
+    ("rate_hz", "scheduler.rate_hz"),
+    ("scenario", "scenario_config"),
+    ("lockstep", "lockstep"),
+    ("compensate", "compensation.enabled"),
+    ("start", "bundled.start_condition"),
+    ("start_mode", "bundled.start_mode"),
+    ("end", "session.end_action"),
+    ("log_dir", "log.directory"),
+    ("heartbeat_timeout_s", "session.heartbeat_timeout_s"),
+)
+
+
+def load(args: argparse.Namespace):
+    cfg = load_offboard_config(args.config)
+    for attr, key in OVERRIDES:
+        v = getattr(args, attr)
+        if v is not None:
+            cfg = replace_nested(cfg, key, v)
+    if args.latency_ms is not None:
+        cfg = replace_nested(cfg, "bundled.latency_s", args.latency_ms * 1e-3)
+    if args.jitter_ms is not None:
+        cfg = replace_nested(cfg, "bundled.jitter_s", args.jitter_ms * 1e-3)
+    if args.loss is not None:
+        cfg = replace_nested(cfg, "bundled.loss_prob", args.loss)
+    if args.no_figures:
+        cfg = replace_nested(cfg, "log.figures", False)
+    return cfg
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = load(args)
+        from offboard.app import format_summary, run
+
+        result = run(cfg)
+    except ConfigError as exc:
+        print(f"offboard: bad configuration: {exc}", file=sys.stderr)
+        return int(ExitCode.USAGE)
+    except OSError as exc:
+        print(f"offboard: {exc}", file=sys.stderr)
+        return int(ExitCode.USAGE)
+    print(format_summary(result.summary), flush=True)
+    if result.run_dir is not None:
+        print(f"offboard: run folder {result.run_dir}", flush=True)
+    if result.exit_code is not ExitCode.OK:
+        print(f"offboard: {result.reason}", file=sys.stderr, flush=True)
+    return int(result.exit_code)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
