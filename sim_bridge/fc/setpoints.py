@@ -63,7 +63,9 @@ class PositionSetpoint:
     yaw_rate_rad_s: float | None
 
 
-Setpoint = MotorsSetpoint | ThrustTorqueSetpoint | AttitudeSetpoint | RatesSetpoint | PositionSetpoint
+Setpoint = (
+    MotorsSetpoint | ThrustTorqueSetpoint | AttitudeSetpoint | RatesSetpoint | PositionSetpoint
+)
 
 
 @dataclass
