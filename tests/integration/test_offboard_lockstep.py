@@ -1,0 +1,105 @@
+"""offboard against the bundled vehicle in lockstep: every controller x output
+level flies the paper helix within bounds; the MAVLink loop reproduces the
+in-process loop; the full session (arm, takeoff, settle, fly, land, disarm)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from offboard.controllers import load_controller_params
+from quadcore.airframe import VehicleParams
+from quadcore.config import load_config
+from quadcore.scenario import load_scenario
+from tests.helpers import REPO
+from tests.integration.offboard_run import run_offboard, short_scenario
+from tools.closed_loop_mavlink_view import run_closed_loop_mavlink
+
+HOVER_START = ("--lockstep", "--start", "hover", "--start-mode", "offboard", "--end", "hold")
+
+
+@pytest.mark.parametrize("output", ["motors", "thrust_torque", "rates", "attitude"])
+@pytest.mark.parametrize("controller", ["ibs", "ibs_cf"])
+def test_each_controller_and_output_level_tracks_the_helix(tmp_path, controller, output):
+    # 8 s of the paper helix: the climb and the x step disturbance at 4 s.
+    sc = short_scenario(tmp_path, 8.0)
+    r = run_offboard(
+        "--controller", controller, "--output", output, "--scenario", str(sc), *HOVER_START,
+        "--no-figures", log_dir=tmp_path / "runs",
+    )  # fmt: skip
+    assert r.rc == 0, r
+    s = r.summary
+    assert s["flight_ticks"] == 2000  # 8 s at 250 Hz, every state answered once
+    # Bounds: the in-process loop gives RMSE 0.05-0.07 m, max 0.2-0.25 m on the
+    # full 20 s run at every level; a broken conversion (sign, frame, scale)
+    # diverges (> 5 m) or leaves metres of error.
+    assert s["tracking_rmse_m"] < 0.15, s
+    assert s["tracking_max_error_m"] < 0.4, s
+    assert s["timing"]["stale_ticks"] == 0 and s["timing"]["overruns"] == 0
+    t = r.ticks
+    fly = [i for i, p in enumerate(t["phase"]) if p == "fly"]
+    assert len(fly) == 2000
+    assert t["t_scenario_s"][fly[0]] == 0.0
+    # every state answered exactly once: vehicle times strictly increase by one period
+    vt = np.array([t["vehicle_time_us"][i] for i in fly])
+    assert np.all(np.diff(vt) == 4000)
+    for f in ("offboard.tlog", "config.yaml", "summary.json", "vehicle/truth.csv"):
+        assert (r.run_dir / f).exists(), f
+
+
+@pytest.mark.parametrize("controller", ["ibs", "ibs_cf"])
+def test_lockstep_mavlink_loop_reproduces_the_in_process_loop(tmp_path, controller):
+    r = run_offboard(
+        "--controller", controller, "--output", "motors", *HOVER_START, "--no-figures",
+        log_dir=tmp_path / "runs",
+    )  # fmt: skip
+    assert r.rc == 0, r
+    t = r.ticks
+    fly = [i for i, p in enumerate(t["phase"]) if p == "fly"]
+    pos = np.array([[t[c][i] for c in ("x_m", "y_m", "z_m")] for i in fly])
+    vehicle = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)
+    scenario = load_scenario(str(REPO / "configs/scenario/paper_helix.yaml"))
+    params = load_controller_params(str(REPO / f"configs/controller/{controller}.yaml"))
+    ref = run_closed_loop_mavlink(vehicle, params, scenario)
+    assert pos.shape == ref.pos_enu.shape == (5000, 3)
+    # ticks.csv keeps 9 significant digits (5e-9 m at 5 m): well below 1e-6 m
+    assert np.abs(pos - ref.pos_enu).max() < 1e-6
+
+
+def test_full_session_from_the_ground_in_lockstep(tmp_path):
+    sc = short_scenario(tmp_path, 3.0)
+    r = run_offboard("--lockstep", "--scenario", str(sc), log_dir=tmp_path / "runs")
+    assert r.rc == 0, r
+    ev = r.events
+    order = [
+        "autopilot heartbeat: px4",
+        "SET_MESSAGE_INTERVAL ODOMETRY: ACCEPTED",
+        "phase configure -> wait_state",
+        "phase wait_state -> prestream",
+        "arm: ACCEPTED",
+        "switch to OFFBOARD: ACCEPTED",
+        "phase switch -> takeoff",
+        "phase takeoff -> settle",
+        "settled at the reference start: flight t = 0",
+        "end of flight: scenario complete",
+        "land: ACCEPTED",
+        "phase landing -> disarm",
+        "disarm: ACCEPTED",
+        "phase disarm -> done",
+    ]
+    pos = [ev.index(o) for o in order]
+    assert pos == sorted(pos), ev
+    s = r.summary
+    assert s["hover_thrust_norm"] == pytest.approx(22.0725 / 64.8, abs=1e-4)
+    assert s["flight_ticks"] == 750 and s["tracking_max_error_m"] < 0.3
+    t = r.ticks
+    phases = t["phase"]
+    # > 1 s (250 states) of setpoints before the switch to OFFBOARD was requested
+    assert phases.index("switch") >= 250
+    # at the flight start the vehicle is at the reference start, at rest
+    i0 = phases.index("fly")
+    assert abs(t["z_m"][i0] - 1.0) < 0.1 and abs(t["x_m"][i0] - 2.0) < 0.1
+    # landed at the end: on the ground below the end point
+    assert t["z_m"][-1] < 0.1
+    figs = list((r.run_dir / "figures").glob("*.png"))
+    assert len(figs) == 4
