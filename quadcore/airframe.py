@@ -113,6 +113,7 @@ class Mixer:
         self._thrust_share = shares[0]
         self.w_min = params.rotor_speed_min_rad_s
         self.w_max = params.rotor_speed_max_rad_s
+        self._sq_lo, self._sq_hi = self.w_min**2, self.w_max**2
 
     def forward(self, w: tuple[float, ...] | list[float]) -> tuple[float, float, float, float]:
         """Rotor speeds [rad/s] -> (U1 [N], U2, U3, U4 [N m])."""
@@ -135,12 +136,26 @@ class Mixer:
            within its limits: attitude has priority over thrust.
         ``saturated`` says that the applied U differs from the request.
         """
-        lo, hi = self.w_min * self.w_min, self.w_max * self.w_max
+        lo, hi = self._sq_lo, self._sq_hi
         inv = self.inverse
-        sq = [row[0] * U[0] + row[1] * U[1] + row[2] * U[2] + row[3] * U[3] for row in inv]
+        U1, U2, U3, U4 = U
+        (a1, a2, a3, a4), (b1, b2, b3, b4), (c1, c2, c3, c4), (d1, d2, d3, d4) = inv
+        s1 = a1 * U1 + a2 * U2 + a3 * U3 + a4 * U4
+        s2 = b1 * U1 + b2 * U2 + b3 * U3 + b4 * U4
+        s3 = c1 * U1 + c2 * U2 + c3 * U3 + c4 * U4
+        s4 = d1 * U1 + d2 * U2 + d3 * U3 + d4 * U4
         tol = 1e-12 * hi  # round-off is not saturation
-        if min(sq) >= lo - tol and max(sq) <= hi + tol:
-            return tuple(math.sqrt(min(max(v, lo), hi)) for v in sq), False
+        if (
+            lo - tol <= s1 <= hi + tol and lo - tol <= s2 <= hi + tol
+            and lo - tol <= s3 <= hi + tol and lo - tol <= s4 <= hi + tol
+        ):  # fmt: skip
+            sqrt = math.sqrt
+            return (
+                sqrt(lo if s1 < lo else hi if s1 > hi else s1),
+                sqrt(lo if s2 < lo else hi if s2 > hi else s2),
+                sqrt(lo if s3 < lo else hi if s3 > hi else s3),
+                sqrt(lo if s4 < lo else hi if s4 > hi else s4),
+            ), False
         span = hi - lo
         rp = [row[1] * U[1] + row[2] * U[2] for row in inv]
         yw = [row[3] * U[3] for row in inv]
@@ -166,7 +181,7 @@ class Mixer:
         att = [k_rp * r + k_yaw * y for r, y in zip(rp, yw, strict=True)]
         collective = self._thrust_share * U[0]  # equal share per rotor
         collective = min(max(collective, lo - min(att)), hi - max(att))
-        return tuple(math.sqrt(min(max(collective + a, lo), hi)) for a in att), True
+        return tuple([math.sqrt(min(max(collective + a, lo), hi)) for a in att]), True
 
     def clamp_speeds(self, w: tuple[float, ...] | list[float]) -> tuple[float, ...]:
         return tuple(min(max(wi, self.w_min), self.w_max) for wi in w)

@@ -124,36 +124,61 @@ class ControlOutput(NamedTuple):
 
 
 # ------------------------------------------------------ shared building blocks
-def g0_matrix(phi: float, theta: float, pitch_max: float) -> tuple[Vec3, Vec3, Vec3]:
-    """g0 of eq 3/7 (body rates -> Euler rates), theta clamped to +-pitch_max."""
-    th = min(max(theta, -pitch_max), pitch_max)
-    sp, cp = math.sin(phi), math.cos(phi)
-    ct, tt = math.cos(th), math.tan(th)
-    return ((1.0, sp * tt, cp * tt), (0.0, cp, -sp), (0.0, sp / ct, cp / ct))
+# The hot path is written for CPython: scalars and 3-tuples, no numpy, no
+# generator expressions (tools/bench.py measures it against a numpy version).
 
 
-def g0_inv_mul(phi: float, theta: float, v: Vec3) -> Vec3:
-    """g0^-1 v (Euler rates -> body rates); bounded for every attitude."""
-    sp, cp = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    return (v[0] - st * v[2], cp * v[1] + sp * ct * v[2], -sp * v[1] + cp * ct * v[2])
+class Trig(NamedTuple):
+    """Sines and cosines of the current attitude x1, computed once per step.
+    ``tt``/``ict`` are tan(theta) and 1/cos(theta) with theta clamped to
+    +-g0_pitch_max_rad, for g0 (eq 3/7)."""
+
+    sphi: float
+    cphi: float
+    sth: float
+    cth: float
+    spsi: float
+    cpsi: float
+    tt: float
+    ict: float
 
 
-def mat_mul(M: tuple[Vec3, Vec3, Vec3], v: Vec3) -> Vec3:
+def trig_of(euler: Vec3, pitch_max: float) -> Trig:
+    phi, theta, psi = euler
+    th = pitch_max if theta > pitch_max else -pitch_max if theta < -pitch_max else theta
+    return Trig(
+        math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta),
+        math.sin(psi), math.cos(psi), math.tan(th), 1.0 / math.cos(th),
+    )  # fmt: skip
+
+
+def g0_mul(t: Trig, v: Vec3) -> Vec3:
+    """g0 v (eq 3: body rates -> Euler rates)."""
+    v0, v1, v2 = v
+    sphi, cphi, _sth, _cth, _spsi, _cpsi, tt, ict = t
     return (
-        M[0][0] * v[0] + M[0][1] * v[1] + M[0][2] * v[2],
-        M[1][0] * v[0] + M[1][1] * v[1] + M[1][2] * v[2],
-        M[2][0] * v[0] + M[2][1] * v[1] + M[2][2] * v[2],
+        v0 + sphi * tt * v1 + cphi * tt * v2,
+        cphi * v1 - sphi * v2,
+        sphi * ict * v1 + cphi * ict * v2,
     )
 
 
-def mat_t_mul(M: tuple[Vec3, Vec3, Vec3], v: Vec3) -> Vec3:
-    """M^T v."""
+def g0_t_mul(t: Trig, v: Vec3) -> Vec3:
+    """g0^T v (eqs 22, 53)."""
+    v0, v1, v2 = v
+    sphi, cphi, _sth, _cth, _spsi, _cpsi, tt, ict = t
     return (
-        M[0][0] * v[0] + M[1][0] * v[1] + M[2][0] * v[2],
-        M[0][1] * v[0] + M[1][1] * v[1] + M[2][1] * v[2],
-        M[0][2] * v[0] + M[1][2] * v[1] + M[2][2] * v[2],
+        v0,
+        sphi * tt * v0 + cphi * v1 + sphi * ict * v2,
+        cphi * tt * v0 - sphi * v1 + cphi * ict * v2,
     )
+
+
+def g0_inv_mul(t: Trig, v: Vec3) -> Vec3:
+    """g0^-1 v (eqs 13, 46: Euler rates -> body rates); bounded for every attitude."""
+    v0, v1, v2 = v
+    sphi, cphi, sth, cth, _spsi, _cpsi, _tt, _ict = t
+    return (v0 - sth * v2, cphi * v1 + sphi * cth * v2, -sphi * v1 + cphi * cth * v2)
 
 
 def attitude_error(x1d: Vec3, x1: Vec3) -> Vec3:
@@ -161,11 +186,13 @@ def attitude_error(x1d: Vec3, x1: Vec3) -> Vec3:
     return (x1d[0] - x1[0], x1d[1] - x1[1], wrap_pi(x1d[2] - x1[2]))
 
 
-def clamp3(v: Vec3, lim: float) -> Vec3:
+def integrate_clamped(xi: Vec3, z: Vec3, dt: float, lim: float) -> Vec3:
+    """xi + z dt (rectangle rule), each component clamped to +-lim (anti-windup)."""
+    a, b, c = xi[0] + z[0] * dt, xi[1] + z[1] * dt, xi[2] + z[2] * dt
     return (
-        min(max(v[0], -lim), lim),
-        min(max(v[1], -lim), lim),
-        min(max(v[2], -lim), lim),
+        lim if a > lim else -lim if a < -lim else a,
+        lim if b > lim else -lim if b < -lim else b,
+        lim if c > lim else -lim if c < -lim else c,
     )
 
 
@@ -189,9 +216,24 @@ class RotationalModel:
             self.cf5 * p * q,
         )
 
-    def moments(self, rhs: Vec3) -> Vec3:
-        """v2 = g1^-1 rhs (eqs 22, 53): g1 = diag(1/Ix, 1/Iy, 1/Iz)."""
-        return (self.Ix * rhs[0], self.Iy * rhs[1], self.Iz * rhs[2])
+
+def _axis_law(
+    l2: float,
+    a3: float,
+    a4: float,
+    xi2: float,
+    x3d: float,
+    dx3d: float,
+    ddx3d: float,
+    x3: float,
+    x4: float,
+) -> tuple[float, float, float]:
+    """Eqs 25-40 for one axis -> (z3, z4, right side of eq 37 without -f2)."""
+    z3 = x3d - x3  # eq 25
+    v3 = l2 * xi2 + dx3d + a3 * z3  # eq 28
+    z4 = v3 - x4  # eq 32
+    dv3 = ddx3d + a3 * (dx3d - x4) + l2 * z3  # eq 40
+    return z3, z4, z3 + dv3 + a4 * z4  # eq 37: z3 + v3-dot + A4 z4  # fmt: skip
 
 
 class TranslationalLaw:
@@ -204,8 +246,8 @@ class TranslationalLaw:
     def __init__(self, vehicle: VehicleParams, gains: Gains, limits: Limits) -> None:
         self.m = vehicle.mass_kg
         self.g = vehicle.gravity_m_s2
-        self.gains = gains
         self.limits = limits
+        self._axes = tuple(zip(gains.Lambda2_1_s2, gains.A3_1_s, gains.A4_1_s, strict=True))
         self.sin_tilt_max = math.sin(limits.tilt_max_rad)
         self.cos_tilt_max = math.cos(limits.tilt_max_rad)
         self.xi2: Vec3 = (0.0, 0.0, 0.0)
@@ -214,51 +256,44 @@ class TranslationalLaw:
         self.xi2 = (0.0, 0.0, 0.0)
 
     def compute(
-        self,
-        x3: Vec3,
-        x4: Vec3,
-        euler: Vec3,
-        x3d: Vec3,
-        dx3d: Vec3,
-        ddx3d: Vec3,
-        psi_d: float,
+        self, x3: Vec3, x4: Vec3, t: Trig, x3d: Vec3, dx3d: Vec3, ddx3d: Vec3
     ) -> tuple[float, float, float, Vec3, Vec3, Vec3]:
         """-> (U1, phi_d, theta_d, z3, z4, a_cmd); does not change the state.
 
         a_cmd is the acceleration eq 37 asks of the thrust vector, g2 v4 + f2
         (world ENU, gravity removed), before the domain clamps.
         """
-        L2, A3, A4 = self.gains.Lambda2_1_s2, self.gains.A3_1_s, self.gains.A4_1_s
+        (lx, ax3, ax4), (ly, ay3, ay4), (lz, az3, az4) = self._axes
         xi2 = self.xi2
-        z3 = (x3d[0] - x3[0], x3d[1] - x3[1], x3d[2] - x3[2])  # eq 25
-        v3 = tuple(L2[i] * xi2[i] + dx3d[i] + A3[i] * z3[i] for i in range(3))  # eq 28
-        z4 = (v3[0] - x4[0], v3[1] - x4[1], v3[2] - x4[2])  # eq 32
-        # eq 40: v3-dot = x3d-ddot + A3 (x3d-dot - x4) + Lambda2 z3
-        dv3 = tuple(ddx3d[i] + A3[i] * (dx3d[i] - x4[i]) + L2[i] * z3[i] for i in range(3))
-        # eq 37 right side: g2 v4 = -f2 + z3 + v3-dot + A4 z4, with f2 = (0, 0, -g)
-        a_x = z3[0] + dv3[0] + A4[0] * z4[0]
-        a_y = z3[1] + dv3[1] + A4[1] * z4[1]
-        a_z = z3[2] + dv3[2] + A4[2] * z4[2] + self.g
+        z3x, z4x, a_x = _axis_law(lx, ax3, ax4, xi2[0], x3d[0], dx3d[0], ddx3d[0], x3[0], x4[0])
+        z3y, z4y, a_y = _axis_law(ly, ay3, ay4, xi2[1], x3d[1], dx3d[1], ddx3d[1], x3[1], x4[1])
+        z3z, z4z, a_z = _axis_law(lz, az3, az4, xi2[2], x3d[2], dx3d[2], ddx3d[2], x3[2], x4[2])
         lim = self.limits
-        # z row of g2 (ERRATA 2): c_phi c_theta U1 / m = a_z, solved for U1 first
-        tilt_cos = max(math.cos(euler[0]) * math.cos(euler[1]), self.cos_tilt_max)
-        U1 = self.m * a_z / tilt_cos
-        U1 = min(max(U1, lim.thrust_min_N), lim.thrust_max_N)
-        # rotated 2x2 block: (U1/m) [[s_psi, c_psi], [-c_psi, s_psi]] [v4_1, v4_2] = [a_x, a_y]
-        s_psi, c_psi = math.sin(euler[2]), math.cos(euler[2])
+        # z row of g2 (ERRATA 2): c_phi c_theta U1 / m = a_z + g (f2 = (0, 0, -g)),
+        # solved for U1 first, with the current attitude
+        tilt_cos = t.cphi * t.cth
+        if tilt_cos < self.cos_tilt_max:
+            tilt_cos = self.cos_tilt_max
+        U1 = self.m * (a_z + self.g) / tilt_cos
+        U1 = (
+            lim.thrust_min_N
+            if U1 < lim.thrust_min_N
+            else lim.thrust_max_N
+            if U1 > lim.thrust_max_N
+            else U1
+        )
+        # the rotated 2x2 block: (U1/m) [[s_psi, c_psi], [-c_psi, s_psi]] [v4_1, v4_2] = [a_x, a_y]
         k = self.m / U1
-        v41 = k * (s_psi * a_x - c_psi * a_y)  # = sin(phi_d)
-        v42 = k * (c_psi * a_x + s_psi * a_y)  # = cos(phi_d) sin(theta_d)
+        v41 = k * (t.spsi * a_x - t.cpsi * a_y)  # = sin(phi_d)
         smax = self.sin_tilt_max
-        phi_d = math.asin(min(max(v41, -smax), smax))  # eq 39
-        theta_d = math.asin(min(max(v42 / math.cos(phi_d), -smax), smax))  # eq 39
-        return U1, phi_d, theta_d, z3, z4, (a_x, a_y, a_z - self.g)
+        phi_d = math.asin(smax if v41 > smax else -smax if v41 < -smax else v41)  # eq 39
+        v42 = k * (t.cpsi * a_x + t.spsi * a_y) / math.cos(phi_d)  # = sin(theta_d)
+        theta_d = math.asin(smax if v42 > smax else -smax if v42 < -smax else v42)  # eq 39
+        return U1, phi_d, theta_d, (z3x, z3y, z3z), (z4x, z4y, z4z), (a_x, a_y, a_z)
 
     def advance(self, z3: Vec3, dt: float) -> None:
         """xi2 += z3 dt (eq 25), clamped (anti-windup)."""
-        lim = self.limits.position_integral_max_m_s
-        xi2 = self.xi2
-        self.xi2 = clamp3((xi2[0] + z3[0] * dt, xi2[1] + z3[1] * dt, xi2[2] + z3[2] * dt), lim)
+        self.xi2 = integrate_clamped(self.xi2, z3, dt, self.limits.position_integral_max_m_s)
 
     def hover_U(self) -> tuple[float, float, float, float]:
         return (self.m * self.g, 0.0, 0.0, 0.0)
@@ -270,7 +305,8 @@ class Cascade:
 
     A subclass keeps all its internal signals in one immutable ``state``
     tuple, replaced (never mutated) after each successful step, so a step can
-    be replayed from a saved state: ``ctrl.state = saved``.
+    be replayed from a saved state: ``ctrl.state = saved`` (and
+    ``ctrl.translational.xi2``).
     """
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
@@ -285,24 +321,28 @@ class Cascade:
 
     def step(self, x: VehicleState, ref: RefSample, dt: float) -> ControlOutput:
         """One control period of length dt [s] (the state is held over it)."""
+        t = trig_of(x.euler_rad, self.limits.g0_pitch_max_rad)
         U1, phi_d, theta_d, z3, z4, a_cmd = self.translational.compute(
-            x.pos_enu, x.vel_enu, x.euler_rad, ref.pos_enu, ref.vel_enu, ref.acc_enu, ref.yaw_rad
+            x.pos_enu, x.vel_enu, t, ref.pos_enu, ref.vel_enu, ref.acc_enu
         )
         x1d = (phi_d, theta_d, ref.yaw_rad)
-        U234, rates_cmd, new_state, diag = self._rotational(x, x1d, ref.yaw_rate_rad_s, dt)
-        U = (U1, *U234)
-        if not math.isfinite(sum(U) + sum(rates_cmd) + phi_d + theta_d):
+        U234, rates, new_state, diag = self._rotational(x, t, x1d, ref.yaw_rate_rad_s, dt)
+        U = (U1, U234[0], U234[1], U234[2])
+        if not math.isfinite(
+            U1 + U234[0] + U234[1] + U234[2] + rates[0] + rates[1] + rates[2] + phi_d + theta_d
+        ):
             return self._fallback(ref.yaw_rad)
         self.state = new_state
         self.translational.advance(z3, dt)
         w, saturated = self.mixer.rotor_speeds(U)
         diag["z3"] = z3
         diag["z4"] = z4
-        diag["a_cmd"] = a_cmd
         diag["xi2"] = self.translational.xi2
-        return ControlOutput(U, x1d, rates_cmd, w, saturated, False, diag)
+        diag["a_cmd"] = a_cmd
+        return ControlOutput(U, x1d, rates, w, saturated, False, diag)
 
-    def _rotational(self, x: VehicleState, x1d: Vec3, dpsi_d: float, dt: float):
+    def _rotational(self, x: VehicleState, t: Trig, x1d: Vec3, dpsi_d: float, dt: float):
+        """Steps 1-2 -> ((U2, U3, U4), tracked body rates, new state, diag)."""
         raise NotImplementedError
 
     def _fallback(self, psi_d: float) -> ControlOutput:

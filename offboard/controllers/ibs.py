@@ -22,13 +22,13 @@ from typing import NamedTuple
 from offboard.controllers.common import (
     Cascade,
     ControllerParams,
+    Trig,
     Vec3,
     VehicleState,
     attitude_error,
-    clamp3,
     g0_inv_mul,
-    g0_matrix,
-    mat_t_mul,
+    g0_t_mul,
+    integrate_clamped,
 )
 from quadcore.airframe import VehicleParams
 
@@ -48,41 +48,40 @@ class IBSController(Cascade):
         self.state = IBSState((0.0, 0.0, 0.0), None, None)
         self.translational.reset()
 
-    def _rotational(self, x: VehicleState, x1d: Vec3, dpsi_d: float, dt: float):
-        G, L = self.gains, self.limits
+    def _rotational(self, x: VehicleState, t: Trig, x1d: Vec3, dpsi_d: float, dt: float):
+        G = self.gains
         L1, A1, A2 = G.Lambda1_1_s2, G.A1_1_s, G.A2_1_s
-        phi, theta, _psi = x.euler_rad
         s = self.state
         # x1d-dot: backward difference (psi_d-dot analytic)
         if s.x1d_prev is None:
             dx1d = (0.0, 0.0, dpsi_d)
         else:
-            dx1d = (
-                (x1d[0] - s.x1d_prev[0]) / dt,
-                (x1d[1] - s.x1d_prev[1]) / dt,
-                dpsi_d,
-            )
+            dx1d = ((x1d[0] - s.x1d_prev[0]) / dt, (x1d[1] - s.x1d_prev[1]) / dt, dpsi_d)
         z1 = attitude_error(x1d, x.euler_rad)  # eq 10
         xi1 = s.xi1
         # eq 13: v1 = g0^-1 (Lambda1 xi1 + x1d-dot + A1 z1)
-        v1 = g0_inv_mul(
-            phi, theta, tuple(L1[i] * xi1[i] + dx1d[i] + A1[i] * z1[i] for i in range(3))
-        )
-        omega = x.omega_flu
-        z2 = (v1[0] - omega[0], v1[1] - omega[1], v1[2] - omega[2])  # eq 17
+        v1 = g0_inv_mul(t, (
+            L1[0] * xi1[0] + dx1d[0] + A1[0] * z1[0],
+            L1[1] * xi1[1] + dx1d[1] + A1[1] * z1[1],
+            L1[2] * xi1[2] + dx1d[2] + A1[2] * z1[2],
+        ))  # fmt: skip
+        p, q, r = x.omega_flu
+        z2 = (v1[0] - p, v1[1] - q, v1[2] - r)  # eq 17
         # v1-dot: backward difference
-        if s.v1_prev is None:
+        vp = s.v1_prev
+        if vp is None:
             dv1 = (0.0, 0.0, 0.0)
         else:
-            dv1 = tuple((v1[i] - s.v1_prev[i]) / dt for i in range(3))
-        g0 = g0_matrix(phi, theta, L.g0_pitch_max_rad)
-        g0tz1 = mat_t_mul(g0, z1)
-        f1 = self.rot.f1(omega, x.rotor_speed_sum_rad_s)
-        # eq 22: v2 = g1^-1 (-f1 + g0^T z1 + v1-dot + A2 z2)
-        U234 = self.rot.moments(tuple(-f1[i] + g0tz1[i] + dv1[i] + A2[i] * z2[i] for i in range(3)))
-        xi1_next = clamp3(
-            (xi1[0] + z1[0] * dt, xi1[1] + z1[1] * dt, xi1[2] + z1[2] * dt),
-            L.attitude_integral_max_rad_s,
+            dv1 = ((v1[0] - vp[0]) / dt, (v1[1] - vp[1]) / dt, (v1[2] - vp[2]) / dt)
+        gz = g0_t_mul(t, z1)
+        f1 = self.rot.f1(x.omega_flu, x.rotor_speed_sum_rad_s)
+        rot = self.rot
+        # eq 22: v2 = g1^-1 (-f1 + g0^T z1 + v1-dot + A2 z2), g1^-1 = diag(Ix, Iy, Iz)
+        U234 = (
+            rot.Ix * (-f1[0] + gz[0] + dv1[0] + A2[0] * z2[0]),
+            rot.Iy * (-f1[1] + gz[1] + dv1[1] + A2[1] * z2[1]),
+            rot.Iz * (-f1[2] + gz[2] + dv1[2] + A2[2] * z2[2]),
         )
+        xi1_next = integrate_clamped(xi1, z1, dt, self.limits.attitude_integral_max_rad_s)
         diag = {"z1": z1, "z2": z2, "xi1": xi1, "v1": v1, "dx1d": dx1d, "dv1": dv1}
         return U234, v1, IBSState(xi1_next, x1d, v1), diag

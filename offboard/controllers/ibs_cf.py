@@ -28,14 +28,14 @@ from typing import NamedTuple
 from offboard.controllers.common import (
     Cascade,
     ControllerParams,
+    Trig,
     Vec3,
     VehicleState,
     attitude_error,
-    clamp3,
     g0_inv_mul,
-    g0_matrix,
-    mat_mul,
-    mat_t_mul,
+    g0_mul,
+    g0_t_mul,
+    integrate_clamped,
 )
 from offboard.controllers.filters import lag_factor, lag_input_gain, td_transition
 from quadcore.airframe import VehicleParams
@@ -63,11 +63,8 @@ class IBSCFController(Cascade):
 
     def _discretise(self, dt: float) -> None:
         """Cache the exact transition factors for period dt."""
-        cf, td, A1 = (
-            self.params.command_filter,
-            self.params.tracking_differentiator,
-            self.gains.A1_1_s,
-        )
+        cf, td = self.params.command_filter, self.params.tracking_differentiator
+        A1 = self.gains.A1_1_s
         self._cf_f = tuple(lag_factor(g, dt) for g in cf.Gamma_1_s)
         self._eps_f = tuple(lag_factor(a, dt) for a in A1)
         self._eps_g = tuple(lag_input_gain(a, dt) for a in A1)
@@ -76,66 +73,65 @@ class IBSCFController(Cascade):
         )
         self._disc_dt = dt
 
-    def _rotational(self, x: VehicleState, x1d: Vec3, dpsi_d: float, dt: float):
+    def _rotational(self, x: VehicleState, t: Trig, x1d: Vec3, dpsi_d: float, dt: float):
         if dt != self._disc_dt:
             self._discretise(dt)
-        G, L = self.gains, self.limits
+        G = self.gains
         L1, A1, A2 = G.Lambda1_1_s2, G.A1_1_s, G.A2_1_s
-        Gamma = self.params.command_filter.Gamma_1_s
-        phi, theta, _psi = x.euler_rad
+        Gm = self.params.command_filter.Gamma_1_s
         s = self.state
         alpha1 = x1d if s.alpha1 is None else s.alpha1  # eq 42: x1f^d = alpha1
-        alpha2 = s.alpha2  # eq 42: x1f^d-dot = alpha2
+        al2 = s.alpha2  # eq 42: x1f^d-dot = alpha2
         z1 = attitude_error(alpha1, x.euler_rad)  # eq 44: z1~ = x1f^d - x1
         xi1 = s.xi1
         # eq 46: v1 = g0^-1 (Lambda1 xi1~ + x1f^d-dot + A1 z1~)
-        v1 = g0_inv_mul(
-            phi, theta, tuple(L1[i] * xi1[i] + alpha2[i] + A1[i] * z1[i] for i in range(3))
-        )
+        v1 = g0_inv_mul(t, (
+            L1[0] * xi1[0] + al2[0] + A1[0] * z1[0],
+            L1[1] * xi1[1] + al2[1] + A1[1] * z1[1],
+            L1[2] * xi1[2] + al2[2] + A1[2] * z1[2],
+        ))  # fmt: skip
         v1f = v1 if s.v1f is None else s.v1f
-        omega = x.omega_flu
-        z2 = (v1f[0] - omega[0], v1f[1] - omega[1], v1f[2] - omega[2])  # eq 48
+        p, q, r = x.omega_flu
+        z2 = (v1f[0] - p, v1f[1] - q, v1f[2] - r)  # eq 48: z2~ = v1f - x2
         eps = s.eps
         zbar1 = (z1[0] - eps[0], z1[1] - eps[1], z1[2] - eps[2])  # eq 50
-        dv1f = tuple(Gamma[i] * (v1[i] - v1f[i]) for i in range(3))  # eq 41
-        g0 = g0_matrix(phi, theta, L.g0_pitch_max_rad)
-        g0tzb = mat_t_mul(g0, zbar1)
-        f1 = self.rot.f1(omega, x.rotor_speed_sum_rad_s)
-        # eq 53: v2 = g1^-1 (-f1 + g0^T zbar1 + v1f-dot + A2 z2~)
-        U234 = self.rot.moments(
-            tuple(-f1[i] + g0tzb[i] + dv1f[i] + A2[i] * z2[i] for i in range(3))
+        dv = (v1[0] - v1f[0], v1[1] - v1f[1], v1[2] - v1f[2])
+        dv1f = (Gm[0] * dv[0], Gm[1] * dv[1], Gm[2] * dv[2])  # eq 41: v1f-dot
+        gz = g0_t_mul(t, zbar1)
+        f1 = self.rot.f1(x.omega_flu, x.rotor_speed_sum_rad_s)
+        rot = self.rot
+        # eq 53: v2 = g1^-1 (-f1 + g0^T zbar1 + v1f-dot + A2 z2~), g1^-1 = diag(Ix, Iy, Iz)
+        U234 = (
+            rot.Ix * (-f1[0] + gz[0] + dv1f[0] + A2[0] * z2[0]),
+            rot.Iy * (-f1[1] + gz[1] + dv1f[1] + A2[1] * z2[1]),
+            rot.Iz * (-f1[2] + gz[2] + dv1f[2] + A2[2] * z2[2]),
         )
 
         # --- propagate the filters over [t_k, t_k+1) (exact ZOH, filters.py)
-        # eq 41: v1f+ = v1 + e^(-Gamma dt) (v1f - v1)
-        cf = self._cf_f
-        v1f_next = tuple(v1[i] + cf[i] * (v1f[i] - v1[i]) for i in range(3))
+        cf = self._cf_f  # eq 41: v1f+ = v1 - e^(-Gamma dt) (v1 - v1f)
+        v1f_next = (v1[0] - cf[0] * dv[0], v1[1] - cf[1] * dv[1], v1[2] - cf[2] * dv[2])
         # eq 53: eps-dot = -A1 eps + w, w = -Lambda1 xi1~ + g0 (v1 - v1f)
-        g0dv = mat_mul(g0, (v1[0] - v1f[0], v1[1] - v1f[1], v1[2] - v1f[2]))
+        gdv = g0_mul(t, dv)
         ef, eg = self._eps_f, self._eps_g
-        eps_next = tuple(ef[i] * eps[i] + eg[i] * (-L1[i] * xi1[i] + g0dv[i]) for i in range(3))
-        # eq 43 in error coordinates e = alpha1 - x1d (wrapped in yaw)
-        a1n, a2n = [], []
-        for i in range(3):
-            e = alpha1[i] - x1d[i] if i < 2 else wrap_pi(alpha1[i] - x1d[i])
-            p11, p12, p21, p22 = self._td[i]
-            a1n.append(x1d[i] + p11 * e + p12 * alpha2[i])
-            a2n.append(p21 * e + p22 * alpha2[i])
-        xi1_next = clamp3(
-            (xi1[0] + z1[0] * dt, xi1[1] + z1[1] * dt, xi1[2] + z1[2] * dt),
-            L.attitude_integral_max_rad_s,
+        eps_next = (
+            ef[0] * eps[0] + eg[0] * (gdv[0] - L1[0] * xi1[0]),
+            ef[1] * eps[1] + eg[1] * (gdv[1] - L1[1] * xi1[1]),
+            ef[2] * eps[2] + eg[2] * (gdv[2] - L1[2] * xi1[2]),
         )
-        new_state = IBSCFState(xi1_next, tuple(a1n), tuple(a2n), v1f_next, eps_next)
+        # eq 43 in error coordinates e = alpha1 - x1d (wrapped in yaw)
+        (a11, a12, a21, a22), (b11, b12, b21, b22), (c11, c12, c21, c22) = self._td
+        e0, e1 = alpha1[0] - x1d[0], alpha1[1] - x1d[1]
+        e2 = wrap_pi(alpha1[2] - x1d[2])
+        alpha1_next = (
+            x1d[0] + a11 * e0 + a12 * al2[0],
+            x1d[1] + b11 * e1 + b12 * al2[1],
+            x1d[2] + c11 * e2 + c12 * al2[2],
+        )
+        alpha2_next = (a21 * e0 + a22 * al2[0], b21 * e1 + b22 * al2[1], c21 * e2 + c22 * al2[2])
+        xi1_next = integrate_clamped(xi1, z1, dt, self.limits.attitude_integral_max_rad_s)
+        new_state = IBSCFState(xi1_next, alpha1_next, alpha2_next, v1f_next, eps_next)
         diag = {
-            "z1": z1,
-            "z2": z2,
-            "zbar1": zbar1,
-            "xi1": xi1,
-            "v1": v1,
-            "v1f": v1f,
-            "eps": eps,
-            "alpha1": alpha1,
-            "alpha2": alpha2,
-            "dv1f": dv1f,
-        }
+            "z1": z1, "z2": z2, "zbar1": zbar1, "xi1": xi1, "v1": v1, "v1f": v1f,
+            "eps": eps, "alpha1": alpha1, "alpha2": al2, "dv1f": dv1f,
+        }  # fmt: skip
         return U234, v1f, new_state, diag

@@ -1,0 +1,523 @@
+"""The project's one benchmark command.
+
+    python -m tools.bench            # quick mode, about a minute
+    python -m tools.bench --full     # full mode, several minutes
+    python -m tools.bench --only controller,plant --out runs/bench
+
+Prints a table and writes JSON (default runs/bench/bench.json). Every figure
+is a median over repeats with its spread (p25..p75); every comparison is a
+ratio of two things measured in the same process run, alternating, so it
+holds on a noisy shared machine. This is not part of the test suite's
+pass/fail (tests/unit/test_bench.py only smoke-runs it on tiny sizes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import numpy as np  # noqa: E402
+
+from offboard.controllers import VehicleState, load_controller_params, make_controller  # noqa: E402
+from offboard.reference import make_trajectory  # noqa: E402
+from quadcore.airframe import VehicleParams  # noqa: E402
+from quadcore.config import load_config  # noqa: E402
+from quadcore.scenario import load_scenario  # noqa: E402
+from sim_bridge.dynamics.plant import QuadrotorPlant  # noqa: E402
+from tools.bench_baselines import NumpyIBSCF, NumpyPlant  # noqa: E402
+from tools.closed_loop import run_closed_loop  # noqa: E402
+
+VEHICLE_FILE = "configs/vehicle/paper_plus.yaml"
+SCENARIO_FILE = "configs/scenario/paper_helix.yaml"
+
+
+# ---------------------------------------------------------------- statistics
+def summary(samples: list[float], scale: float = 1.0) -> dict[str, float]:
+    """Median, p25, p75 of samples times scale (1e6 for seconds -> us)."""
+    s = sorted(v * scale for v in samples)
+    q = statistics.quantiles(s, n=4) if len(s) >= 2 else [s[0], s[0], s[0]]
+    return {"median": statistics.median(s), "p25": q[0], "p75": q[2], "n": len(s)}
+
+
+def alternate(fns: dict[str, Callable[[], object]], repeats: int, inner: int) -> dict[str, dict]:
+    """Time each fn ``inner`` calls per repeat, fns interleaved repeat by repeat.
+    Returns per-call microsecond summaries."""
+    samples: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(inner):
+                fn()
+            samples[name].append((time.perf_counter() - t0) / inner)
+    return {k: summary(v, 1e6) for k, v in samples.items()}
+
+
+def ratio(a: dict, b: dict) -> float:
+    return a["median"] / b["median"]
+
+
+# -------------------------------------------------------------- the sections
+def flight_trace(duration_s: float) -> tuple[list[VehicleState], list]:
+    """The (state, reference) sequence of the paper scenario's closed loop
+    (IBS-CF, 250 Hz), to replay through a controller: the benchmark then times
+    the steps of a real flight, disturbance steps included."""
+    import dataclasses
+
+    vehicle = load_config(VEHICLE_FILE, VehicleParams)
+    sc = dataclasses.replace(load_scenario(SCENARIO_FILE), duration_s=duration_s)
+    log = run_closed_loop(vehicle, load_controller_params("configs/controller/ibs_cf.yaml"), sc)
+    traj = make_trajectory(sc.reference)
+    states = [
+        VehicleState(
+            *(
+                tuple(a[k].tolist())
+                for a in (log.pos_enu, log.vel_enu, log.euler_rad, log.omega_flu)
+            ),
+            0.0,
+        )  # Python floats
+        for k in range(len(log.t))
+    ]
+    return states, [traj.sample(float(t)) for t in log.t]
+
+
+def bench_controller(q: bool) -> dict:
+    """Per-step cost of replaying the paper flight (5000 steps; 1250 in quick mode)."""
+    vehicle = load_config(VEHICLE_FILE, VehicleParams)
+    states, refs = flight_trace(5.0 if q else 20.0)
+    pairs = list(zip(states, refs, strict=True))
+    dt = 1 / 250
+    params = {k: load_controller_params(f"configs/controller/{k}.yaml") for k in ("ibs", "ibs_cf")}
+
+    def replay(kind):
+        def run():
+            c = make_controller(vehicle, params[kind])
+            for x, r in pairs:
+                c.step(x, r, dt)
+
+        return run
+
+    def replay_numpy():
+        c = NumpyIBSCF(vehicle, params["ibs_cf"], dt)
+        for x, r in pairs:
+            c.step(x.pos_enu, x.vel_enu, x.euler_rad, x.omega_flu, 0.0, r, dt)
+
+    r = alternate(
+        {
+            "ibs_step": replay("ibs"),
+            "ibs_cf_step": replay("ibs_cf"),
+            "numpy_ibs_cf_step": replay_numpy,
+        },
+        repeats=5 if q else 11,
+        inner=1,
+    )
+    r = {
+        k: {
+            **v,
+            "median": v["median"] / len(pairs),
+            "p25": v["p25"] / len(pairs),
+            "p75": v["p75"] / len(pairs),
+        }
+        for k, v in r.items()
+    }
+    return {
+        "per_call_us": r,
+        "steps_per_replay": len(pairs),
+        "ratios": {
+            "ibs_cf / numpy_ibs_cf": ratio(r["ibs_cf_step"], r["numpy_ibs_cf_step"]),
+            "ibs / numpy_ibs_cf": ratio(r["ibs_step"], r["numpy_ibs_cf_step"]),
+        },
+        "target": "IBS-CF step <= 25 us",
+    }
+
+
+def bench_plant(q: bool) -> dict:
+    vehicle = load_config(VEHICLE_FILE, VehicleParams)
+    plant, naive = QuadrotorPlant(vehicle), NumpyPlant(vehicle)
+    x = plant.hover_state((0.0, 0.0, 2.0))
+    x[10:13] = [0.1, -0.2, 0.05]
+    w = [520.0, 530.0, 525.0, 515.0]
+    xn, wn, dn = np.array(x), np.array(w), np.zeros(6)
+    fns = {
+        "plant_rk4_step": lambda: plant.step(x, w, 1e-3),
+        "numpy_plant_rk4_step": lambda: naive.step(xn, wn, 1e-3, dn),
+    }
+    r = alternate(fns, repeats=7 if q else 15, inner=300 if q else 2000)
+    return {
+        "per_call_us": r,
+        "ratios": {"plant / numpy_plant": ratio(r["plant_rk4_step"], r["numpy_plant_rk4_step"])},
+        "target": "plant RK4 step <= 70 us",
+    }
+
+
+def _closed_loop_wall_s(duration_s: float, physics_hz: float) -> float:
+    import dataclasses
+
+    vehicle = load_config(VEHICLE_FILE, VehicleParams)
+    sc = dataclasses.replace(
+        load_scenario(SCENARIO_FILE), duration_s=duration_s, physics_rate_hz=physics_hz
+    )
+    params = load_controller_params("configs/controller/ibs_cf.yaml")
+    t0 = time.perf_counter()
+    run_closed_loop(vehicle, params, sc)
+    return time.perf_counter() - t0
+
+
+def bench_closed_loop(q: bool) -> dict:
+    """Real-time factor of the in-process loop (IBS-CF at 250 Hz) per physics rate,
+    and the paper's 20 s scenario wall time at 1 kHz."""
+    dur = 5.0 if q else 20.0
+    out = {}
+    rates = (500.0, 1000.0, 2000.0)
+    samples = {r: [] for r in rates}
+    for _ in range(3 if q else 5):
+        for r in rates:
+            samples[r].append(dur / _closed_loop_wall_s(dur, r))
+    for r in rates:
+        out[f"rtf_physics_{r:g}Hz"] = summary(samples[r])
+    paper = [_closed_loop_wall_s(20.0, 1000.0) for _ in range(1 if q else 3)]
+    out["paper_scenario_20s_wall_s"] = summary(paper)
+    out["target"] = "20 s paper scenario (1 kHz physics, 250 Hz control) <= 1.5 s"
+    return out
+
+
+def bench_growth(q: bool) -> dict:
+    """Wall time against simulated duration and physics rate (should be linear)."""
+    durs = (2.5, 5.0, 10.0, 20.0) if q else (10.0, 20.0, 40.0, 80.0)
+    by_dur = {f"{d:g}s": _closed_loop_wall_s(d, 1000.0) for d in durs}
+    rates = (500.0, 1000.0, 2000.0, 4000.0)
+    d = 2.5 if q else 10.0
+    by_rate = {f"{r:g}Hz": _closed_loop_wall_s(d, r) for r in rates}
+    per_s = [by_dur[f"{x:g}s"] / x for x in durs]
+    per_step = [by_rate[f"{r:g}Hz"] / (d * r) for r in rates]
+    return {
+        "wall_s_by_duration": by_dur,
+        "wall_per_sim_second": per_s,
+        f"wall_s_by_physics_rate_{d:g}s": by_rate,
+        "wall_per_physics_step_s": per_step,
+        "linearity_duration_max_over_min": max(per_s) / min(per_s),
+    }
+
+
+def bench_codec(q: bool) -> dict:
+    """pymavlink encode (msg + pack) and decode (parse_buffer) per message we send."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    class _Sink:
+        def write(self, b):
+            pass
+
+    tx = mavlink2.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
+    rx = mavlink2.MAVLink(_Sink())
+    rx.robust_parsing = True
+    q4, z3 = [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    builders = {
+        "HEARTBEAT": lambda: tx.heartbeat_encode(2, 12, 129, 0x60000, 4),
+        "ODOMETRY": lambda: tx.odometry_encode(
+            123456,
+            1,
+            12,
+            1.0,
+            2.0,
+            -3.0,
+            q4,
+            0.1,
+            0.2,
+            0.3,
+            0.01,
+            0.02,
+            0.03,
+            [float("nan")] * 21,
+            [float("nan")] * 21,
+        ),
+        "SET_ATTITUDE_TARGET": lambda: tx.set_attitude_target_encode(
+            1000, 1, 1, 0x07, q4, 0, 0, 0, 0.34
+        ),
+        "HIL_ACTUATOR_CONTROLS": lambda: tx.hil_actuator_controls_encode(
+            123456, [0.5] * 4 + [0.0] * 12, 129, 0
+        ),
+        "SET_ACTUATOR_CONTROL_TARGET": lambda: tx.set_actuator_control_target_encode(
+            123456, 0, 1, 1, [0.0, 0.1, 0.0, 0.34, 0, 0, 0, 0]
+        ),
+        "ACTUATOR_OUTPUT_STATUS": lambda: tx.actuator_output_status_encode(
+            123456, 0xF, [520.0] * 4 + [0.0] * 28
+        ),
+        "TIMESYNC": lambda: tx.timesync_encode(0, 123456789),
+    }
+    out = {}
+    inner = 200 if q else 2000
+    for name, build in builders.items():
+        frame = build().pack(tx)
+        r = alternate(
+            {"encode": lambda b=build: b().pack(tx), "decode": lambda f=frame: rx.parse_buffer(f)},
+            repeats=5 if q else 11,
+            inner=inner,
+        )
+        out[name] = {"encode_us": r["encode"], "decode_us": r["decode"], "bytes": len(frame)}
+    try:
+        import fastcrc  # noqa: F401
+
+        out["fastcrc"] = True
+    except ImportError:
+        out["fastcrc"] = False
+    return out
+
+
+_ECHO = r"""
+import socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0))
+print(s.getsockname()[1], flush=True)
+while True:
+    data, addr = s.recvfrom(2048)
+    if data == b"quit": break
+    s.sendto(data, addr)
+"""
+
+_RESPONDER = r"""
+import os, socket, sys
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import common as m
+from offboard.controllers import VehicleState, load_controller_params, make_controller
+from offboard.reference import make_trajectory
+from quadcore.airframe import VehicleParams
+from quadcore.config import load_config
+from quadcore.rotations import euler_from_quat
+from quadcore.scenario import load_scenario
+class W:
+    def write(self, b): pass
+veh = load_config(sys.argv[1], VehicleParams)
+ctrl = make_controller(veh, load_controller_params("configs/controller/ibs_cf.yaml"))
+ref = make_trajectory(load_scenario(sys.argv[2]).reference)
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0))
+print(s.getsockname()[1], flush=True)
+rx, tx = m.MAVLink(W()), m.MAVLink(W(), srcSystem=255, srcComponent=190)
+while True:
+    data, addr = s.recvfrom(2048)
+    if data == b"quit": break
+    for msg in rx.parse_buffer(data) or []:
+        x = VehicleState((msg.y, msg.x, -msg.z), (msg.vy, msg.vx, -msg.vz),
+                         euler_from_quat(tuple(msg.q)), (msg.rollspeed, -msg.pitchspeed, -msg.yawspeed))
+        out = ctrl.step(x, ref.sample(msg.time_usec * 1e-6), 0.004)
+        sp = tx.set_attitude_target_encode(msg.time_usec // 1000, 1, 1, 0x07, [1, 0, 0, 0], 0, 0, 0,
+                                           out.U[0] / 64.8)
+        s.sendto(sp.pack(tx), addr)
+"""
+
+
+def _spawn(script: str, *args: str) -> tuple[subprocess.Popen, int]:
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script, *args], stdout=subprocess.PIPE, text=True, env=env
+    )
+    port = int(proc.stdout.readline())
+    return proc, port
+
+
+def bench_udp(q: bool) -> dict:
+    """Raw UDP loopback round trip between two processes (the floor), and the
+    state -> command exchange: ODOMETRY out, a process running IBS-CF answers
+    with SET_ATTITUDE_TARGET (pymavlink both ends), measured at the sender."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    class _Sink:
+        def write(self, b):
+            pass
+
+    echo, p_echo = _spawn(_ECHO)
+    resp, p_resp = _spawn(_RESPONDER, VEHICLE_FILE, SCENARIO_FILE)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(2.0)
+    tx = mavlink2.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
+    rx = mavlink2.MAVLink(_Sink())
+    n = 400 if q else 4000
+    payload = b"x" * 64
+    raw, e2e = [], []
+    try:
+        for k in range(n):  # alternate the two exchanges
+            t0 = time.perf_counter()
+            sock.sendto(payload, ("127.0.0.1", p_echo))
+            sock.recvfrom(2048)
+            raw.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            msg = tx.odometry_encode(
+                k * 4000,
+                1,
+                12,
+                1.0,
+                2.0,
+                -3.0,
+                [1, 0, 0, 0],
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                [float("nan")] * 21,
+                [float("nan")] * 21,
+            )
+            sock.sendto(msg.pack(tx), ("127.0.0.1", p_resp))
+            data, _ = sock.recvfrom(2048)
+            rx.parse_buffer(data)
+            e2e.append(time.perf_counter() - t0)
+    finally:
+        for p, port in ((echo, p_echo), (resp, p_resp)):
+            sock.sendto(b"quit", ("127.0.0.1", port))
+            p.wait(timeout=5)
+    pct = lambda v, x: float(np.percentile(v, x))  # noqa: E731
+    r = {
+        "raw_udp_rtt_us": {**summary(raw, 1e6), "p99": pct(raw, 99) * 1e6},
+        "state_to_command_rtt_us": {**summary(e2e, 1e6), "p99": pct(e2e, 99) * 1e6},
+    }
+    r["ratio state_to_command / raw_udp"] = (
+        r["state_to_command_rtt_us"]["median"] / r["raw_udp_rtt_us"]["median"]
+    )
+    return r
+
+
+def bench_rotorpy(q: bool) -> dict:
+    """Plant-only real-time factor at 1 kHz physics: ours vs RotorPy's Multirotor
+    (its own adaptive solve_ivp integrator), alternating, hover commands."""
+    try:
+        from rotorpy.vehicles.hummingbird_params import quad_params
+        from rotorpy.vehicles.multirotor import Multirotor
+    except ImportError:
+        return {"available": False, "note": "rotorpy not installed (pip install rotorpy)"}
+    dt, sim_s = 1e-3, (0.2 if q else 2.0)
+    n = round(sim_s / dt)
+    rp = Multirotor(quad_params, aero=False)
+    w_h = float(np.sqrt(quad_params["mass"] * 9.81 / (4 * quad_params["k_eta"])))
+    rp_state = {
+        "x": np.zeros(3),
+        "v": np.zeros(3),
+        "q": np.array([0, 0, 0, 1.0]),
+        "w": np.zeros(3),
+        "wind": np.zeros(3),
+        "rotor_speeds": np.full(4, w_h),
+    }
+    ctrl = {"cmd_motor_speeds": np.full(4, w_h)}
+    vehicle = load_config(VEHICLE_FILE, VehicleParams)
+    plant = QuadrotorPlant(vehicle)
+    wh = [vehicle.hover_rotor_speed_rad_s] * 4
+
+    def ours():
+        x = plant.hover_state()
+        for _ in range(n):
+            x = plant.step(x, wh, dt)
+
+    def theirs():
+        s = dict(rp_state)
+        for _ in range(n):
+            s = rp.step(s, ctrl, dt)
+
+    r = alternate({"ours": ours, "rotorpy": theirs}, repeats=3 if q else 5, inner=1)
+    rtf_ours, rtf_rp = sim_s / r["ours"]["median"], sim_s / r["rotorpy"]["median"]
+    return {
+        "available": True,
+        "simulated_s_per_repeat": sim_s,
+        "rtf_ours": rtf_ours,
+        "rtf_rotorpy": rtf_rp,
+        "ratio ours / rotorpy": rtf_ours / rtf_rp,
+    }
+
+
+SECTIONS: dict[str, Callable[[bool], dict]] = {
+    "controller": bench_controller,
+    "plant": bench_plant,
+    "closed_loop": bench_closed_loop,
+    "growth": bench_growth,
+    "codec": bench_codec,
+    "udp": bench_udp,
+    "rotorpy": bench_rotorpy,
+}
+
+
+# ------------------------------------------------------------------- report
+def render(results: dict) -> str:
+    """The results as an indented table; units are in the key names."""
+    lines = []
+    for name, r in results["sections"].items():
+        lines.append(f"== {name}")
+        if "error" in r:
+            lines.append(f"  not measured: {r['error']}")
+        _render(r, lines, "  ")
+    return "\n".join(lines)
+
+
+def _render(r: dict, lines: list[str], ind: str) -> None:
+    for k, v in r.items():
+        if isinstance(v, dict) and "median" in v:
+            extra = f"  p99 {v['p99']:.4g}" if "p99" in v else ""
+            lines.append(
+                f"{ind}{k:36s} {v['median']:10.4g}  [{v['p25']:.4g}..{v['p75']:.4g}]{extra}"
+            )
+        elif isinstance(v, dict):
+            lines.append(f"{ind}{k}:")
+            _render(v, lines, ind + "  ")
+        elif isinstance(v, float):
+            lines.append(f"{ind}{k:36s} {v:10.4g}")
+        elif isinstance(v, list):
+            lines.append(f"{ind}{k:36s} " + ", ".join(f"{x:.4g}" for x in v))
+        else:
+            lines.append(f"{ind}{k:36s} {v}")
+
+
+def machine() -> dict:
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "numpy": np.__version__,
+        "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--full", action="store_true", help="full mode (more repeats, longer runs)")
+    ap.add_argument(
+        "--only", default="", help=f"comma-separated sections of: {', '.join(SECTIONS)}"
+    )
+    ap.add_argument("--out", default="runs/bench", help="folder for bench.json")
+    args = ap.parse_args(argv)
+    names = [s for s in args.only.split(",") if s] or list(SECTIONS)
+    unknown = [s for s in names if s not in SECTIONS]
+    if unknown:
+        print(
+            f"bench: unknown section(s) {', '.join(unknown)}; known: {', '.join(SECTIONS)}",
+            file=sys.stderr,
+        )
+        return 2
+    quick = not args.full
+    results = {"mode": "quick" if quick else "full", "machine": machine(), "sections": {}}
+    for name in names:
+        t0 = time.perf_counter()
+        print(f"[bench] {name} ...", file=sys.stderr, flush=True)
+        try:
+            results["sections"][name] = SECTIONS[name](quick)
+        except Exception as exc:  # a section that cannot run says so in the table
+            results["sections"][name] = {"error": f"{type(exc).__name__}: {exc}"}
+        results["sections"][name]["section_wall_s"] = time.perf_counter() - t0
+    print(render(results))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench.json").write_text(json.dumps(results, indent=2, default=str))
+    print(f"\nwritten {out / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
