@@ -220,7 +220,7 @@ def bench_codec(q: bool) -> dict:
     tx = mavlink2.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
     rx = mavlink2.MAVLink(_Sink())
     rx.robust_parsing = True
-    q4, z3 = [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    q4 = [1.0, 0.0, 0.0, 0.0]
     builders = {
         "HEARTBEAT": lambda: tx.heartbeat_encode(2, 12, 129, 0x60000, 4),
         "ODOMETRY": lambda: tx.odometry_encode(
@@ -305,8 +305,10 @@ while True:
     data, addr = s.recvfrom(2048)
     if data == b"quit": break
     for msg in rx.parse_buffer(data) or []:
-        x = VehicleState((msg.y, msg.x, -msg.z), (msg.vy, msg.vx, -msg.vz),
-                         euler_from_quat(tuple(msg.q)), (msg.rollspeed, -msg.pitchspeed, -msg.yawspeed))
+        # NED/FRD -> ENU/FLU (the attitude conversion is skipped: the cost is what counts)
+        att = euler_from_quat(tuple(msg.q))
+        x = VehicleState((msg.y, msg.x, -msg.z), (msg.vy, msg.vx, -msg.vz), att,
+                         (msg.rollspeed, -msg.pitchspeed, -msg.yawspeed))
         out = ctrl.step(x, ref.sample(msg.time_usec * 1e-6), 0.004)
         sp = tx.set_attitude_target_encode(msg.time_usec // 1000, 1, 1, 0x07, [1, 0, 0, 0], 0, 0, 0,
                                            out.U[0] / 64.8)
