@@ -107,13 +107,15 @@ class Runner:
     def _link_time_unix(self, t_sim: float) -> float:
         return LOCKSTEP_EPOCH_S + t_sim if self.lockstep else self.unix_time()
 
-    def _flush_outbox(self, t_link: float, t_sim: float, exempt: tuple[int, ...] = ()) -> None:
+    def _flush_outbox(
+        self, t_link: float, t_sim: float, exempt: tuple[int, ...] = (), impair: bool = True
+    ) -> None:
         outbox, self.server.outbox = self.server.outbox, []
         for msg in outbox:
             frame = self.codec.encode(msg)
             if self.logs:
                 self.logs.tlog.write(self._link_time_unix(t_sim), frame)
-            if self.downlink.passthrough or msg.get_msgId() in exempt:
+            if not impair or self.downlink.passthrough or msg.get_msgId() in exempt:
                 self.transport.send(frame)
             else:
                 self.downlink.push(t_link, frame)
@@ -215,7 +217,7 @@ class Runner:
                     now = self.monotonic()
                     if now - last_hb >= 1.0:
                         server.heartbeat()
-                        self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+                        self._flush_outbox(t_k, t_k, impair=False)
                         last_hb = now
                     if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now))):
                         for data, _addr in tr.recv_all():
@@ -228,9 +230,9 @@ class Runner:
                     last_hb = self.monotonic()
                     if sp is not None:
                         queue.push(t_k, sp)
-                else:
+                else:  # replies are not impaired in lockstep (time stands still)
                     server.after_change()
-                    self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+                    self._flush_outbox(t_k, t_k, impair=False)
             if not answered:
                 break
             for _ in range(n_sub):
