@@ -1,0 +1,82 @@
+"""Sans-I/O link pieces: codec robustness, impairment, and the server's replies."""
+
+from __future__ import annotations
+
+import random
+
+from quadcore.config import ConfigError, load_config
+from sim_bridge.cli import build_parser, load
+from sim_bridge.config import DirectionImpairment, SimBridgeConfig
+from sim_bridge.link.codec import Codec, mavlink
+from sim_bridge.link.impairment import Impairment
+from sim_bridge.link.server import VehicleServer
+from sim_bridge.runner import build_vehicle
+
+M = mavlink
+CFG = load_config("configs/sim_bridge/default.yaml", SimBridgeConfig)
+
+
+def _client_frames(*msgs, sysid: int = 42, compid: int = 7) -> bytes:  # noqa: ANN002
+    mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    return b"".join(m.pack(mav) for m in msgs)
+
+
+def test_codec_never_raises_and_counts():
+    c = Codec()
+    rng = random.Random(0)
+    for _ in range(2000):
+        c.decode(bytes(rng.randrange(256) for _ in range(rng.randrange(0, 100))))
+    good = _client_frames(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    assert len(c.decode(good)) == 1
+    assert c.decode(good[:-1]) == [] and c.decode(good) != []  # partial tail dropped
+    assert c.stats.rx_bad > 0
+
+
+def test_impairment_seeded_ordered_and_lossy():
+    spec = DirectionImpairment(latency_s=0.01, jitter_s=0.005, loss_prob=0.2)
+    a = Impairment(spec, random.Random(5))
+    b = Impairment(spec, random.Random(5))
+    for i in range(1000):
+        a.push(i * 0.001, i)
+        b.push(i * 0.001, i)
+    out_a = a.pop_due(10.0)
+    assert out_a == b.pop_due(10.0) and out_a == sorted(out_a)
+    assert 150 <= a.lost <= 250
+    c = Impairment(spec, random.Random(1))
+    c.push(0.0, "x")
+    assert c.pop_due(0.0099) == [] or c.lost == 1
+
+
+def test_server_ack_addressing_unknown_and_foreign():
+    v = build_vehicle(CFG)
+    srv = VehicleServer(v, CFG)
+    codec = Codec()
+    frames = _client_frames(
+        M.MAVLink_command_long_message(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0),
+        M.MAVLink_command_long_message(2, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),  # other system
+        M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),
+    )
+    for m in codec.decode(frames):
+        srv.handle(m, 0.0)
+    acks = [m for m in srv.outbox if m.get_type() == "COMMAND_ACK"]
+    assert [(a.command, a.result) for a in acks] == [(31000, 3), (400, 0)]
+    assert all((a.target_system, a.target_component) == (42, 7) for a in acks)
+    assert srv.stats.ignored_other_target == 1
+    hbs = [m for m in srv.outbox if m.get_type() == "HEARTBEAT"]
+    assert hbs and hbs[-1].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED  # shown at once
+
+
+def test_all_sim_bridge_configs_load_and_cli_overrides_validate():
+    import glob
+
+    for path in glob.glob("configs/sim_bridge/*.yaml"):
+        load_config(path, SimBridgeConfig)
+    cfg = load(build_parser().parse_args(["--udp", "15000", "--lockstep", "--latency-s", "0.02"]))
+    assert cfg.link.api_port == 15000 and cfg.lockstep.enabled
+    assert cfg.impairment.uplink.latency_s == cfg.impairment.downlink.latency_s == 0.02
+    try:
+        load(build_parser().parse_args(["--loss-prob", "1.5"]))
+    except ConfigError as exc:
+        assert "impairment.uplink.loss_prob" in str(exc)
+    else:
+        raise AssertionError("out-of-range override accepted")
