@@ -434,6 +434,65 @@ def bench_rotorpy(q: bool) -> dict:
     }
 
 
+def bench_lateness(q: bool) -> dict:
+    """Wake-up lateness of the offboard scheduler (TickScheduler + WallClock,
+    timer slack 1 ns) at 250, 500, 1000 Hz, against a bare time.sleep loop on
+    the same absolute deadlines with the kernel's default 50 us slack,
+    alternating per rate."""
+    from offboard.timing.clock import WallClock, set_timer_slack
+    from offboard.timing.scheduler import TickScheduler
+
+    seconds = 1.0 if q else 5.0
+    out = {}
+
+    def project(rate):
+        set_timer_slack(1)
+        clock, lat = WallClock(), []
+        sched = TickScheduler(1.0 / rate, clock.now_s() + 0.01)
+        end = sched.t0_s + seconds
+        while True:
+            _k, deadline = sched.next_tick(clock.now_s())
+            if deadline > end:
+                break
+            clock.sleep_until(deadline)
+            lat.append(clock.now_s() - deadline)
+        return lat, sched.overruns
+
+    def bare(rate):
+        set_timer_slack(50_000)
+        lat, t0, k = [], time.monotonic() + 0.01, 0
+        while k < seconds * rate:
+            d = t0 + k / rate
+            dt = d - time.monotonic()
+            if dt > 0:
+                time.sleep(dt)
+            lat.append(time.monotonic() - d)
+            k += 1
+        return lat, 0
+
+    for rate in (250, 500, 1000):
+        ours, over = project(rate)
+        base, _ = bare(rate)
+        pct = lambda v, x: float(np.percentile(v, x)) * 1e6  # noqa: E731
+        out[f"{rate}Hz"] = {
+            "scheduler_lateness_us": {
+                "p50": pct(ours, 50),
+                "p99": pct(ours, 99),
+                "max": max(ours) * 1e6,
+            },
+            "bare_sleep_lateness_us": {
+                "p50": pct(base, 50),
+                "p99": pct(base, 99),
+                "max": max(base) * 1e6,
+            },
+            "overruns": over,
+            "ratio p99 scheduler / bare": pct(ours, 99) / pct(base, 99),
+        }
+    set_timer_slack(50_000)
+    out["target"] = "tick lateness p99 <= 1 ms"
+    return out
+
+
 SECTIONS: dict[str, Callable[[bool], dict]] = {
     "controller": bench_controller,
     "plant": bench_plant,
@@ -441,6 +500,7 @@ SECTIONS: dict[str, Callable[[bool], dict]] = {
     "growth": bench_growth,
     "codec": bench_codec,
     "udp": bench_udp,
+    "lateness": bench_lateness,
     "rotorpy": bench_rotorpy,
 }
 
