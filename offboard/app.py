@@ -17,6 +17,7 @@ Only this module (and cli.py) reads the wall clock.
 
 from __future__ import annotations
 
+import gc
 import math
 import resource
 import signal
@@ -114,7 +115,8 @@ class OffboardApp:
         )
         self.encoder.lockstep = cfg.lockstep
         self.compensator = LatencyCompensator(self.vehicle)
-        self.stats = TimingStats(self.period_s)
+        self.stats = TimingStats(self.period_s)  # every streamed tick
+        self.stats_flight = TimingStats(self.period_s)  # the FLY phase only
         self.run_dir = run_dir
         self.log: RunLog | None = None
         self.vehicle_proc: VehicleProcess | None = None
@@ -134,6 +136,9 @@ class OffboardApp:
         self._last_flush_s = -math.inf
         self.rows: dict[str, list[float]] = {"err": [], "U": [], "t": []}
         self.rx_count = 0
+        self._flight_overruns = 0
+        self.overruns = 0
+        self._poll_phase = 0.5
         self._fly_wall: list[float | None] = [None, None]
         self._t_start = 0.0
 
@@ -284,7 +289,6 @@ class OffboardApp:
             self.last_out = out
             self.last_fresh_tick_s = wake_s
         elif stale:
-            self.stats.stale += 1
             if (
                 sess.phase in (Phase.TAKEOFF, Phase.SETTLE, Phase.FLY)
                 and self.last_fresh_tick_s is not None
@@ -305,12 +309,13 @@ class OffboardApp:
         compute = t_sent - t_start
         rtt = sess.timesync.rtt_s or 0.0
         e2e = age + (t_sent - wake_s) + rtt / 2.0
-        st = self.stats
-        st.tick_times_s.append(wake_s)
-        st.lateness_s.append(wake_s - deadline_s)
-        st.state_age_s.append(age)
-        st.e2e_s.append(e2e)
-        st.compute_s.append(compute)
+        for st in (self.stats, self.stats_flight) if plan.phase is Phase.FLY else (self.stats,):
+            st.tick_times_s.append(wake_s)
+            st.lateness_s.append(wake_s - deadline_s)
+            st.state_age_s.append(age)
+            st.e2e_s.append(e2e)
+            st.compute_s.append(compute)
+            st.stale += stale
         if plan.phase is Phase.FLY and plan.t_scenario_s is not None and out is not None:
             if self._fly_wall[0] is None:
                 self._fly_wall[0] = t_sent
@@ -412,15 +417,43 @@ class OffboardApp:
         sess = self.session
         clock = self.clock
         sched = TickScheduler(self.period_s, clock.now_s())
+        self.scheduler = sched
         aligned_at = -math.inf
+        # No cyclic garbage is made per tick (tuples, floats, messages): a gen-2
+        # collection would only add millisecond pauses to the loop.
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        try:
+            self._realtime_loop(sess, clock, sched, aligned_at)
+        finally:
+            gc.enable()
+            gc.unfreeze()
+
+    def _realtime_loop(self, sess, clock, sched, aligned_at) -> None:
         while not sess.done:
+            before = sched.overruns
             k, deadline = sched.next_tick(clock.now_s())
-            # wait for the deadline, decoding what arrives meanwhile
+            if sess.phase is Phase.FLY:
+                self._flight_overruns += sched.overruns - before
+            self.overruns = sched.overruns
+            # wait for the deadline, decoding what arrives meanwhile; poll the
+            # session once mid-wait at a varying phase (golden-ratio sequence):
+            # its TIMESYNC requests then sample every phase of the vehicle's
+            # input polling, and the best of them is the link's transit time.
+            mid_poll = deadline - self._poll_phase * self.period_s
+            self._poll_phase = (self._poll_phase + 0.6180339887) % 1.0
             while True:
-                left = deadline - clock.now_s()
+                now = clock.now_s()
+                left = deadline - now
                 if left <= 0.0:
                     break
-                if self.transport.wait_readable(left):
+                if mid_poll is not None and now >= mid_poll:
+                    self._poll_session()
+                    mid_poll = None
+                    continue
+                wait = left if mid_poll is None else min(left, mid_poll - now)
+                if self.transport.wait_readable(wait):
                     self._receive()
             wake = clock.now_s()
             self._receive()
@@ -437,7 +470,6 @@ class OffboardApp:
                 self._tick(k, deadline, wake)
                 self._report_session_events()
             self._maybe_flush()
-        self.overruns = sched.overruns
 
     def _arrival_phase_ref(self) -> float | None:
         """A local instant in phase with the recent state arrivals (median phase)."""
@@ -569,7 +601,7 @@ class OffboardApp:
     def summary(self, code: ExitCode, reason: str) -> dict:
         err = self.rows["err"]
         U = self.rows["U"]
-        timing = self.stats.statistics(getattr(self, "overruns", 0))
+        timing = self.stats.statistics(self.overruns)
         out = {
             "exit_code": int(code),
             "exit_name": code.name,
@@ -586,6 +618,7 @@ class OffboardApp:
             "tracking_rmse_m": math.sqrt(sum(e * e for e in err) / len(err)) if err else math.nan,
             "tracking_max_error_m": max(err) if err else math.nan,
             "timing": timing,
+            "timing_flight": self.stats_flight.statistics(self._flight_overruns),
             "session": dict(self.session.stats),
         }
         if U:
@@ -600,7 +633,7 @@ class OffboardApp:
 
 
 def format_summary(s: dict) -> str:
-    t = s["timing"]
+    t = s["timing_flight"] if s["flight_ticks"] > 1 else s["timing"]
     lines = [
         f"offboard: {s['exit_name']} ({s['exit_code']}): {s['reason']}",
         f"  {s['controller']} -> {s['output']} at {s['rate_hz']:g} Hz"
@@ -620,9 +653,11 @@ def format_summary(s: dict) -> str:
             )
         )
     lines.append(
-        "  timing: rate {:.2f} Hz (target {:.0f}), lateness p50/p99/max {:.3f}/{:.3f}/{:.3f} ms, "
+        "  timing ({}): rate {:.2f} Hz (target {:.0f}), "
+        "lateness p50/p99/max {:.3f}/{:.3f}/{:.3f} ms, "
         "overruns {}, state age p50/p99 {:.3f}/{:.3f} ms, e2e p50/p99 {:.3f}/{:.3f} ms, "
         "compute p50/p99 {:.0f}/{:.0f} us, stale {}".format(
+            "flight" if s["flight_ticks"] > 1 else "all ticks",
             t["achieved_rate_hz"],
             t["target_rate_hz"],
             t["lateness_p50_ms"],

@@ -58,14 +58,23 @@ def diag_columns(diag: dict) -> list[str]:
 
 
 def diag_values(diag: dict, cols: list[str]) -> list:
-    flat = {}
-    for name, v in diag.items():
+    """The diag entries flattened in the order of :func:`diag_columns` (nan if missing)."""
+    out = []
+    for v in diag.values():
         if isinstance(v, (tuple, list)):
-            for i, x in enumerate(v):
-                flat[f"diag_{name}_{i}"] = x
+            out.extend(v)
         elif isinstance(v, (int, float)):
-            flat[f"diag_{name}"] = v
-    return [flat.get(c, math.nan) for c in cols]
+            out.append(v)
+    if len(out) != len(cols):  # a step with other diag keys (e.g. the fallback): by name
+        flat = {}
+        for name, v in diag.items():
+            if isinstance(v, (tuple, list)):
+                for i, x in enumerate(v):
+                    flat[f"diag_{name}_{i}"] = x
+            elif isinstance(v, (int, float)):
+                flat[f"diag_{name}"] = v
+        return [flat.get(c, math.nan) for c in cols]
+    return out
 
 
 class TlogWriter:

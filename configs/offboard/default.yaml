@@ -42,7 +42,7 @@ scheduler:
   rate_hz: null                    # null: the scenario's control_rate_hz
   stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
   align_to_state: true             # deadlines 'align_margin_s' after the state arrivals
-  align_margin_s: 0.0002
+  align_margin_s: 0.0001
   timer_slack_ns: 1                # PERFORMANCE_NOTES: 50 us default slack -> ~13 us lateness
 compensation:
   enabled: false

@@ -66,6 +66,7 @@ MAV_RESULT_NAMES = {
 MSG_ID_ODOMETRY = 331
 MAV_LANDED_STATE_ON_GROUND = 1
 APM_GUIDED, APM_LAND, APM_LOITER = 4, 9, 5
+TIMESYNC_PERIOD_S = 0.5  # TIMESYNC requests while streaming
 
 
 class ExitCode(enum.IntEnum):
@@ -617,6 +618,15 @@ class Session:
                 self.exit_reason = "heartbeat but no ODOMETRY state stream"
                 self._set_phase(Phase.DONE, now_s)
             return
+        if self.streaming and now_s - self._timesync_sent_at >= TIMESYNC_PERIOD_S:
+            # keep refining offset and round trip (the estimator keeps the best
+            # of its window), as PX4's own timesync does
+            ts1 = int(now_s * 1e9)
+            self._timesync_pending.add(ts1)
+            if len(self._timesync_pending) > 50:
+                self._timesync_pending = {ts1}
+            self._send(self.mav.timesync_encode(0, ts1))
+            self._timesync_sent_at = now_s
         if ph in (Phase.ARM, Phase.SWITCH, Phase.SAFE, Phase.DISARM):
             r = self._pump_commands(now_s)
             if r is not True:

@@ -9,7 +9,8 @@ catch-up ticks. The scheduler does not sleep: the caller waits until
 
 :meth:`align` shifts the grid so that deadlines fall ``margin`` after a
 reference instant (e.g. the arrival phase of the vehicle's state stream), at
-most once per call and only forwards in time.
+most once per call and only forwards in time, never closer than half a
+period to the previous tick.
 """
 
 from __future__ import annotations
@@ -46,7 +47,10 @@ class TickScheduler:
         """Re-phase the grid: deadlines at ref_s + margin_s + n * period, the next
         one after ``now_s``; tick indices keep counting from the current one."""
         phase = ref_s + margin_s
-        n = math.ceil((now_s - phase) / self.period_s)
-        next_deadline = phase + n * self.period_s
+        T = self.period_s
+        # first grid point at least half a period ahead: a re-phase never makes
+        # two ticks closer than T / 2 (no burst)
+        n = math.ceil((now_s + T / 2.0 - phase) / T)
+        next_deadline = phase + n * T
         # keep k + 1 as the index of that deadline
         self.t0_s = next_deadline - (self.k + 1) * self.period_s

@@ -72,7 +72,7 @@ def test_align_puts_the_next_deadline_after_now_in_phase(ref, margin, now):
     sched.align(ref, margin, now)
     k, d = sched.next_tick(now)
     assert k == k_before + 1
-    assert now <= d + 1e-9 < now + 0.004 + 1e-9
+    assert now + 0.002 - 1e-9 <= d < now + 0.006 + 1e-9  # >= T/2 ahead: no burst
     phase = (d - ref - margin) / 0.004
     assert abs(phase - round(phase)) < 1e-6
 
