@@ -22,13 +22,22 @@ M = mavlink
 
 
 class LockstepClient:
-    def __init__(self, port: int, sysid: int = 255, compid: int = 190) -> None:
+    def __init__(
+        self,
+        port: int,
+        sysid: int = 255,
+        compid: int = 190,
+        decode_ids: frozenset[int] | None = None,
+    ) -> None:
+        """``decode_ids``: decode only these message ids (None: all); skipping the
+        vehicle's other streams without decoding them keeps the handshake fast."""
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(5.0)
         self.mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.peer: tuple[str, int] | None = None
+        self.decode_ids = decode_ids
         self.inbox: deque[M.MAVLink_message] = deque()  # received, not yet consumed
 
     def send(self, msg: M.MAVLink_message) -> None:
@@ -48,6 +57,8 @@ class LockstepClient:
             data, addr = self.sock.recvfrom(65535)
             self.peer = addr
             found = None
+            if self.decode_ids is not None:
+                data = b"".join(f for f in _frames(data) if _msgid(f) in self.decode_ids)
             for m in self.mav.parse_buffer(data) or []:
                 if found is None and pred(m):
                     found = m
@@ -79,3 +90,26 @@ class LockstepClient:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def _frames(data: bytes) -> list[bytes]:
+    """Split a datagram into whole MAVLink 1/2 frames (without decoding them)."""
+    out, i, n = [], 0, len(data)
+    while i + 2 <= n:
+        magic, plen = data[i], data[i + 1]
+        if magic == 0xFD:
+            size = 12 + plen + (13 if i + 2 < n and data[i + 2] & 1 else 0)
+        elif magic == 0xFE:
+            size = 8 + plen
+        else:
+            i += 1
+            continue
+        out.append(data[i : i + size])
+        i += size
+    return out
+
+
+def _msgid(frame: bytes) -> int:
+    if frame[0] == 0xFD and len(frame) >= 10:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    return frame[5] if len(frame) > 5 else -1

@@ -88,6 +88,8 @@ class Runner:
         self.overruns = 0
         self.steps = 0
         self.lockstep_steps = 0
+        self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
+        self.lockstep_integrate_s = 0.0  # integrating the control periods
         self._wall0 = monotonic()
 
     # ------------------------------------------------------------ shared
@@ -110,17 +112,21 @@ class Runner:
     def _flush_outbox(
         self, t_link: float, t_sim: float, exempt: tuple[int, ...] = (), impair: bool = True
     ) -> None:
+        """Encode, log and send the server's outbox; frames due together share datagrams."""
         outbox, self.server.outbox = self.server.outbox, []
+        now_frames = []
         for msg in outbox:
             frame = self.codec.encode(msg)
             if self.logs:
                 self.logs.tlog.write(self._link_time_unix(t_sim), frame)
             if not impair or self.downlink.passthrough or msg.get_msgId() in exempt:
-                self.transport.send(frame)
+                now_frames.append(frame)
             else:
                 self.downlink.push(t_link, frame)
-        for frame in self.downlink.pop_due(t_link):
-            self.transport.send(frame)
+        if self.downlink.queue:
+            now_frames.extend(self.downlink.pop_due(t_link))
+        if now_frames:
+            self.transport.send_frames(now_frames)
 
     def _decode(self, data: bytes, t_sim: float) -> list[M.MAVLink_message]:
         msgs = self.codec.decode(data)
@@ -212,6 +218,7 @@ class Runner:
             server.telemetry(t_k, force=HANDSHAKE)
             self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
             answered = False
+            t_wait0 = self.monotonic()
             while not answered and not self.stop:
                 if not pending:
                     now = self.monotonic()
@@ -235,6 +242,8 @@ class Runner:
                     self._flush_outbox(t_k, t_k, impair=False)
             if not answered:
                 break
+            t_int0 = self.monotonic()
+            self.lockstep_wait_s += t_int0 - t_wait0
             for _ in range(n_sub):
                 for s in queue.pop_due(v.t_s + 1e-12):
                     v.submit_setpoint(s)
@@ -242,6 +251,7 @@ class Runner:
                 v.step()
                 self.steps += 1
             self.lockstep_steps += 1
+            self.lockstep_integrate_s += self.monotonic() - t_int0
             n += 1
         if self.logs:
             self.logs.flush()
@@ -254,6 +264,8 @@ class Runner:
             "sim_time_s": v.t_s,
             "physics_steps": self.steps,
             "lockstep_steps": self.lockstep_steps,
+            "lockstep_wait_s": round(self.lockstep_wait_s, 6),
+            "lockstep_integrate_s": round(self.lockstep_integrate_s, 6),
             "lateness_p50_ms": _percentile(late, 50) * 1e3 if late else None,
             "lateness_p99_ms": _percentile(late, 99) * 1e3 if late else None,
             "lateness_max_ms": late[-1] * 1e3 if late else None,

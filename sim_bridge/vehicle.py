@@ -12,7 +12,7 @@ import random
 from dataclasses import dataclass
 
 from quadcore.airframe import VehicleParams
-from quadcore.rotations import enu_to_ned, flu_to_frd, q_enu_flu_to_ned_frd
+from quadcore.rotations import flu_to_frd, quat_conj, quat_rotate
 from quadcore.scenario import ScenarioSpec
 from sim_bridge.config import FcSpec
 from sim_bridge.disturbances import Disturbances
@@ -23,6 +23,7 @@ from sim_bridge.fc.loops import StateNed, yaw_of
 from sim_bridge.fc.modes import Mode
 from sim_bridge.fc.setpoints import AttitudeSetpoint, Setpoint, SetpointStats
 
+_SQRT_HALF = math.sqrt(0.5)
 LANDED_UNDEFINED, LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 0, 1, 2, 3, 4
 
 
@@ -74,6 +75,8 @@ class Vehicle:
             self.x = self.ground.landed_state(start_enu, yaw_enu)
         self.on_ground = not airborne
         self.k = 0
+        self._state_k = -1
+        self._state: StateNed | None = None
         self.home_ned_m = (start_enu[1], start_enu[0], 0.0)
         self.fc_params = FcParams(
             offboard_loss_timeout_s=fc.offboard_loss_timeout_s,
@@ -111,21 +114,26 @@ class Vehicle:
 
     # --------------------------------------------------------------- state
     def state_ned(self) -> StateNed:
+        """The state in world NED / body FRD (cached per physics step)."""
+        if self._state_k == self.k:
+            return self._state
         x = self.x
-        return StateNed(
-            enu_to_ned((x[0], x[1], x[2])),
-            enu_to_ned((x[3], x[4], x[5])),
-            q_enu_flu_to_ned_frd((x[6], x[7], x[8], x[9])),
-            flu_to_frd((x[10], x[11], x[12])),
-        )
+        w, qx, qy, qz = x[6], x[7], x[8], x[9]
+        s = _SQRT_HALF
+        # q_ned_frd = Q_NED_ENU (x) q_enu_flu (x) Q_FLU_FRD, expanded (same as
+        # quadcore.rotations.q_enu_flu_to_ned_frd up to the sign; unit as the plant keeps q)
+        q = (s * (w + qz), s * (qx + qy), s * (qx - qy), s * (w - qz))
+        if q[0] < 0.0:
+            q = (-q[0], -q[1], -q[2], -q[3])
+        self._state = StateNed((x[1], x[0], -x[2]), (x[4], x[3], -x[5]), q, (x[10], -x[11], -x[12]))
+        self._state_k = self.k
+        return self._state
 
     def snapshot(self) -> Snapshot:
         s = self.state_ned()
         a_enu = self._accel_enu
         # specific force = R^T (a - g) in FLU, then FRD
         sf_enu = (a_enu[0], a_enu[1], a_enu[2] + self.params.gravity_m_s2)
-        from quadcore.rotations import quat_conj, quat_rotate
-
         q_enu_flu = (self.x[6], self.x[7], self.x[8], self.x[9])
         sf_flu = quat_rotate(quat_conj(q_enu_flu), sf_enu)
         return Snapshot(
@@ -165,7 +173,7 @@ class Vehicle:
         self.w_cmd = self.onboard.update(self.k, st, cmd, self.setpoint, self.on_ground)
         self.dist = self.disturbances.sample(self.t_s)
         x_next, self.on_ground = self.ground.step(self.x, self.w_cmd, self.dt, self.dist)
-        if not all(math.isfinite(v) for v in x_next):  # never happens with validated inputs
+        if not math.isfinite(sum(x_next)):  # never happens with validated inputs
             raise FloatingPointError(f"non-finite plant state at t={self.t_s}")
         self.x = x_next
         self.k += 1

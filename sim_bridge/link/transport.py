@@ -7,7 +7,6 @@ datagram ("reply to whoever talks"), at most ``max_peers`` of them.
 
 from __future__ import annotations
 
-import errno
 import select
 import socket
 
@@ -25,6 +24,7 @@ class UdpTransport:
         self.bound: Address = self.sock.getsockname()
         self.peers: list[Address] = list(dict.fromkeys(peers))
         self.max_peers = max_peers
+        self.mtu = 1400
         self.rx_datagrams = 0
         self.tx_datagrams = 0
         self.tx_errors = 0
@@ -56,11 +56,20 @@ class UdpTransport:
             try:
                 self.sock.sendto(data, addr)
                 self.tx_datagrams += 1
-            except OSError as exc:  # nobody listening (ECONNREFUSED) or buffer full
-                if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS):
-                    self.tx_errors += 1
-                else:
-                    self.tx_errors += 1
+            except OSError:  # nobody listening (ECONNREFUSED), buffer full: UDP drops
+                self.tx_errors += 1
+
+    def send_frames(self, frames: list[bytes]) -> None:
+        """Send whole MAVLink frames, packed into datagrams of at most ``mtu`` bytes
+        (as PX4 does; MAVLink parsers accept several frames per datagram)."""
+        buf = b""
+        for f in frames:
+            if buf and len(buf) + len(f) > self.mtu:
+                self.send(buf)
+                buf = b""
+            buf += f
+        if buf:
+            self.send(buf)
 
     def close(self) -> None:
         self.sock.close()

@@ -110,3 +110,23 @@ def test_thrust_torque_and_motor_semantics_match_mixer():
     _U1, U2, _U3, _U4 = v.plant.mixer.forward(v.w_cmd)
     tq_rp = PARAMS.thrust_coeff_N_s2 * PARAMS.arm_length_m * w_max**2
     assert abs(U2 - 0.1 * tq_rp) < 1e-9  # FRD roll = FLU roll (x unchanged)
+
+
+def test_vehicle_state_ned_matches_the_rotation_helpers():
+    import random
+
+    from quadcore.rotations import enu_to_ned, flu_to_frd, q_enu_flu_to_ned_frd, quat_normalize
+
+    v = Vehicle(PARAMS, SCENARIO, CFG.fc, "hover")
+    rng = random.Random(0)
+    for _ in range(200):
+        q = quat_normalize(tuple(rng.gauss(0, 1) for _ in range(4)))
+        v.x = [rng.uniform(-5, 5) for _ in range(6)] + list(q) + [rng.uniform(-1, 1)] * 3 + [0] * 4
+        v.k += 1  # invalidates the per-step cache
+        s = v.state_ned()
+        ref = q_enu_flu_to_ned_frd(q)
+        sign = 1.0 if ref[0] * s.q_ned_frd[0] + ref[1] * s.q_ned_frd[1] >= 0 else -1.0
+        assert max(abs(a - sign * b) for a, b in zip(s.q_ned_frd, ref, strict=True)) < 1e-12
+        assert s.pos_ned_m == enu_to_ned(tuple(v.x[0:3]))
+        assert s.vel_ned_m_s == enu_to_ned(tuple(v.x[3:6]))
+        assert s.omega_frd_rad_s == flu_to_frd(tuple(v.x[10:13]))

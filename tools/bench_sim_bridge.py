@@ -1,0 +1,146 @@
+"""Benchmark of sim_bridge (not a test): real-time CPU share and physics lateness with
+ODOMETRY at 250 Hz, and the lockstep real-time factor with a minimal 250 Hz client.
+
+    /tmp/venv/bin/python tools/bench_sim_bridge.py [--seconds 10] [--lockstep-steps 5000]
+
+Targets (issue 3): <= 40 % of one core, lateness p99 <= 1 ms on an idle machine,
+lockstep >= 10x real time. Prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from sim_bridge.lockstep_client import LockstepClient  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+M = mavlink
+HOVER_THRUST = 2.25 * 9.81 / 64.8
+STREAMS_OFF = (0, 1, 24, 30, 31, 32, 33, 105, 111, 141, 147, 242, 245)  # all but 331 and 375
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(api_port: int, *extra: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "sim_bridge.cli", "--udp", str(api_port), "--gcs-port", "0",
+           "--bind-port", str(_free_port()), *extra]  # fmt: skip
+    p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p.stdout.readline()
+    return p
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _stop(p: subprocess.Popen) -> dict:
+    p.send_signal(signal.SIGINT)
+    _out, err = p.communicate(timeout=10)
+    line = [ln for ln in err.splitlines() if ln.startswith("sim_bridge: stats ")][-1]
+    return json.loads(line.split("sim_bridge: stats ", 1)[1])
+
+
+def bench_realtime(seconds: float) -> dict:
+    port = _free_port()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(0.01)
+    mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav.robust_parsing = True
+    p = _start(port)
+    data, peer = sock.recvfrom(65535)
+    sock.sendto(M.MAVLink_command_long_message(1, 1, 511, 0, 331, 4000, 0, 0, 0, 0, 0)
+                .pack(mav), peer)  # fmt: skip  # ODOMETRY at 250 Hz
+    n_odo = 0
+    end = time.monotonic() + 1.0  # settle, then count only what arrives in the window
+    while time.monotonic() < end:
+        try:
+            sock.recvfrom(65535)
+        except TimeoutError:
+            pass
+    cpu0, wall0 = _cpu_s(p.pid), time.monotonic()
+    while time.monotonic() - wall0 < seconds:
+        try:
+            data, _ = sock.recvfrom(65535)
+        except TimeoutError:
+            continue
+        n_odo += sum(m.get_type() == "ODOMETRY" for m in mav.parse_buffer(data) or [])
+    cpu1, wall1 = _cpu_s(p.pid), time.monotonic()
+    stats = _stop(p)
+    sock.close()
+    return {
+        "cpu_share_of_one_core": round((cpu1 - cpu0) / (wall1 - wall0), 3),
+        "odometry_rate_hz": round(n_odo / (wall1 - wall0), 1),
+        "physics_lateness_p50_ms": round(stats["lateness_p50_ms"], 3),
+        "physics_lateness_p99_ms": round(stats["lateness_p99_ms"], 3),
+        "physics_lateness_max_ms": round(stats["lateness_max_ms"], 3),
+        "overruns": stats["overruns"],
+        "physics_steps": stats["physics_steps"],
+    }
+
+
+def bench_lockstep(steps: int, only_odometry: bool) -> dict:
+    """``only_odometry``: the client first turns off the streams it does not use
+    (SET_MESSAGE_INTERVAL -1), as a controller that needs only the state would."""
+    port = _free_port()
+    client = LockstepClient(
+        port, decode_ids=frozenset({M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_COMMAND_ACK})
+    )
+    p = _start(port, "--lockstep", "--start", "hover")
+    q = [1.0, 0.0, 0.0, 0.0]
+    odom = client.wait_odometry()
+    if only_odometry:
+        for msg_id in STREAMS_OFF:
+            client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1)
+    t0 = time.monotonic()
+    for _ in range(steps):
+        client.attitude_target(odom, q, HOVER_THRUST)
+        odom = client.wait_odometry()
+    wall = time.monotonic() - t0
+    sim_s = odom.time_usec * 1e-6
+    client.close()
+    stats = _stop(p)
+    return {
+        "vehicle_wait_s": stats["lockstep_wait_s"],
+        "vehicle_integrate_s": stats["lockstep_integrate_s"],
+        "other_streams": "off" if only_odometry else "default rates",
+        "lockstep_steps": steps,
+        "sim_time_s": sim_s,
+        "wall_time_s": round(wall, 3),
+        "real_time_factor": round(sim_s / wall, 2),
+        "exchanges_per_s": round(steps / wall, 1),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="real-time measurement window")
+    ap.add_argument("--lockstep-steps", type=int, default=5000, help="lockstep steps (250 Hz)")
+    args = ap.parse_args()
+    out = {
+        "realtime": bench_realtime(args.seconds),
+        "lockstep_default_streams": bench_lockstep(args.lockstep_steps, False),
+        "lockstep_odometry_only": bench_lockstep(args.lockstep_steps, True),
+    }
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
