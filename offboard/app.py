@@ -23,6 +23,7 @@ import resource
 import signal
 import time
 import traceback
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +41,7 @@ from offboard.link.transport import Transport, UdpTransport
 from offboard.reference import RefSample
 from offboard.runlog import RunLog, diag_columns, diag_values, read_ticks
 from offboard.timing.clock import Clock, WallClock, set_timer_slack
-from offboard.timing.latency import LatencyCompensator, TimingStats, percentile
+from offboard.timing.latency import LatencyCompensator, TimingStats
 from offboard.timing.scheduler import TickScheduler
 from offboard.vehicle_process import VehicleProcess, vehicle_command
 from quadcore.airframe import Mixer, VehicleParams
@@ -139,6 +140,8 @@ class OffboardApp:
         self._flight_overruns = 0
         self.overruns = 0
         self._poll_phase = 0.5
+        # (time the command starts to act, U) of the recent commands, control timeline
+        self._in_flight: deque[tuple[float, tuple[float, ...]]] = deque(maxlen=256)
         self._fly_wall: list[float | None] = [None, None]
         self._t_start = 0.0
 
@@ -278,15 +281,17 @@ class OffboardApp:
             if plan.reset_controller:
                 self.ctrl.reset()
             state = sample.state
-            comp = self.cfg.compensation
-            if comp.enabled:
-                horizon = comp.latency_s
-                if horizon is None:
-                    horizon = self._measured_latency_s(age)
-                if out is not None:
-                    state = self.compensator.predict(state, out.U, horizon)
+            t_tick = k * self.period_s
+            uplink = self._uplink_latency_s()
+            if self.cfg.compensation.enabled and self._in_flight:
+                # predict from the sample time to when this tick's command lands,
+                # replaying the commands still in flight (eq 1-3, nominal vehicle)
+                state = self.compensator.predict_piecewise(
+                    state, list(self._in_flight), t_tick - age, t_tick + uplink
+                )
             out = self.ctrl.step(state, plan.reference, self.period_s)
             self.last_out = out
+            self._in_flight.append((t_tick + uplink, out.U))
             self.last_fresh_tick_s = wake_s
         elif stale:
             if (
@@ -327,9 +332,17 @@ class OffboardApp:
         if self.log:
             self._log_row(k, plan, sample, out, msg, wake_s - deadline_s, age, e2e, compute, stale)
 
-    def _measured_latency_s(self, age: float) -> float:
-        e2e = self.stats.e2e_s[-200:]
-        return percentile(e2e, 50) if e2e else age
+    def _uplink_latency_s(self) -> float:
+        """Setpoint send -> applied at the vehicle: compensation.latency_s if set;
+        else in lockstep the bundled vehicle's injected latency (simulated time,
+        not measurable from here), in real time half the best TIMESYNC round trip."""
+        comp = self.cfg.compensation
+        if comp.latency_s is not None:
+            return comp.latency_s
+        if self.cfg.lockstep:
+            return self.cfg.bundled.latency_s if self.cfg.vehicle == "bundled" else 0.0
+        rtt = self.session.timesync.rtt_s
+        return rtt / 2.0 if rtt is not None else 0.0
 
     def _log_row(self, k, plan, sample, out, msg, late, age, e2e, compute, stale) -> None:
         s = sample.state

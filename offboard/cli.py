@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None)
     ap.add_argument("--compensate", action=argparse.BooleanOptionalAction, default=None,
                     help="latency compensation (predict the state forward)")  # fmt: skip
+    ap.add_argument("--compensation-latency-ms", type=float,
+                    help="latency the compensator assumes (default: measured)")  # fmt: skip
     ap.add_argument("--latency-ms", type=float, help="bundled vehicle: injected link latency")
     ap.add_argument("--jitter-ms", type=float, help="bundled vehicle: uniform extra delay")
     ap.add_argument("--loss", type=float, help="bundled vehicle: datagram loss probability")
@@ -102,6 +104,8 @@ def load(args: argparse.Namespace):
             cfg = replace_nested(cfg, key, v)
     if args.latency_ms is not None:
         cfg = replace_nested(cfg, "bundled.latency_s", args.latency_ms * 1e-3)
+    if args.compensation_latency_ms is not None:
+        cfg = replace_nested(cfg, "compensation.latency_s", args.compensation_latency_ms * 1e-3)
     if args.jitter_ms is not None:
         cfg = replace_nested(cfg, "bundled.jitter_s", args.jitter_ms * 1e-3)
     if args.loss is not None:

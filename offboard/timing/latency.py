@@ -105,6 +105,34 @@ class LatencyCompensator:
         self.I = (I.x, I.y, I.z)
         self.max_substep_s = max_substep_s
 
+    def predict_piecewise(
+        self,
+        s: VehicleState,
+        commands: list[tuple[float, tuple[float, ...]]],
+        t_from_s: float,
+        t_to_s: float,
+    ) -> VehicleState:
+        """The state sampled at ``t_from_s`` predicted to ``t_to_s`` under the
+        commands in flight: ``commands`` = [(time it starts to act, U), ...] in
+        time order; each acts until the next one starts (before the first: the
+        first)."""
+        if t_to_s <= t_from_s or not commands:
+            return s
+        n = len(commands)
+        i = 0  # the command acting at t
+        while i + 1 < n and commands[i + 1][0] <= t_from_s:
+            i += 1
+        t = t_from_s
+        while t < t_to_s:
+            t_end = min(commands[i + 1][0], t_to_s) if i + 1 < n else t_to_s
+            if t_end > t:
+                s = self.predict(s, commands[i][1], t_end - t)
+                t = t_end
+            if i + 1 >= n:
+                break
+            i += 1
+        return s
+
     def predict(self, s: VehicleState, U: tuple[float, ...], horizon_s: float) -> VehicleState:
         if horizon_s <= 0.0:
             return s

@@ -134,3 +134,20 @@ def test_compensation_predicts_motion_forward():
     # a roll moment accelerates the roll rate by U2 / Ix
     p = comp.predict(s, (0.0, 0.1, 0.0, 0.0), h)
     assert p.omega_flu[0] == pytest.approx(0.5 + 0.1 / VEHICLE.inertia_kg_m2.x * h, rel=1e-9)
+
+
+def test_piecewise_prediction_replays_the_commands_in_flight():
+    comp = LatencyCompensator(VEHICLE)
+    s = VehicleState((0.0, 0.0, 5.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+    mg = VEHICLE.mass_kg * VEHICLE.gravity_m_s2
+    hover, off = (mg, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0)
+    # one command for the whole horizon = predict()
+    a = comp.predict_piecewise(s, [(-1.0, off)], 0.0, 0.02)
+    assert a == comp.predict(s, off, 0.02)
+    # hover until 0.01, then no thrust: falls for 0.01 s only
+    b = comp.predict_piecewise(s, [(-0.5, hover), (0.01, off), (0.5, hover)], 0.0, 0.02)
+    assert b.vel_enu[2] == pytest.approx(-VEHICLE.gravity_m_s2 * 0.01, rel=1e-9)
+    # a command starting after the horizon is not used; empty history: unchanged
+    c = comp.predict_piecewise(s, [(-0.5, hover), (0.03, off)], 0.0, 0.02)
+    assert c.vel_enu[2] == pytest.approx(0.0, abs=1e-12)
+    assert comp.predict_piecewise(s, [], 0.0, 0.02) is s
