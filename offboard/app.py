@@ -555,7 +555,11 @@ class OffboardApp:
             if self.vehicle_proc is not None:
                 rc = self.vehicle_proc.stop()
                 self._event(f"bundled vehicle stopped (exit code {rc})")
-            summary = self.summary(code, reason)
+            try:
+                summary = self.summary(code, reason)
+            except Exception:  # never lose the logs over a statistic
+                summary = {"exit_code": int(code), "exit_name": code.name, "reason": reason,
+                           "summary_error": traceback.format_exc()}  # fmt: skip
             summary["wall_s"] = self.clock.now_s() - self._t_start
             summary["flight_wall_s"] = self._flight_wall_s()
             ru_self = resource.getrusage(resource.RUSAGE_SELF)
@@ -628,21 +632,34 @@ class OffboardApp:
             "timesync_rtt_ms": (self.session.timesync.rtt_s or math.nan) * 1e3,
             "flight_ticks": len(err),
             "flight_time_s": self.rows["t"][-1] if self.rows["t"] else 0.0,
-            "tracking_rmse_m": math.sqrt(sum(e * e for e in err) / len(err)) if err else math.nan,
+            "tracking_rmse_m": (
+                _safe(lambda: math.sqrt(sum(e * e for e in err) / len(err))) if err else math.nan
+            ),
             "tracking_max_error_m": max(err) if err else math.nan,
             "timing": timing,
             "timing_flight": self.stats_flight.statistics(self._flight_overruns),
             "session": dict(self.session.stats),
+            "compensation_failures": self.compensator.failures,
         }
         if U:
             dt = self.period_s
             for i, name in enumerate(("U1", "U2", "U3", "U4")):
-                out[f"effort_{name}_rms"] = math.sqrt(sum(u[i] ** 2 for u in U) / len(U))
+                out[f"effort_{name}_rms"] = _safe(
+                    lambda i=i: math.sqrt(sum(u[i] ** 2 for u in U) / len(U))
+                )
                 out[f"effort_{name}_max_abs"] = max(abs(u[i]) for u in U)
-            out["effort_moments_integral_N2_m2_s"] = sum(
-                (u[1] ** 2 + u[2] ** 2 + u[3] ** 2) * dt for u in U
+            out["effort_moments_integral_N2_m2_s"] = _safe(
+                lambda: sum((u[1] ** 2 + u[2] ** 2 + u[3] ** 2) * dt for u in U)
             )
         return out
+
+
+def _safe(f) -> float:
+    """A statistic of a diverged run may overflow: it is then infinite."""
+    try:
+        return f()
+    except OverflowError:
+        return math.inf
 
 
 def format_summary(s: dict) -> str:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import socket
 import subprocess
 import sys
@@ -61,14 +62,16 @@ def run_one(controller: str, rate_hz: int, latency_ms: int, comp: bool) -> dict:
         wall = time.monotonic() - t0
         runs = list(Path(d).glob("*/summary.json"))
         if not runs:
-            raise RuntimeError(f"no summary ({p.returncode}): {p.stderr[-2000:]}")
-        s = json.loads(runs[0].read_text())
+            print(f"run failed ({p.returncode}): {p.stderr[-2000:]}", file=sys.stderr)
+            s = {"exit_code": p.returncode, "exit_name": "NO_SUMMARY", "flight_time_s": 0.0}
+        else:
+            s = json.loads(runs[0].read_text())
     completed = s["exit_code"] == 0
     status = (
         ("stable" if s["tracking_max_error_m"] < 1.0 else "poor")
         if completed
         else f"div@{s['flight_time_s']:.1f}"
-        if s["exit_name"] == "DIVERGED"
+        if s.get("exit_name") == "DIVERGED"
         else s["exit_name"]
     )
     return {
@@ -78,8 +81,8 @@ def run_one(controller: str, rate_hz: int, latency_ms: int, comp: bool) -> dict:
         "compensation": comp,
         "status": status,
         "exit": s["exit_name"],
-        "rmse_m": s["tracking_rmse_m"],
-        "max_error_m": s["tracking_max_error_m"],
+        "rmse_m": s.get("tracking_rmse_m"),
+        "max_error_m": s.get("tracking_max_error_m"),
         "U1_rms_N": s.get("effort_U1_rms"),
         "U2_max_N_m": s.get("effort_U2_max_abs"),
         "U3_max_N_m": s.get("effort_U3_max_abs"),
@@ -145,7 +148,7 @@ def main() -> int:
             print(
                 f"{r['controller']:6s} comp={'on ' if r['compensation'] else 'off'} "
                 f"{r['rate_hz']:3d} Hz {r['latency_ms']:2d} ms: {r['status']:8s} "
-                f"rmse {r['rmse_m']:.4f} m  ({r['wall_s']:.1f} s)",
+                f"rmse {r['rmse_m'] or math.nan:.4f} m  ({r['wall_s']:.1f} s)",
                 flush=True,
             )
     elapsed = time.monotonic() - t0

@@ -104,6 +104,7 @@ class LatencyCompensator:
         I = vehicle.inertia_kg_m2
         self.I = (I.x, I.y, I.z)
         self.max_substep_s = max_substep_s
+        self.failures = 0  # predictions that blew up (the measured state was used)
 
     def predict_piecewise(
         self,
@@ -115,9 +116,20 @@ class LatencyCompensator:
         """The state sampled at ``t_from_s`` predicted to ``t_to_s`` under the
         commands in flight: ``commands`` = [(time it starts to act, U), ...] in
         time order; each acts until the next one starts (before the first: the
-        first)."""
+        first). A prediction that is not finite returns ``s`` (counted in
+        ``failures``)."""
         if t_to_s <= t_from_s or not commands:
             return s
+        try:
+            p = self._piecewise(s, commands, t_from_s, t_to_s)
+        except (ValueError, OverflowError):  # inf/nan angles far outside the envelope
+            p = None
+        if p is None or not all(math.isfinite(v) for v in (*p.pos_enu, *p.vel_enu, *p.euler_rad)):
+            self.failures += 1
+            return s  # a prediction that blew up is worse than the measured state
+        return p
+
+    def _piecewise(self, s, commands, t_from_s: float, t_to_s: float) -> VehicleState:
         n = len(commands)
         i = 0  # the command acting at t
         while i + 1 < n and commands[i + 1][0] <= t_from_s:

@@ -151,3 +151,10 @@ def test_piecewise_prediction_replays_the_commands_in_flight():
     c = comp.predict_piecewise(s, [(-0.5, hover), (0.03, off)], 0.0, 0.02)
     assert c.vel_enu[2] == pytest.approx(0.0, abs=1e-12)
     assert comp.predict_piecewise(s, [], 0.0, 0.02) is s
+
+
+def test_a_prediction_that_blows_up_returns_the_measured_state():
+    comp = LatencyCompensator(VEHICLE)
+    s = VehicleState((0.0, 0.0, 5.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1e3, 1e3, 0.0), 0.0)
+    out = comp.predict_piecewise(s, [(0.0, (60.0, 1e9, 1e9, 1e9))], 0.0, 0.5)
+    assert out is s and comp.failures == 1
