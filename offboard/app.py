@@ -140,6 +140,7 @@ class OffboardApp:
         self._flight_overruns = 0
         self.overruns = 0
         self._poll_phase = 0.5
+        self.scheduler: TickScheduler | None = None
         # (time the command starts to act, U) of the recent commands, control timeline
         self._in_flight: deque[tuple[float, tuple[float, ...]]] = deque(maxlen=256)
         self._fly_wall: list[float | None] = [None, None]
@@ -640,6 +641,12 @@ class OffboardApp:
             "timing_flight": self.stats_flight.statistics(self._flight_overruns),
             "session": dict(self.session.stats),
             "compensation_failures": self.compensator.failures,
+            "link": {
+                "codec": self.codec.statistics(),
+                "transport": self.transport.statistics(),
+                "scheduler": self.scheduler.statistics() if self.scheduler else None,
+                "received_messages": self.rx_count,
+            },
         }
         if U:
             dt = self.period_s

@@ -21,8 +21,11 @@ class MavCodec:
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.bad_frames = 0
+        self.encoded = 0
+        self.decoded = 0
 
     def encode(self, msg: mavlink2.MAVLink_message) -> bytes:
+        self.encoded += 1
         return msg.pack(self.mav)
 
     def decode(self, data: bytes) -> list[mavlink2.MAVLink_message]:
@@ -37,4 +40,13 @@ class MavCodec:
                 self.bad_frames += 1
             else:
                 out.append(m)
+        self.decoded += len(out)
+        # a datagram carries whole frames: drop a partial tail so that it cannot
+        # swallow the next datagram
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
         return out
+
+    def statistics(self) -> dict[str, int]:
+        return {"encoded": self.encoded, "decoded": self.decoded, "bad_frames": self.bad_frames}

@@ -18,6 +18,7 @@ class Transport(Protocol):
     def send(self, data: bytes) -> bool: ...
     def recv_all(self) -> list[bytes]: ...
     def wait_readable(self, timeout_s: float) -> bool: ...
+    def statistics(self) -> dict[str, int]: ...
     def close(self) -> None: ...
 
 
@@ -71,6 +72,13 @@ class UdpTransport:
             return False
         return bool(r)
 
+    def statistics(self) -> dict[str, int]:
+        return {
+            "sent": self.sent,
+            "dropped_no_peer": self.dropped_no_peer,
+            "send_errors": self.send_errors,
+        }
+
     def close(self) -> None:
         self.sock.close()
 
@@ -94,6 +102,9 @@ class MemoryTransport:
 
     def wait_readable(self, timeout_s: float) -> bool:
         return bool(self.inbox)
+
+    def statistics(self) -> dict[str, int]:
+        return {}
 
     def close(self) -> None:
         pass

@@ -54,3 +54,11 @@ class TickScheduler:
         next_deadline = phase + n * T
         # keep k + 1 as the index of that deadline
         self.t0_s = next_deadline - (self.k + 1) * self.period_s
+
+    def statistics(self) -> dict[str, float]:
+        return {
+            "period_s": self.period_s,
+            "ticks_planned": self.k + 1,
+            "overruns": self.overruns,
+            "overrun_events": self.overrun_events,
+        }

@@ -240,3 +240,13 @@ def test_heartbeat_and_modes():
         )
         is None
     )
+
+
+def test_codec_survives_garbage_and_truncated_frames():
+    vehicle, client = MavCodec(1, 1), MavCodec(245, 191)
+    hb = vehicle.encode(vehicle.mav.heartbeat_encode(2, 12, 0, 0, 3))
+    assert client.decode(b"\x00garbage\xfd\x09") == []
+    assert client.decode(hb[:7]) == []  # truncated: dropped with its datagram
+    (m,) = client.decode(hb)  # the next datagram is not swallowed
+    assert m.get_type() == "HEARTBEAT"
+    assert client.statistics()["decoded"] == 1
