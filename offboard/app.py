@@ -17,6 +17,7 @@ Only this module (and cli.py) reads the wall clock.
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import math
 import resource
@@ -101,8 +102,16 @@ class OffboardApp:
         self.mixer = Mixer(self.vehicle)
         self.codec = MavCodec(cfg.link.sysid, cfg.link.compid)
         target = (cfg.link.target_sysid, cfg.link.target_compid)
+        session_spec = cfg.session
+        if cfg.vehicle == "bundled":  # the child needs time to start (imports)
+            session_spec = dataclasses.replace(
+                session_spec,
+                heartbeat_timeout_s=max(
+                    session_spec.heartbeat_timeout_s, cfg.bundled.startup_timeout_s
+                ),
+            )
         self.session = Session(
-            cfg.session,
+            session_spec,
             self.codec.mav,
             self.scenario.reference,
             self.scenario.duration_s,

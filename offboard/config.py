@@ -84,7 +84,7 @@ class BundledVehicleSpec:
     latency_s: float = spec(min=0.0, max=10.0, doc="injected link latency, each direction")
     jitter_s: float = spec(min=0.0, max=10.0)
     loss_prob: float = spec(min=0.0, max=1.0)
-    startup_timeout_s: float = spec(min=0.1, max=120.0)
+    startup_timeout_s: float = spec(min=0.1, max=120.0, doc="heartbeat wait at least this")
 
 
 @dataclass(frozen=True)

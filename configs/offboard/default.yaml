@@ -57,7 +57,7 @@ bundled:
   latency_s: 0.0                   # injected latency, each direction (sim_bridge --latency-s)
   jitter_s: 0.0
   loss_prob: 0.0
-  startup_timeout_s: 10.0
+  startup_timeout_s: 10.0          # bundled: heartbeat wait is at least this (child start-up)
 log:
   directory: runs
   tlog: true
