@@ -157,31 +157,9 @@ class OnboardControl:
         return self.w_cmd
 
     def _mix(self) -> tuple[float, ...]:
-        """Mixer with PX4-like priorities: when the rotors saturate, give up yaw
-        torque first, then roll/pitch torque (bisection on a scale factor), so the
-        collective thrust and the attitude are kept as far as possible."""
+        """quadcore.airframe.Mixer: saturation gives up yaw first, then roll/pitch,
+        then shifts the collective (attitude over thrust), as PX4's mixer does."""
         tx, ty, tz = self.torque_frd
-        U1 = self.thrust_norm * self.thrust_max_N
-        mix = self.mixer.rotor_speeds
-        w, sat = mix((U1, tx, -ty, -tz))  # FRD -> FLU moments
-        if sat:
-            w_rp, sat_rp = mix((U1, tx, -ty, 0.0))
-            if not sat_rp:
-                w = self._bisect(lambda a: mix((U1, tx, -ty, -a * tz)), w_rp)
-            else:
-                w = self._bisect(lambda a: mix((U1, a * tx, -a * ty, 0.0)), mix((U1, 0, 0, 0))[0])
-        self.w_cmd, self.saturated = w, sat
-        return w
-
-    @staticmethod
-    def _bisect(mix_at, w_ok: tuple[float, ...], iterations: int = 6) -> tuple[float, ...]:  # noqa: ANN001
-        """Largest scale in [0, 1] (to 1/64) whose mix does not saturate."""
-        lo, hi = 0.0, 1.0
-        for _ in range(iterations):
-            mid = 0.5 * (lo + hi)
-            w, sat = mix_at(mid)
-            if sat:
-                hi = mid
-            else:
-                lo, w_ok = mid, w
-        return w_ok
+        U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)  # FRD -> FLU moments
+        self.w_cmd, self.saturated = self.mixer.rotor_speeds(U)
+        return self.w_cmd
