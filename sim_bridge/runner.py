@@ -11,6 +11,7 @@ The only place that reads the wall clock (injected, so tests may replace it).
 from __future__ import annotations
 
 import ctypes
+import gc
 import json
 import math
 import random
@@ -114,6 +115,16 @@ class Runner:
     ) -> None:
         """Encode, log and send the server's outbox; frames due together share datagrams."""
         outbox, self.server.outbox = self.server.outbox, []
+        if exempt:  # lockstep: the handshake goes out first, alone, so the client
+            # computes its answer while the other streams are still being encoded
+            first = [m for m in outbox if m.get_msgId() in exempt]
+            if first:
+                frames = [self.codec.encode(m) for m in first]
+                self.transport.send_frames(frames)
+                if self.logs:
+                    for f in frames:
+                        self.logs.tlog.write(self._link_time_unix(t_sim), f)
+                outbox = [m for m in outbox if m.get_msgId() not in exempt]
         now_frames = []
         for msg in outbox:
             frame = self.codec.encode(msg)
@@ -144,6 +155,8 @@ class Runner:
             )
 
     def run(self) -> None:
+        gc.collect()
+        gc.freeze()  # long-lived setup objects leave the collector's generations
         try:
             if self.lockstep:
                 self.run_lockstep()
