@@ -33,7 +33,12 @@ from offboard.config import (
     controller_config_path,
     resolve_path,
 )
-from offboard.controllers import ControlOutput, load_controller_params, make_controller
+from offboard.controllers import (
+    ControlOutput,
+    VehicleState,
+    load_controller_params,
+    make_controller,
+)
 from offboard.link.codec import MavCodec
 from offboard.link.session import ExitCode, Phase, Session
 from offboard.link.setpoints import Normalisation, SetpointEncoder
@@ -46,7 +51,7 @@ from offboard.timing.latency import LatencyCompensator, TimingStats
 from offboard.timing.scheduler import TickScheduler
 from offboard.vehicle_process import VehicleProcess, vehicle_command
 from quadcore.airframe import Mixer, VehicleParams
-from quadcore.config import load_config, to_dict
+from quadcore.config import ConfigError, load_config, to_dict
 from quadcore.scenario import ScenarioSpec, load_scenario
 
 ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often
@@ -90,8 +95,6 @@ class OffboardApp:
         self.vehicle: VehicleParams = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
         self.controller_params = load_controller_params(str(controller_config_path(cfg)))
         if self.controller_params.kind != cfg.controller:
-            from quadcore.config import ConfigError
-
             raise ConfigError(
                 f"{controller_config_path(cfg)}: kind '{self.controller_params.kind}' "
                 f"does not match --controller {cfg.controller}"
@@ -159,14 +162,11 @@ class OffboardApp:
     def open_logs(self) -> None:
         if self.run_dir is None:
             return
+        # one step of a throw-away controller names the diag columns
         probe = make_controller(self.vehicle, self.controller_params)
-        hover = self.mixer.params.hover_rotor_speed_rad_s
-        from offboard.controllers import VehicleState
-
         s = VehicleState((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
         ref = RefSample((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0)
         out = probe.step(s, ref, self.period_s)
-        del hover
         self.log = RunLog(self.run_dir, diag_columns(out.diag), self.cfg.log.tlog)
         self.log.write_config(
             {
@@ -598,15 +598,8 @@ class OffboardApp:
         return fly[1] - fly[0] if fly[0] is not None else 0.0
 
     def _send_safe_mode_once(self) -> None:
-        from offboard.link.session import MAV_CMD_DO_SET_MODE
-
-        p = self.session._safe_mode_params()
-        p = [*p, *([math.nan] * (7 - len(p)))]
-        self._send(
-            self.codec.mav.command_long_encode(
-                self.cfg.link.target_sysid, self.cfg.link.target_compid, MAV_CMD_DO_SET_MODE, 0, *p
-            )
-        )
+        """Last resort (second signal, internal error): ask for the safe mode once."""
+        self._send(self.session.safe_mode_command())
 
     def _no_vehicle_message(self) -> str:
         c = self.cfg

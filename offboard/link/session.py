@@ -339,6 +339,14 @@ class Session:
             return TickPlan(True, self._hold_ref or self.ref_start, False, ph, None)
         return self._hold_plan()
 
+    def safe_mode_command(self):
+        """The COMMAND_LONG that puts the vehicle in the end action's mode."""
+        p = self._safe_mode_params()
+        p = (*p, *([math.nan] * (7 - len(p))))
+        return self.mav.command_long_encode(
+            self.target[0], self.target[1], MAV_CMD_DO_SET_MODE, 0, *p
+        )
+
     # ------------------------------------------------------------ internals
     def _hold_plan(self) -> TickPlan:
         ref = self._hold_ref or self.ref_start

@@ -265,3 +265,14 @@ def test_answers_vehicle_timesync_requests():
     (reply,) = h.s.poll(5.0)
     assert reply.get_type() == "TIMESYNC" and reply.ts1 == 123 and reply.tc1 == 5 * 10**9
     assert math.isfinite(reply.tc1)
+
+
+def test_safe_mode_command_per_autopilot():
+    v = ScriptedPX4()
+    h = Harness(v)
+    m = h.s.safe_mode_command()
+    assert (m.command, m.param1, m.param2, m.param3) == (176, 1.0, 4.0, 6.0)  # AUTO.LAND
+    assert (m.target_system, m.target_component) == (1, 1) and math.isnan(m.param4)
+    h.s.autopilot = "ardupilot"
+    m = h.s.safe_mode_command()
+    assert (m.param1, m.param2) == (1.0, 9.0) and math.isnan(m.param3)  # LAND
