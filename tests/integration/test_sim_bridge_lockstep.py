@@ -4,12 +4,14 @@ noise on, seeded in simulated time)."""
 
 from __future__ import annotations
 
+import math
 import time
 
 from sim_bridge.lockstep_client import LockstepClient, M
 from tests.helpers import SimBridge, free_udp_port
 
 HOVER_THRUST = 2.25 * 9.81 / 64.8
+Q_LEVEL_EAST = [math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]  # hover.yaml's start yaw (NED pi/2)
 T_US = 4000  # 250 Hz (hover.yaml control_rate_hz)
 
 
@@ -30,7 +32,7 @@ def _run(tmp_path, name: str, steps: int, *extra: str) -> tuple[bytes, list[int]
         assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
         for k in range(steps):
             thrust = HOVER_THRUST + (0.08 if k < steps // 2 else -0.04)
-            client.attitude_target(odom, [1.0, 0.0, 0.0, 0.0], thrust)
+            client.attitude_target(odom, Q_LEVEL_EAST, thrust)
             if k == 10:  # after the (simulated) link latency has passed
                 ack = client.command(
                     M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0
