@@ -23,7 +23,7 @@ def test_bad_input_is_survived_counted_and_kept_from_physics(vehicle_and_client)
     rng = random.Random(3)
     raw = c.conn.write  # sends to the vehicle (the last sender udpin heard)
     good = M.MAVLink_command_long_message(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0).pack(c.mav)
-    level = [1.0, 0.0, 0.0, 0.0]
+    level = [math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]  # level at the start yaw (NED pi/2)
     # enter offboard with a valid hover stream
     for _ in range(10):
         c.mav.set_attitude_target_send(0, 1, 1, 0x07, level, 0, 0, 0, HOVER_THRUST)
@@ -68,7 +68,7 @@ def test_bad_input_is_survived_counted_and_kept_from_physics(vehicle_and_client)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     lp = c.recv("LOCAL_POSITION_NED", 1.0)
     assert all(math.isfinite(v) for v in (lp.x, lp.y, lp.z, lp.vx, lp.vy, lp.vz))
-    assert -3.0 < lp.z < -1.0  # hovering near 2 m, not fallen nor shot up
+    assert -2.5 < lp.z < -1.5  # hovering near 2 m, not fallen nor shot up
     assert sim.alive()
     assert sim.stop() == 0
     stats = json.loads(sim.stats_line.split("sim_bridge: stats ", 1)[1])
