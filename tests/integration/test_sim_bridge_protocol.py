@@ -239,3 +239,15 @@ def test_landed_state_takeoff_land_and_auto_disarm(vehicle_and_client):
     assert abs(lp.z) < 1e-6  # on the ground, not below it
     hb = c.recv("HEARTBEAT", 3.0, lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
     assert hb is not None  # COM_DISARM_LAND after touchdown
+
+
+def test_real_time_link_latency_both_directions(vehicle_and_client):
+    # 0.15 s each way: an ACK takes >= 0.3 s; the upper bound leaves 0.4 s of slack
+    # for a shared machine.
+    _sim, c = vehicle_and_client("--latency-s", "0.15")
+    c.drain()
+    t0 = time.monotonic()
+    ack = c.command_long(M.MAV_CMD_REQUEST_MESSAGE, 148)
+    rtt = time.monotonic() - t0
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    assert 0.3 <= rtt <= 0.7, rtt

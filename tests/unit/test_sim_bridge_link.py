@@ -80,3 +80,22 @@ def test_all_sim_bridge_configs_load_and_cli_overrides_validate():
         assert "impairment.uplink.loss_prob" in str(exc)
     else:
         raise AssertionError("out-of-range override accepted")
+
+
+def test_state_noise_is_seeded_and_only_on_the_published_state():
+    import dataclasses
+
+    from sim_bridge.link.server import StateNoise
+
+    noise = dataclasses.replace(CFG.noise, enabled=True)
+    v = build_vehicle(CFG)
+    truth = v.snapshot()
+    a = StateNoise(noise).apply(truth)
+    b = StateNoise(noise).apply(truth)
+    assert a == b  # same seed, same noise
+    assert a.pos_ned_m != truth.pos_ned_m and a.omega_frd_rad_s != truth.omega_frd_rad_s
+    assert abs(sum(q * q for q in a.q_ned_frd) - 1.0) < 1e-12
+    assert max(abs(x - y) for x, y in zip(a.pos_ned_m, truth.pos_ned_m, strict=True)) < 0.1
+    assert v.snapshot() == truth  # the vehicle's own state is untouched
+    off = StateNoise(CFG.noise)  # default config: disabled
+    assert off.apply(truth) is truth
