@@ -213,6 +213,14 @@ class Session:
     def streaming(self) -> bool:
         return self.phase in STREAMING_PHASES
 
+    @property
+    def hover_thrust_param(self) -> str:
+        """The configured name; ArduPilot's equivalent of PX4's MPC_THR_HOVER."""
+        name = self.spec.hover_thrust_param
+        if self.autopilot == "ardupilot" and name == "MPC_THR_HOVER":
+            return "MOT_THST_HOVER"
+        return name
+
     # ------------------------------------------------------------ inputs
     def on_message(self, msg, now_s: float) -> None:
         if msg.get_srcSystem() != self.target[0]:
@@ -230,7 +238,7 @@ class Session:
         elif kind == "PARAM_VALUE":
             pid = msg.param_id
             pid = pid.decode() if isinstance(pid, bytes) else pid
-            if pid.rstrip("\x00") == self.spec.hover_thrust_param:
+            if pid.rstrip("\x00") == self.hover_thrust_param:
                 v = float(msg.param_value)
                 if math.isfinite(v) and 0.0 < v < 1.0:
                     self.hover_thrust_norm = v
@@ -584,7 +592,7 @@ class Session:
             if self.hover_thrust_norm is None:
                 if self._param_attempts < sp.command_attempts:
                     if now_s - self._param_sent_at >= sp.param_timeout_s:
-                        pid = sp.hover_thrust_param.encode()
+                        pid = self.hover_thrust_param.encode()
                         self._send(
                             self.mav.param_request_read_encode(
                                 self.target[0], self.target[1], pid, -1
@@ -597,7 +605,7 @@ class Session:
                     self._param_warned = True
                     self.events.add(
                         now_s,
-                        f"WARNING: no {sp.hover_thrust_param} from the vehicle: "
+                        f"WARNING: no {self.hover_thrust_param} from the vehicle: "
                         "using the nominal vehicle's m g / thrust_max",
                     )
             # TIMESYNC round trips
