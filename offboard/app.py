@@ -156,6 +156,7 @@ class OffboardApp:
         # (time the command starts to act, U) of the recent commands, control timeline
         self._in_flight: deque[tuple[float, tuple[float, ...]]] = deque(maxlen=256)
         self._fly_wall: list[float | None] = [None, None]
+        self._fly_cpu = [0.0, 0.0]  # process CPU time at the first / last flight tick
         self._t_start = 0.0
 
     # ------------------------------------------------------------ lifecycle
@@ -334,7 +335,9 @@ class OffboardApp:
         if plan.phase is Phase.FLY and plan.t_scenario_s is not None and out is not None:
             if self._fly_wall[0] is None:
                 self._fly_wall[0] = t_sent
+                self._fly_cpu[0] = time.process_time()
             self._fly_wall[1] = t_sent
+            self._fly_cpu[1] = time.process_time()
             s = sample.state
             self.rows["err"].append(math.dist(s.pos_enu, plan.reference.pos_enu))
             self.rows["U"].append(out.U)
@@ -572,6 +575,7 @@ class OffboardApp:
                            "summary_error": traceback.format_exc()}  # fmt: skip
             summary["wall_s"] = self.clock.now_s() - self._t_start
             summary["flight_wall_s"] = self._flight_wall_s()
+            summary["flight_cpu_offboard_s"] = self._fly_cpu[1] - self._fly_cpu[0]
             ru_self = resource.getrusage(resource.RUSAGE_SELF)
             ru_child = resource.getrusage(resource.RUSAGE_CHILDREN)
             summary["cpu_offboard_s"] = ru_self.ru_utime + ru_self.ru_stime
