@@ -103,8 +103,8 @@ class Vehicle:
         self.setpoint_stats = SetpointStats()
         self.w_cmd: tuple[float, ...] = tuple(self.x[13:17])
         self.dist: tuple[float, ...] = (0.0,) * 6
-        self._vel_prev = tuple(self.x[3:6])
-        self._accel_enu = (0.0, 0.0, 0.0)
+        self._vel_prev = tuple(self.x[3:6])  # velocity one physics step ago (for accel)
+        self._has_disturbances = bool(scenario.disturbances)
         self.max_rate_rad_s = self.onboard.max_rate_rad_s
 
     # ---------------------------------------------------------------- time
@@ -131,7 +131,8 @@ class Vehicle:
 
     def snapshot(self) -> Snapshot:
         s = self.state_ned()
-        a_enu = self._accel_enu
+        x, vp, inv_dt = self.x, self._vel_prev, 1.0 / self.dt
+        a_enu = ((x[3] - vp[0]) * inv_dt, (x[4] - vp[1]) * inv_dt, (x[5] - vp[2]) * inv_dt)
         # specific force = R^T (a - g) in FLU, then FRD
         sf_enu = (a_enu[0], a_enu[1], a_enu[2] + self.params.gravity_m_s2)
         q_enu_flu = (self.x[6], self.x[7], self.x[8], self.x[9])
@@ -170,15 +171,15 @@ class Vehicle:
         """Integrate [t_k, t_k+1) and advance the FC rules to t_k+1."""
         st = self.state_ned()
         cmd = self.commander
+        x = self.x
         self.w_cmd = self.onboard.update(self.k, st, cmd, self.setpoint, self.on_ground)
-        self.dist = self.disturbances.sample(self.t_s)
-        x_next, self.on_ground = self.ground.step(self.x, self.w_cmd, self.dt, self.dist)
+        if self._has_disturbances:
+            self.dist = self.disturbances.sample(self.t_s)
+        x_next, self.on_ground = self.ground.step(x, self.w_cmd, self.dt, self.dist)
         if not math.isfinite(sum(x_next)):  # never happens with validated inputs
             raise FloatingPointError(f"non-finite plant state at t={self.t_s}")
+        self._vel_prev = (x[3], x[4], x[5])
         self.x = x_next
         self.k += 1
-        v = (x_next[3], x_next[4], x_next[5])
-        self._accel_enu = tuple((a - b) / self.dt for a, b in zip(v, self._vel_prev, strict=True))
-        self._vel_prev = v
         st = self.state_ned()
         cmd.update(self.t_s, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))

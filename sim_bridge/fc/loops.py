@@ -197,15 +197,18 @@ class RateControl:
     ) -> Vec3:
         prev = self.omega_prev if self.omega_prev is not None else omega_frd
         self.omega_prev = omega_frd
-        out = []
-        for i in range(3):
+        integ = self.integral
+        kp, ki, kd, J = self.kp, self.ki, self.kd, self.inertia
+        inv_dt = 1.0 / dt if dt > 0.0 else 0.0
+        lim = self.int_limit
+        out = [0.0, 0.0, 0.0]
+        for i in (0, 1, 2):
             e = omega_sp_frd[i] - omega_frd[i]
             if landed:
-                self.integral[i] = 0.0  # PX4 resets the rate integral on the ground
-            elif not saturated:
-                lim = self.int_limit
-                self.integral[i] = _clamp(self.integral[i] + self.ki[i] * e * dt, -lim, lim)
-            d = (omega_frd[i] - prev[i]) / dt if dt > 0.0 else 0.0
-            alpha = self.kp[i] * e + self.integral[i] - self.kd[i] * d
-            out.append(self.inertia[i] * alpha)
-        return tuple(out)
+                integ[i] = 0.0  # PX4 resets the rate integral on the ground
+            elif not saturated:  # anti-windup: frozen while the mixer saturates
+                v = integ[i] + ki[i] * e * dt
+                integ[i] = lim if v > lim else -lim if v < -lim else v
+            alpha = kp[i] * e + integ[i] - kd[i] * (omega_frd[i] - prev[i]) * inv_dt
+            out[i] = J[i] * alpha
+        return (out[0], out[1], out[2])
