@@ -265,6 +265,7 @@ class VehicleServer:
                 self._outcome(msg, command, c.disarm(t, v.landed, force))
             else:
                 self._ack(msg, command, MAV_RESULT_DENIED)
+                self._text(SEVERITY_WARNING, "Arm/disarm denied: param1 must be 0 or 1")
         elif command == M.MAV_CMD_DO_SET_MODE:
             base = int(p[0]) if _finite(p[0]) else 0
             mode = None
@@ -295,6 +296,7 @@ class VehicleServer:
                 self._ack(msg, command, MAV_RESULT_ACCEPTED)
             else:
                 self._ack(msg, command, MAV_RESULT_DENIED)
+                self._text(SEVERITY_WARNING, f"Request denied: message {mid} not available")
         elif command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._send_once(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
             self._ack(msg, command, MAV_RESULT_ACCEPTED)
@@ -305,6 +307,8 @@ class VehicleServer:
             mid = int(p[0]) if _finite(p[0]) else -1
             ok = _finite(p[1]) and self.scheduler.set_interval_us(mid, p[1], t)
             self._ack(msg, command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
+            if not ok:
+                self._text(SEVERITY_WARNING, f"Interval denied: message {mid} not streamed")
         elif command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = int(p[0]) if _finite(p[0]) else -1
             if mid in self.scheduler.interval_s:
