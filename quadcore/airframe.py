@@ -128,12 +128,13 @@ class Mixer:
         """Inverse of eq 4 with prioritised saturation: (U1..U4) -> (w_1..w_4 [rad/s], saturated).
 
         When the exact inverse asks for a squared speed outside [w_min^2, w_max^2],
-        the request is reduced in this order, as a flight controller's mixer does:
-        1. yaw (U4) is scaled down until the moments fit the available spread;
-        2. if roll and pitch alone do not fit, they are scaled down together
-           (direction kept) and yaw is dropped;
-        3. the collective thrust is shifted (up or down) so that every rotor is
-           within its limits: attitude has priority over thrust.
+        the request gives way in the order roll/pitch > thrust > yaw, as PX4's
+        mixer does without airmode:
+        1. roll and pitch are kept; only if they alone exceed the rotors'
+           spread are they scaled down together (direction kept);
+        2. the collective thrust is shifted as little as possible to make room
+           for roll and pitch;
+        3. yaw is scaled down (never reversed) to fit around that collective.
         ``saturated`` says that the applied U differs from the request.
         """
         lo, hi = self._sq_lo, self._sq_hi
@@ -156,32 +157,29 @@ class Mixer:
                 sqrt(lo if s3 < lo else hi if s3 > hi else s3),
                 sqrt(lo if s4 < lo else hi if s4 > hi else s4),
             ), False
-        span = hi - lo
-        rp = [row[1] * U[1] + row[2] * U[2] for row in inv]
-        yw = [row[3] * U[3] for row in inv]
-        if not math.isfinite(sum(rp) + sum(yw) + U[0]):  # moments beyond float range
-            c = (
-                math.sqrt(min(max(self._thrust_share * U[0], lo), hi))
-                if math.isfinite(U[0])
-                else 0.0
-            )
+        rp = [row[1] * U2 + row[2] * U3 for row in inv]
+        yw = [row[3] * U4 for row in inv]
+        if not math.isfinite(sum(rp) + sum(yw) + U1):  # moments beyond float range
+            c = math.sqrt(min(max(self._thrust_share * U1, lo), hi)) if math.isfinite(U1) else 0.0
             return (c, c, c, c), True
+        span = hi - lo
         rp_range = max(rp) - min(rp)
-        if rp_range > span:
-            k_rp, k_yaw = span / rp_range, 0.0
-        else:
-            # largest k in [0, 1] with range(rp + k yw) <= span (pairwise bounds)
-            k_rp, k_yaw = 1.0, 1.0
-            for i in range(4):
-                for j in range(4):
-                    dy = yw[i] - yw[j]
-                    if dy > 0.0:
-                        k_yaw = min(k_yaw, (span - (rp[i] - rp[j])) / dy)
-            k_yaw = max(k_yaw, 0.0)
-        att = [k_rp * r + k_yaw * y for r, y in zip(rp, yw, strict=True)]
-        collective = self._thrust_share * U[0]  # equal share per rotor
-        collective = min(max(collective, lo - min(att)), hi - max(att))
-        return tuple([math.sqrt(min(max(collective + a, lo), hi)) for a in att]), True
+        if rp_range > span:  # 1. roll/pitch alone do not fit
+            rp = [r * span / rp_range for r in rp]
+        # 2. the collective closest to the request that leaves room for roll/pitch
+        c = self._thrust_share * U1
+        c = min(max(c, lo - min(rp)), hi - max(rp))
+        # 3. the largest yaw fraction k in [0, 1] with lo <= c + rp_i + k yw_i <= hi
+        k = 1.0
+        for r, y in zip(rp, yw, strict=True):
+            if y > 0.0:
+                k = min(k, (hi - c - r) / y)
+            elif y < 0.0:
+                k = min(k, (lo - c - r) / y)
+        k = max(k, 0.0)
+        return tuple(
+            [math.sqrt(min(max(c + r + k * y, lo), hi)) for r, y in zip(rp, yw, strict=True)]
+        ), True
 
     def clamp_speeds(self, w: tuple[float, ...] | list[float]) -> tuple[float, ...]:
         return tuple(min(max(wi, self.w_min), self.w_max) for wi in w)

@@ -286,3 +286,16 @@ def test_mixer_desaturation_sheds_thrust_for_attitude_at_full_throttle():
     w, sat = mixer.rotor_speeds((params.thrust_max_N, 1.0, 0.0, 0.0))
     U = mixer.forward(w)
     assert sat and U[1] == pytest.approx(1.0) and U[0] < params.thrust_max_N
+
+
+def test_mixer_large_yaw_demand_does_not_change_thrust():
+    """Yaw gives way to thrust (PX4 without airmode): a yaw demand far beyond
+    the rotors' authority at hover thrust keeps U1 and roll/pitch exactly."""
+    for path in VEHICLES:
+        params = load_config(path, VehicleParams)
+        mixer = Mixer(params)
+        hover = params.mass_kg * params.gravity_m_s2
+        w, sat = mixer.rotor_speeds((hover, 0.2, -0.1, 5.0))
+        U = mixer.forward(w)
+        assert sat and U[0] == pytest.approx(hover) and U[1:3] == pytest.approx((0.2, -0.1))
+        assert 0.0 < U[3] < 5.0
