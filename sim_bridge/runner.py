@@ -119,7 +119,7 @@ class Runner:
             # computes its answer while the other streams are still being encoded
             first = [m for m in outbox if m.get_msgId() in exempt]
             if first:
-                frames = [self.codec.encode(m) for m in first]
+                frames = [f for f in map(self.codec.encode, first) if f is not None]
                 self.transport.send_frames(frames)
                 if self.logs:
                     for f in frames:
@@ -128,6 +128,8 @@ class Runner:
         now_frames = []
         for msg in outbox:
             frame = self.codec.encode(msg)
+            if frame is None:
+                continue
             if self.logs:
                 self.logs.tlog.write(self._link_time_unix(t_sim), frame)
             if not impair or self.downlink.passthrough or msg.get_msgId() in exempt:

@@ -24,6 +24,7 @@ class CodecStats:
     rx_bad: int = 0  # bad CRC, unknown id, garbage bytes
     rx_mavlink1: int = 0  # MAVLink 1 frames (accepted)
     tx_messages: int = 0
+    tx_encode_errors: int = 0  # a message that could not be packed (a bug; never sent)
 
 
 class _Sink:
@@ -41,10 +42,16 @@ class Codec:
         self.rx.robust_parsing = True
         self.stats = CodecStats()
 
-    def encode(self, msg: mavlink.MAVLink_message) -> bytes:
-        """One MAVLink 2 frame (sequence numbers advance)."""
+    def encode(self, msg: mavlink.MAVLink_message) -> bytes | None:
+        """One MAVLink 2 frame (sequence numbers advance); None (counted) if the
+        message cannot be packed, so that one bad field never stops the vehicle."""
+        try:
+            frame = msg.pack(self.mav)
+        except Exception:  # struct.error / OverflowError on an out-of-range field
+            self.stats.tx_encode_errors += 1
+            return None
         self.stats.tx_messages += 1
-        return msg.pack(self.mav)
+        return frame
 
     def decode(self, data: bytes) -> list[mavlink.MAVLink_message]:
         """All valid MAVLink 2 messages in ``data``; everything else is counted."""

@@ -50,6 +50,7 @@ STATE_MESSAGES = frozenset(
         M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
     }
 )
+MAX_INTERVAL_US = 2**31 - 1
 REQUESTABLE = frozenset(STREAMS) | {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 
 SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
@@ -73,6 +74,10 @@ class TelemetryScheduler:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval [us]."""
         if msg_id not in STREAMS or not math.isfinite(interval_us):
             return False
+        if interval_us > MAX_INTERVAL_US:  # MESSAGE_INTERVAL.interval_us is an int32
+            return False
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT and not 0 <= interval_us <= 1e6:
+            return False  # the liveness signal cannot be slowed below 1 Hz or turned off
         if interval_us < 0:
             self.interval_s[msg_id] = None
         elif interval_us == 0:
