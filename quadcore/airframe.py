@@ -165,7 +165,8 @@ class Mixer:
         span = hi - lo
         rp_range = max(rp) - min(rp)
         if rp_range > span:  # 1. roll/pitch alone do not fit
-            rp = [r * span / rp_range for r in rp]
+            scale = span / rp_range  # (not r * span / rp_range: that can overflow)
+            rp = [r * scale for r in rp]
         # 2. the collective closest to the request that leaves room for roll/pitch
         c = self._thrust_share * U1
         c = min(max(c, lo - min(rp)), hi - max(rp))

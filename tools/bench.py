@@ -493,6 +493,86 @@ def bench_lateness(q: bool) -> dict:
     return out
 
 
+def bench_vehicle(q: bool) -> dict:
+    """The sim_bridge process: CPU share and physics lateness in real time (1 kHz
+    physics, ODOMETRY at 250 Hz, default streams), and the lockstep real-time
+    factor driven by a minimal 250 Hz client (sim_bridge/lockstep_client.py)."""
+    from tools.bench_sim_bridge import bench_lockstep, bench_realtime
+
+    steps = 1250 if q else 5000
+    out = {"realtime": bench_realtime(5.0 if q else 20.0)}
+    out["lockstep_default_streams"] = bench_lockstep(steps, False)
+    out["lockstep_odometry_only"] = bench_lockstep(steps, True)
+    out["targets"] = (
+        "CPU <= 40 % of a core, physics lateness p99 <= 1 ms, lockstep >= 10x real time"
+    )
+    return out
+
+
+def bench_offboard(q: bool) -> dict:
+    """Whole ``offboard`` runs against the bundled vehicle (IBS-CF, motors level):
+    real time at 250 and 500 Hz and lockstep at 250 Hz, flight phase only. Quick
+    mode flies 5 s of the paper scenario instead of 20 s."""
+    import dataclasses
+    import tempfile
+
+    import yaml
+
+    from quadcore.config import to_dict
+    from tools.bench_offboard import CASES, run_case
+
+    sc = load_scenario(SCENARIO_FILE)
+    dur = 5.0 if q else sc.duration_s
+    out: dict = {"flight_s": dur}
+    with tempfile.TemporaryDirectory() as d:
+        scen = Path(d) / "scenario.yaml"
+        scen.write_text(yaml.safe_dump(to_dict(dataclasses.replace(sc, duration_s=dur))))
+        for name, extra in CASES.items():
+            s = run_case([*extra, "--scenario", str(scen)], "ibs_cf", "motors")
+            t = s["timing_flight"]
+            out[name] = {
+                "achieved_rate_hz": t["achieved_rate_hz"],
+                "rate_error_pct": 100 * (t["achieved_rate_hz"] / t["target_rate_hz"] - 1),
+                "lateness_ms": {
+                    "p50": t["lateness_p50_ms"],
+                    "p99": t["lateness_p99_ms"],
+                    "max": t["lateness_max_ms"],
+                },
+                "overruns": t["overruns"],
+                "controller_plus_io_us": {"p50": t["compute_p50_us"], "p99": t["compute_p99_us"]},
+                "state_age_p50_ms": t["state_age_p50_ms"],
+                "e2e_latency_ms": {"p50": t["e2e_latency_p50_ms"], "p99": t["e2e_latency_p99_ms"]},
+                "flight_wall_s": s["flight_wall_s"],
+                "tracking_rmse_m": s["tracking_rmse_m"],
+            }
+    lk = out["lockstep_250hz"]
+    lk["real_time_factor"] = dur / lk["flight_wall_s"]
+    lk["paper_20s_equivalent_wall_s"] = 20.0 / lk["real_time_factor"]
+    out["targets"] = (
+        "250 Hz: rate within 0.2 %, lateness p99 <= 1 ms, controller+I/O <= 200 us, "
+        "e2e p50 <= 0.5 ms; lockstep 20 s scenario <= 2.5 s"
+    )
+    return out
+
+
+def comparisons(sections: dict) -> dict:
+    """Ratios between sections measured in this same run."""
+    out = {}
+    udp, cl, off, veh = (sections.get(k, {}) for k in ("udp", "closed_loop", "offboard", "vehicle"))
+    if "raw_udp_rtt_us" in udp and "realtime_250hz" in off:
+        e2e_us = off["realtime_250hz"]["e2e_latency_ms"]["p50"] * 1e3
+        out["offboard e2e p50 / raw UDP RTT p50"] = e2e_us / udp["raw_udp_rtt_us"]["median"]
+    if "rtf_physics_1000Hz" in cl and "lockstep_250hz" in off:
+        out["MAVLink lockstep RTF / in-process RTF (1 kHz)"] = (
+            off["lockstep_250hz"]["real_time_factor"] / cl["rtf_physics_1000Hz"]["median"]
+        )
+    if "rtf_physics_1000Hz" in cl and "lockstep_default_streams" in veh:
+        out["vehicle lockstep RTF (minimal client) / in-process RTF"] = (
+            veh["lockstep_default_streams"]["real_time_factor"] / cl["rtf_physics_1000Hz"]["median"]
+        )
+    return out
+
+
 SECTIONS: dict[str, Callable[[bool], dict]] = {
     "controller": bench_controller,
     "plant": bench_plant,
@@ -502,6 +582,8 @@ SECTIONS: dict[str, Callable[[bool], dict]] = {
     "udp": bench_udp,
     "lateness": bench_lateness,
     "rotorpy": bench_rotorpy,
+    "vehicle": bench_vehicle,
+    "offboard": bench_offboard,
 }
 
 
@@ -573,7 +655,12 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:  # a section that cannot run says so in the table
             results["sections"][name] = {"error": f"{type(exc).__name__}: {exc}"}
         results["sections"][name]["section_wall_s"] = time.perf_counter() - t0
+    results["comparisons"] = comparisons(results["sections"])
     print(render(results))
+    if results["comparisons"]:
+        print("== comparisons (same run)")
+        _render(results["comparisons"], lines := [], "  ")
+        print("\n".join(lines))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(results, indent=2, default=str))

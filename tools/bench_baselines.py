@@ -28,9 +28,10 @@ class NumpyPlant:
         self.I = np.diag([I.x, I.y, I.z])
         self.I_inv = np.linalg.inv(self.I)
 
-    def derivative(self, x: np.ndarray, w_cmd: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    def rigid(self, x: np.ndarray, w: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """Derivative of the 13 rigid-body states for rotor speeds w."""
         p = self.p
-        v, q, omega, w = x[3:6], x[6:10], x[10:13], x[13:17]
+        v, q, omega = x[3:6], x[6:10], x[10:13]
         U = self.M @ (w**2)
         qw, qx, qy, qz = q
         R = np.array(
@@ -55,19 +56,25 @@ class NumpyPlant:
                 [omega[2], omega[1], -omega[0], 0],
             ]
         )
-        dq = 0.5 * Omega @ q
-        dw = p.esc_gain_1_s * (w_cmd - w) if p.esc_gain_1_s else np.zeros(4)
-        return np.concatenate([v, acc, dq, domega, dw])
+        return np.concatenate([v, acc, 0.5 * Omega @ q, domega])
 
     def step(self, x: np.ndarray, w_cmd: np.ndarray, dt: float, dist: np.ndarray) -> np.ndarray:
+        """Exact ESC (eq 5) at t, t + dt/2, t + dt; RK4 on the rigid body."""
         w_cmd = np.clip(w_cmd, self.p.rotor_speed_min_rad_s, self.p.rotor_speed_max_rad_s)
-        k1 = self.derivative(x, w_cmd, dist)
-        k2 = self.derivative(x + 0.5 * dt * k1, w_cmd, dist)
-        k3 = self.derivative(x + 0.5 * dt * k2, w_cmd, dist)
-        k4 = self.derivative(x + dt * k3, w_cmd, dist)
-        out = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        w0 = x[13:17]
+        if self.p.esc_gain_1_s:
+            wb = w_cmd + (w0 - w_cmd) * np.exp(-self.p.esc_gain_1_s * dt / 2)
+            wc = w_cmd + (w0 - w_cmd) * np.exp(-self.p.esc_gain_1_s * dt)
+        else:
+            w0 = wb = wc = w_cmd
+        s = x[:13]
+        k1 = self.rigid(s, w0, dist)
+        k2 = self.rigid(s + 0.5 * dt * k1, wb, dist)
+        k3 = self.rigid(s + 0.5 * dt * k2, wb, dist)
+        k4 = self.rigid(s + dt * k3, wc, dist)
+        out = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         out[6:10] /= np.linalg.norm(out[6:10])
-        return out
+        return np.concatenate([out, wc])
 
 
 class NumpyIBSCF:

@@ -1,15 +1,13 @@
-"""Benchmark of sim_bridge (not a test): real-time CPU share and physics lateness with
-ODOMETRY at 250 Hz, and the lockstep real-time factor with a minimal 250 Hz client.
-
-    /tmp/venv/bin/python tools/bench_sim_bridge.py [--seconds 10] [--lockstep-steps 5000]
+"""sim_bridge measurements for tools/bench.py (section ``vehicle``): real-time
+CPU share and physics lateness with ODOMETRY at 250 Hz, and the lockstep
+real-time factor with a minimal 250 Hz client.
 
 Targets (issue 3): <= 40 % of one core, lateness p99 <= 1 ms on an idle machine,
-lockstep >= 10x real time. Prints one JSON object.
+lockstep >= 10x real time. Run through ``python -m tools.bench --only vehicle``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -127,20 +125,3 @@ def bench_lockstep(steps: int, only_odometry: bool) -> dict:
         "real_time_factor": round(sim_s / wall, 2),
         "exchanges_per_s": round(steps / wall, 1),
     }
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=10.0, help="real-time measurement window")
-    ap.add_argument("--lockstep-steps", type=int, default=5000, help="lockstep steps (250 Hz)")
-    args = ap.parse_args()
-    out = {
-        "realtime": bench_realtime(args.seconds),
-        "lockstep_default_streams": bench_lockstep(args.lockstep_steps, False),
-        "lockstep_odometry_only": bench_lockstep(args.lockstep_steps, True),
-    }
-    print(json.dumps(out, indent=2))
-
-
-if __name__ == "__main__":
-    main()

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from offboard.controllers import VehicleState, make_controller
+from offboard.controllers import ControlOutput, VehicleState, make_controller
 from offboard.controllers.common import ControllerParams
 from offboard.reference import make_trajectory
 from quadcore.airframe import VehicleParams
@@ -80,10 +81,18 @@ def run_closed_loop(
     nominal_vehicle: VehicleParams | None = None,
     control_rate_hz: float | None = None,
     x0: list[float] | None = None,
+    observe_fn: Callable[[list[float], QuadrotorPlant, int], VehicleState] | None = None,
+    actuate_fn: Callable[[ControlOutput, QuadrotorPlant, int], Sequence[float]] | None = None,
 ) -> RunLog:
     """Fly ``scenario`` with the true ``vehicle``; the controller is built on
     ``nominal_vehicle`` (default: the true one, as in the paper). ``x0``
-    overrides the scenario's start state (plant state layout)."""
+    overrides the scenario's start state (plant state layout).
+
+    ``observe_fn(x, plant, time_usec)`` and ``actuate_fn(out, plant, time_usec)``
+    replace the perfect-sensing view and the rotor speed command (default:
+    :func:`observe` and ``out.rotor_speeds_rad_s``); time_usec is the physics
+    time of the sample. tools/closed_loop_mavlink_view.py uses them to pass both
+    edges through MAVLink's float32 encoding."""
     plant = QuadrotorPlant(vehicle)
     ctrl = make_controller(nominal_vehicle or vehicle, controller_params)
     traj = make_trajectory(scenario.reference)
@@ -108,7 +117,8 @@ def run_closed_loop(
     step = plant.step
     for k in range(n_ticks):
         t = k * dt_ctrl
-        s = observe(x, plant)
+        time_usec = round(k * n_sub * dt_phys * 1e6)
+        s = observe(x, plant) if observe_fn is None else observe_fn(x, plant, time_usec)
         ref = traj.sample(t)
         out = ctrl.step(s, ref, dt_ctrl)
         rows["t"].append(t)
@@ -127,7 +137,7 @@ def run_closed_loop(
         if not math.isfinite(err) or err > DIVERGED_ERROR_M or abs(s.euler_rad[0]) > 1.5:
             diverged_at = t
             break
-        w_cmd = out.rotor_speeds_rad_s
+        w_cmd = out.rotor_speeds_rad_s if actuate_fn is None else actuate_fn(out, plant, time_usec)
         for j in range(n_sub):
             x = step(x, w_cmd, dt_phys, dist.sample(t + j * dt_phys))
 

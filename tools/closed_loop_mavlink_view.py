@@ -12,10 +12,9 @@ telemetry decoder; the controller output is encoded by offboard's setpoint
 encoder, packed, parsed and validated by sim_bridge's setpoint decoder, and
 mapped to rotor speeds as sim_bridge's onboard code does.
 
-:func:`run_closed_loop_view` is tools/closed_loop.py's ``run_closed_loop``
-with two hooks (``observe`` and ``actuate``); with the default hooks it is
-bit-identical to it (tests/unit/test_offboard_view.py checks this), so the
-only difference of :func:`run_closed_loop_mavlink` is the quantisation.
+:func:`run_closed_loop_mavlink` is tools/closed_loop.py's ``run_closed_loop``
+with its ``observe_fn``/``actuate_fn`` hooks set to :class:`MavlinkEdges`, so
+the only difference from the plain in-process loop is the quantisation.
 Only the ``motors`` level has an in-process counterpart (the other levels run
 sim_bridge's onboard loops, which the in-process loop does not have).
 """
@@ -23,114 +22,19 @@ sim_bridge's onboard loops, which the in-process loop does not have).
 from __future__ import annotations
 
 import math
-import random
-from collections.abc import Callable
 
-import numpy as np
-
-from offboard.controllers import ControlOutput, VehicleState, make_controller
+from offboard.controllers import ControlOutput, VehicleState
 from offboard.controllers.common import ControllerParams
 from offboard.link.codec import MavCodec
 from offboard.link.setpoints import Normalisation, SetpointEncoder
 from offboard.link.telemetry import decode_odometry, decode_rotor_speeds
-from offboard.reference import make_trajectory
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import enu_to_ned, flu_to_frd, q_enu_flu_to_ned_frd, quat_conj, quat_rotate
 from quadcore.scenario import ScenarioSpec
-from sim_bridge.disturbances import Disturbances
 from sim_bridge.dynamics.plant import QuadrotorPlant
 from sim_bridge.fc.setpoints import SetpointStats, motors_from_hil_actuator_controls
 from sim_bridge.link.codec import Codec as VehicleCodec
-from tools.closed_loop import DIVERGED_ERROR_M, RunLog, initial_state, observe
-
-Observe = Callable[[list[float], QuadrotorPlant, int], VehicleState]
-Actuate = Callable[[ControlOutput, QuadrotorPlant, int], tuple[float, ...]]
-
-
-def _observe_exact(x: list[float], plant: QuadrotorPlant, _time_usec: int) -> VehicleState:
-    return observe(x, plant)
-
-
-def _actuate_exact(out: ControlOutput, _plant: QuadrotorPlant, _time_usec: int):
-    return out.rotor_speeds_rad_s
-
-
-def run_closed_loop_view(
-    vehicle: VehicleParams,
-    controller_params: ControllerParams,
-    scenario: ScenarioSpec,
-    *,
-    nominal_vehicle: VehicleParams | None = None,
-    control_rate_hz: float | None = None,
-    observe_fn: Observe = _observe_exact,
-    actuate_fn: Actuate = _actuate_exact,
-) -> RunLog:
-    """tools/closed_loop.run_closed_loop with observe/actuate hooks (same loop)."""
-    plant = QuadrotorPlant(vehicle)
-    ctrl = make_controller(nominal_vehicle or vehicle, controller_params)
-    traj = make_trajectory(scenario.reference)
-    dist = Disturbances(scenario.disturbances, random.Random(scenario.seed))
-    rate = control_rate_hz or scenario.control_rate_hz
-    ratio = scenario.physics_rate_hz / rate
-    n_sub = round(ratio)
-    if abs(ratio - n_sub) > 1e-9 or n_sub < 1:
-        raise ValueError("physics rate is not an integer multiple of the control rate")
-    dt_phys = 1.0 / scenario.physics_rate_hz
-    dt_ctrl = n_sub * dt_phys
-    n_ticks = int(round(scenario.duration_s / dt_ctrl))
-    x = initial_state(plant, scenario)
-    rows: dict[str, list] = {
-        k: [] for k in ("t", "pos", "vel", "eul", "om", "rp", "rv", "Uc", "Ua", "x1d", "w", "sat")
-    }
-    diverged_at = None
-    step = plant.step
-    k_phys = 0
-    for k in range(n_ticks):
-        t = k * dt_ctrl
-        time_usec = round(k_phys * dt_phys * 1e6)
-        s = observe_fn(x, plant, time_usec)
-        ref = traj.sample(t)
-        out = ctrl.step(s, ref, dt_ctrl)
-        rows["t"].append(t)
-        rows["pos"].append(s.pos_enu)
-        rows["vel"].append(s.vel_enu)
-        rows["eul"].append(s.euler_rad)
-        rows["om"].append(s.omega_flu)
-        rows["rp"].append(ref.pos_enu)
-        rows["rv"].append(ref.vel_enu)
-        rows["Uc"].append(out.U)
-        rows["Ua"].append(plant.mixer.forward(x[13:17]))
-        rows["x1d"].append(out.x1d_rad)
-        rows["w"].append(out.rotor_speeds_rad_s)
-        rows["sat"].append(out.rotor_saturated)
-        err = math.dist(s.pos_enu, ref.pos_enu)
-        if not math.isfinite(err) or err > DIVERGED_ERROR_M or abs(s.euler_rad[0]) > 1.5:
-            diverged_at = t
-            break
-        w_cmd = actuate_fn(out, plant, time_usec)
-        for j in range(n_sub):
-            x = step(x, w_cmd, dt_phys, dist.sample(t + j * dt_phys))
-        k_phys += n_sub
-
-    def arr(key: str) -> np.ndarray:
-        return np.asarray(rows[key], dtype=float)
-
-    return RunLog(
-        t=arr("t"),
-        pos_enu=arr("pos"),
-        vel_enu=arr("vel"),
-        euler_rad=arr("eul"),
-        omega_flu=arr("om"),
-        ref_pos_enu=arr("rp"),
-        ref_vel_enu=arr("rv"),
-        U_cmd=arr("Uc"),
-        U_applied=arr("Ua"),
-        x1d_rad=arr("x1d"),
-        rotor_cmd_rad_s=arr("w"),
-        rotor_saturated=np.asarray(rows["sat"], dtype=bool),
-        diverged=diverged_at is not None,
-        diverged_at_s=diverged_at,
-    )
+from tools.closed_loop import RunLog, run_closed_loop
 
 
 class MavlinkEdges:
@@ -186,7 +90,7 @@ def run_closed_loop_mavlink(
 ) -> RunLog:
     """The in-process loop with the MAVLink quantisation of the motors level."""
     edges = MavlinkEdges(vehicle)
-    return run_closed_loop_view(
+    return run_closed_loop(
         vehicle,
         controller_params,
         scenario,

@@ -32,6 +32,15 @@ N_STATE = 17
 ZERO_DIST = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+def _axpy13(x: Sequence[float], h: float, k: Sequence[float]) -> tuple:
+    """x[:13] + h k (an RK4 stage state; rotor speeds are not part of it)."""
+    return (
+        x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3], x[4] + h * k[4],
+        x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7], x[8] + h * k[8], x[9] + h * k[9],
+        x[10] + h * k[10], x[11] + h * k[11], x[12] + h * k[12],
+    )  # fmt: skip
+
+
 class QuadrotorPlant:
     """Pure plant model: no clock, no I/O. ``step`` maps (x, u, dt) -> x_next."""
 
@@ -47,6 +56,7 @@ class QuadrotorPlant:
         (r1, r2, r3, r4) = self.mixer.matrix
         self._rows = (r1, r2, r3, r4)
         self._spin = self.mixer.spin
+        self._esc_dt: float | None = None  # dt of the cached ESC decay factors
 
     # ------------------------------------------------------------------ state
     def hover_state(
@@ -61,45 +71,14 @@ class QuadrotorPlant:
     def derivative(
         self, x: Sequence[float], w_cmd: Sequence[float], dist: Sequence[float] = ZERO_DIST
     ) -> list[float]:
-        """x_dot for eqs 1, 2, 5 and the quaternion kinematics (eq 3's equivalent)."""
-        (_px, _py, _pz, vx, vy, vz, qw, qx, qy, qz, p, q, r, w1, w2, w3, w4) = x
-        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
-        (a1, a2, a3, a4), (b1, b2, b3, b4), (c1, c2, c3, c4), (d1, d2, d3, d4) = self._rows
-        U1 = a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4  # eq 4
-        U2 = b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4
-        U3 = c1 * s1 + c2 * s2 + c3 * s3 + c4 * s4
-        U4 = d1 * s1 + d2 * s2 + d3 * s3 + d4 * s4
-        e1, e2, e3, e4 = self._spin
-        Omega_T = e1 * w1 + e2 * w2 + e3 * w3 + e4 * w4
-
-        # eq 1: thrust along z_body = third column of R(q), plus F_d [m/s^2]
-        f = U1 * self._m_inv
-        ax = 2.0 * (qx * qz + qw * qy) * f + dist[0]
-        ay = 2.0 * (qy * qz - qw * qx) * f + dist[1]
-        az = (1.0 - 2.0 * (qx * qx + qy * qy)) * f - self._g + dist[2]
-
-        # eq 2: Euler's equations with the rotor gyroscopic term I_pz * Omega_T
-        Ix, Iy, Iz, Ipz = self._Ix, self._Iy, self._Iz, self._Ipz
-        dp = ((Iy - Iz) * q * r - Ipz * q * Omega_T + U2 + dist[3]) / Ix
-        dq = ((Iz - Ix) * p * r + Ipz * p * Omega_T + U3 + dist[4]) / Iy
-        dr = ((Ix - Iy) * p * q + U4 + dist[5]) / Iz
-
-        # attitude kinematics: q_dot = 1/2 q (x) [0, p, q, r]
-        dqw = 0.5 * (-qx * p - qy * q - qz * r)
-        dqx = 0.5 * (qw * p + qy * r - qz * q)
-        dqy = 0.5 * (qw * q - qx * r + qz * p)
-        dqz = 0.5 * (qw * r + qx * q - qy * p)
-
-        # eq 5: first-order ESC lag (ideal ESC: rotor speeds are set, not integrated)
+        """x_dot (17 states) for eqs 1, 2, 5 and the quaternion kinematics (eq 3's
+        equivalent), with the commanded rotor speeds w_cmd (ideal ESC: rotor
+        speeds do not move)."""
+        dx = list(self._rigid(x, self._wrench(x[13:17]), dist))
         Km = self._Km
         if Km is None:
-            dw1 = dw2 = dw3 = dw4 = 0.0
-        else:
-            dw1 = Km * (w_cmd[0] - w1)
-            dw2 = Km * (w_cmd[1] - w2)
-            dw3 = Km * (w_cmd[2] - w3)
-            dw4 = Km * (w_cmd[3] - w4)
-        return [vx, vy, vz, ax, ay, az, dqw, dqx, dqy, dqz, dp, dq, dr, dw1, dw2, dw3, dw4]
+            return [*dx, 0.0, 0.0, 0.0, 0.0]
+        return [*dx, *(Km * (c - w) for c, w in zip(w_cmd, x[13:17], strict=True))]  # eq 5
 
     def step(
         self,
@@ -108,28 +87,95 @@ class QuadrotorPlant:
         dt: float,
         dist: Sequence[float] = ZERO_DIST,
     ) -> list[float]:
-        """One fixed RK4 step of length dt [s]; inputs held over the step."""
+        """One fixed step of length dt [s]; inputs held over the step.
+
+        The rotor speeds obey eq 5, linear in w with the command held, so they
+        are propagated exactly: w(t) = w_cmd + (w0 - w_cmd) e^(-K_m t). The
+        rigid body (13 states) is integrated by classic RK4, its stages fed
+        with the exact rotor speeds at t, t + dt/2 and t + dt.
+        """
         lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
-        w_cmd = [lo if w < lo else hi if w > hi else w for w in w_cmd]
+        c1, c2, c3, c4 = (lo if w < lo else hi if w > hi else w for w in w_cmd)
         if self._Km is None:
-            x = [*x[:13], *w_cmd]
-        deriv = self.derivative
-        k1 = deriv(x, w_cmd, dist)
+            wa = wb = wc = (c1, c2, c3, c4)
+        else:
+            if dt != self._esc_dt:
+                self._esc_half, self._esc_full = (
+                    math.exp(-self._Km * dt / 2),
+                    math.exp(-self._Km * dt),
+                )
+                self._esc_dt = dt
+            eh, ef = self._esc_half, self._esc_full
+            w1, w2, w3, w4 = x[13], x[14], x[15], x[16]
+            wa = (w1, w2, w3, w4)
+            wb = (
+                c1 + (w1 - c1) * eh,
+                c2 + (w2 - c2) * eh,
+                c3 + (w3 - c3) * eh,
+                c4 + (w4 - c4) * eh,
+            )
+            wc = (
+                c1 + (w1 - c1) * ef,
+                c2 + (w2 - c2) * ef,
+                c3 + (w3 - c3) * ef,
+                c4 + (w4 - c4) * ef,
+            )
+        ua, ub, uc = self._wrench(wa), self._wrench(wb), self._wrench(wc)
+        rigid = self._rigid
         h = 0.5 * dt
-        k2 = deriv([xi + h * ki for xi, ki in zip(x, k1, strict=True)], w_cmd, dist)
-        k3 = deriv([xi + h * ki for xi, ki in zip(x, k2, strict=True)], w_cmd, dist)
-        k4 = deriv([xi + dt * ki for xi, ki in zip(x, k3, strict=True)], w_cmd, dist)
+        k1 = rigid(x, ua, dist)
+        k2 = rigid(_axpy13(x, h, k1), ub, dist)
+        k3 = rigid(_axpy13(x, h, k2), ub, dist)
+        k4 = rigid(_axpy13(x, dt, k3), uc, dist)
         c = dt / 6.0
         out = [
             xi + c * (a + 2.0 * b + 2.0 * cc + d)
-            for xi, a, b, cc, d in zip(x, k1, k2, k3, k4, strict=True)
+            for xi, a, b, cc, d in zip(x[:13], k1, k2, k3, k4, strict=True)
         ]
-        n = 1.0 / math.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
+        n = 1.0 / math.sqrt(out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9])
         out[6] *= n
         out[7] *= n
         out[8] *= n
         out[9] *= n
+        out.extend(wc)
         return out
+
+    def _wrench(self, w: Sequence[float]) -> tuple[float, float, float, float, float]:
+        """(U1, U2, U3, U4, Omega_T) of rotor speeds w (eqs 4 and 2)."""
+        w1, w2, w3, w4 = w
+        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+        (a1, a2, a3, a4), (b1, b2, b3, b4), (c1, c2, c3, c4), (d1, d2, d3, d4) = self._rows
+        e1, e2, e3, e4 = self._spin
+        return (
+            a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4,
+            b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4,
+            c1 * s1 + c2 * s2 + c3 * s3 + c4 * s4,
+            d1 * s1 + d2 * s2 + d3 * s3 + d4 * s4,
+            e1 * w1 + e2 * w2 + e3 * w3 + e4 * w4,
+        )
+
+    def _rigid(self, x: Sequence[float], u: tuple[float, ...], dist: Sequence[float]) -> tuple:
+        """Derivative of the 13 rigid-body states (eqs 1, 2, quaternion kinematics)
+        for the wrench u = (U1, U2, U3, U4, Omega_T)."""
+        vx, vy, vz, qw, qx, qy, qz, p, q, r = x[3:13]
+        U1, U2, U3, U4, Omega_T = u
+        f = U1 * self._m_inv
+        Ix, Iy, Iz, Ipz = self._Ix, self._Iy, self._Iz, self._Ipz
+        return (
+            vx,
+            vy,
+            vz,
+            2.0 * (qx * qz + qw * qy) * f + dist[0],  # eq 1
+            2.0 * (qy * qz - qw * qx) * f + dist[1],
+            (1.0 - 2.0 * (qx * qx + qy * qy)) * f - self._g + dist[2],
+            0.5 * (-qx * p - qy * q - qz * r),  # q_dot = 1/2 q (x) [0, omega]
+            0.5 * (qw * p + qy * r - qz * q),
+            0.5 * (qw * q - qx * r + qz * p),
+            0.5 * (qw * r + qx * q - qy * p),
+            ((Iy - Iz) * q * r - Ipz * q * Omega_T + U2 + dist[3]) / Ix,  # eq 2
+            ((Iz - Ix) * p * r + Ipz * p * Omega_T + U3 + dist[4]) / Iy,
+            ((Ix - Iy) * p * q + U4 + dist[5]) / Iz,
+        )
 
     def specific_thrust_and_moments(self, x: Sequence[float]) -> tuple[float, ...]:
         """(U1, U2, U3, U4) produced by the actual rotor speeds in ``x``."""
