@@ -84,6 +84,7 @@ class OffboardApp:
         run_dir: Path | None,
         unix_time=time.time,
         printer=print,
+        signing_key: bytes | None = None,
     ) -> None:
         self.cfg = cfg
         self.clock = clock
@@ -103,7 +104,13 @@ class OffboardApp:
         self.period_s = control_period_s(self.rate_hz, self.scenario)
         self.ctrl = make_controller(self.vehicle, self.controller_params)
         self.mixer = Mixer(self.vehicle)
-        self.codec = MavCodec(cfg.link.sysid, cfg.link.compid)
+        self.codec = MavCodec(
+            cfg.link.sysid,
+            cfg.link.compid,
+            signing_key,
+            unix_time(),
+            cfg.link.signing_unsigned_ids,
+        )
         target = (cfg.link.target_sysid, cfg.link.target_compid)
         session_spec = cfg.session
         if cfg.vehicle == "bundled":  # the child needs time to start (imports)
@@ -149,6 +156,7 @@ class OffboardApp:
         self._last_flush_s = -math.inf
         self.rows: dict[str, list[float]] = {"err": [], "U": [], "t": []}
         self.rx_count = 0
+        self.invalid_states = 0  # ODOMETRY dropped by decode_odometry (frame, NaN, bounds)
         self._flight_overruns = 0
         self.overruns = 0
         self._poll_phase = 0.5
@@ -158,6 +166,7 @@ class OffboardApp:
         self._fly_wall: list[float | None] = [None, None]
         self._fly_cpu = [0.0, 0.0]  # process CPU time at the first / last flight tick
         self._t_start = 0.0
+        self._stall_pending = cfg.faults.stall_at_s is not None and cfg.faults.stall_s > 0.0
 
     # ------------------------------------------------------------ lifecycle
     def open_logs(self) -> None:
@@ -238,9 +247,10 @@ class OffboardApp:
                 if kind == "ODOMETRY":
                     sample = decode_odometry(msg, self.rotor_sum_rad_s)
                     if sample is None:
+                        self.invalid_states += 1
                         continue
-                    if self.latest is not None and sample.time_usec <= self.latest.time_usec:
-                        continue  # duplicate / reordered
+                    if not self.session.accept_state_time(sample.time_usec, now):
+                        continue  # duplicate / reordered / from before a vehicle restart
                     self.latest = sample
                     self.latest_rx_s = now
                     self.arrivals.append((now, sample.time_usec))
@@ -302,6 +312,12 @@ class OffboardApp:
                 )
             out = self.ctrl.step(state, plan.reference, self.period_s)
             self.last_out = out
+            if (
+                self._stall_pending
+                and plan.t_scenario_s is not None
+                and plan.t_scenario_s >= self.cfg.faults.stall_at_s
+            ):
+                self._stall_once(plan.t_scenario_s)
             self._in_flight.append((t_tick + uplink, out.U))
             self.last_fresh_tick_s = wake_s
         elif stale:
@@ -344,6 +360,13 @@ class OffboardApp:
             self.rows["t"].append(plan.t_scenario_s)
         if self.log:
             self._log_row(k, plan, sample, out, msg, wake_s - deadline_s, age, e2e, compute, stale)
+
+    def _stall_once(self, t_scenario_s: float) -> None:
+        """Fault injection (faults.stall_at_s / stall_s): this tick takes stall_s."""
+        self._stall_pending = False
+        stall = self.cfg.faults.stall_s
+        self._event(f"fault injection: stalling the tick at t = {t_scenario_s:.3f} s for {stall} s")
+        self.clock.sleep_until(self.clock.now_s() + stall)
 
     def _uplink_latency_s(self) -> float:
         """Setpoint send -> applied at the vehicle: compensation.latency_s if set;
@@ -614,6 +637,13 @@ class OffboardApp:
             f"e.g. `sim_bridge --udp {c.link.port}` (or PX4 SITL: `make px4_sitl gz_x500`), "
             "or use `offboard --vehicle bundled` to let offboard start one."
         )
+        sg = self.codec.statistics().get("signing")
+        if sg is not None and sg["rejected"]:
+            msg += (
+                f" Signing is on and {sg['rejected']} frames were dropped (unsigned "
+                f"{sg['unsigned_rejected']}, bad signature {sg['bad_signature']}, replayed "
+                f"{sg['replayed']}): does the vehicle sign with the same key?"
+            )
         if self.session.exit_reason == "heartbeat but no ODOMETRY state stream":
             msg = (
                 f"the vehicle on udp port {c.link.port} sends heartbeats but no ODOMETRY "
@@ -652,6 +682,7 @@ class OffboardApp:
                 "transport": self.transport.statistics(),
                 "scheduler": self.scheduler.statistics() if self.scheduler else None,
                 "received_messages": self.rx_count,
+                "invalid_states": self.invalid_states,
             },
         }
         if U:
@@ -731,13 +762,13 @@ def new_run_dir(cfg: OffboardConfig, unix_time: float) -> Path:
     return d
 
 
-def run(cfg: OffboardConfig, printer=print) -> RunResult:
+def run(cfg: OffboardConfig, printer=print, signing_key: bytes | None = None) -> RunResult:
     """Build everything on the real clock and UDP, and fly."""
     set_timer_slack(cfg.scheduler.timer_slack_ns)
     transport = UdpTransport(cfg.link.bind_address, cfg.link.port)
     try:
         run_dir = new_run_dir(cfg, time.time())
-        app = OffboardApp(cfg, WallClock(), transport, run_dir, time.time, printer)
+        app = OffboardApp(cfg, WallClock(), transport, run_dir, time.time, printer, signing_key)
         app.install_signal_handlers()
         result = app.run()
     finally:

@@ -13,6 +13,7 @@ import sys
 from offboard.config import DEFAULT_CONFIG, OUTPUT_LEVELS, load_offboard_config, replace_nested
 from offboard.link.session import ExitCode
 from quadcore.config import ConfigError
+from quadcore.signing import SigningKeyError, load_signing_key
 
 
 class _Parser(argparse.ArgumentParser):
@@ -75,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-dir", metavar="DIR", help="parent of the run folder (runs/)")
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
     ap.add_argument("--heartbeat-timeout-s", type=float, help="wait this long for a vehicle")
+    ap.add_argument("--signing-key-file", metavar="FILE",
+                    help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256), mode 600; "
+                    "sign all sent, verify all received (default off)")  # fmt: skip
     return ap
 
 
@@ -93,6 +97,7 @@ OVERRIDES = (
     ("end", "session.end_action"),
     ("log_dir", "log.directory"),
     ("heartbeat_timeout_s", "session.heartbeat_timeout_s"),
+    ("signing_key_file", "link.signing_key_file"),
 )
 
 
@@ -119,11 +124,17 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         cfg = load(args)
+        key = None
+        if cfg.link.signing_key_file is not None:  # checked before anything starts
+            key = load_signing_key(cfg.link.signing_key_file)
         from offboard.app import format_summary, run
 
-        result = run(cfg)
+        result = run(cfg, signing_key=key)
     except ConfigError as exc:
         print(f"offboard: bad configuration: {exc}", file=sys.stderr)
+        return int(ExitCode.USAGE)
+    except SigningKeyError as exc:
+        print(f"offboard: bad signing key (link.signing_key_file): {exc}", file=sys.stderr)
         return int(ExitCode.USAGE)
     except OSError as exc:
         print(f"offboard: {exc}", file=sys.stderr)

@@ -30,6 +30,12 @@ class LinkSpec:
     actuator_output_is_rpm: bool = spec(
         doc="ACTUATOR_OUTPUT_STATUS carries rotor rpm (sim_bridge); false on a real PX4"
     )
+    signing_key_file: str | None = spec(
+        default=None, doc="MAVLink 2 signing key file (hex or passphrase, mode 600); null: off"
+    )
+    signing_unsigned_ids: tuple[int, ...] = spec(
+        default=(109,), min=0, max=16777215, doc="with signing: unsigned ids still accepted"
+    )
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,12 @@ class SessionSpec:
     hover_thrust_param: str = spec(doc="PX4 parameter holding the hover thrust (MPC_THR_HOVER)")
     streams_off_ids: tuple[int, ...] = spec(
         min=0, max=65535, doc="message ids whose streams offboard turns off (decode cost)"
+    )
+    restart_backstep_s: float = spec(
+        default=0.5, min=0.0, min_exclusive=True, doc="state time this far back: vehicle restart"
+    )
+    restart_confirm_states: int = spec(
+        default=3, min=1, max=1000, doc="consecutive such states before exit 10"
     )
 
 
@@ -95,6 +107,16 @@ class LogSpec:
 
 
 @dataclass(frozen=True)
+class FaultInjectionSpec:
+    """Test hooks (fault injection); inactive by default."""
+
+    stall_at_s: float | None = spec(
+        default=None, min=0.0, doc="once, at this flight time, one tick stalls for stall_s"
+    )
+    stall_s: float = spec(default=0.0, min=0.0, max=10.0, doc="length of the stall")
+
+
+@dataclass(frozen=True)
 class OffboardConfig:
     """Top-level offboard config (configs/offboard/default.yaml)."""
 
@@ -111,6 +133,23 @@ class OffboardConfig:
     compensation: CompensationSpec = spec()
     bundled: BundledVehicleSpec = spec()
     log: LogSpec = spec()
+    faults: FaultInjectionSpec = spec(default=FaultInjectionSpec())
+
+    def validate(self) -> str | None:
+        """Cross-key checks (single keys are checked by their spec)."""
+        ln = self.link
+        if (ln.sysid, ln.compid) == (ln.target_sysid, ln.target_compid):
+            return "key 'link.sysid'/'link.compid' must differ from the target's ids"
+        if self.scheduler.stale_state_s >= self.session.link_timeout_s:
+            return (
+                f"key 'scheduler.stale_state_s' ({self.scheduler.stale_state_s}) must be below "
+                f"'session.link_timeout_s' ({self.session.link_timeout_s})"
+            )
+        if self.vehicle == "bundled" and self.bundled.bind_port == ln.port:
+            return f"key 'bundled.bind_port' must differ from 'link.port' ({ln.port})"
+        if self.faults.stall_s > 0.0 and self.faults.stall_at_s is None:
+            return "key 'faults.stall_s' needs 'faults.stall_at_s'"
+        return None
 
 
 def resolve_path(path: str) -> Path:

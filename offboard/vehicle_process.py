@@ -48,6 +48,8 @@ def vehicle_command(
         cmd += ["--jitter-s", repr(b.jitter_s)]
     if b.loss_prob:
         cmd += ["--loss-prob", repr(b.loss_prob)]
+    if cfg.link.signing_key_file is not None:  # the vehicle signs and verifies with it too
+        cmd += ["--signing-key-file", str(resolve_path(cfg.link.signing_key_file))]
     cmd += ["--log", str(run_dir / "vehicle")]
     return cmd
 

@@ -15,6 +15,8 @@ link:
   target_sysid: 1
   target_compid: 1
   actuator_output_is_rpm: true     # sim_bridge sends rotor rpm in ACTUATOR_OUTPUT_STATUS; false for PX4
+  signing_key_file: null           # MAVLink 2 signing key file (64 hex digits or a passphrase; mode 600); null: off
+  signing_unsigned_ids: [109]      # with signing on: unsigned message ids still accepted (RADIO_STATUS)
 session:
   heartbeat_timeout_s: 5.0         # no autopilot heartbeat in this time: exit 3
   command_timeout_s: 0.5           # per attempt (PX4 answers within 0.5 s)
@@ -38,6 +40,8 @@ session:
   # GPS_RAW_INT 24, HIGHRES_IMU 105, ALTITUDE 141. The GCS link is not affected on PX4
   # (SET_MESSAGE_INTERVAL acts on the link it arrives on).
   streams_off_ids: [30, 31, 32, 33, 24, 105, 141]
+  restart_backstep_s: 0.5          # a state whose time is this far behind the newest one ...
+  restart_confirm_states: 3        # ... this many times in a row: the vehicle restarted (exit 10)
 scheduler:
   rate_hz: null                    # null: the scenario's control_rate_hz
   stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
@@ -62,3 +66,6 @@ log:
   directory: runs
   tlog: true
   figures: true
+faults:                            # fault injection (tests); inactive by default
+  stall_at_s: null                 # once, at this flight time [s], one control tick stalls ...
+  stall_s: 0.0                     # ... for this long (the scheduler then skips and counts)

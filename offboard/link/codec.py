@@ -1,10 +1,16 @@
 """Sans-I/O MAVLink 2 codec on pymavlink: bytes <-> typed messages.
 
 No sockets and no clock here: :meth:`MavCodec.encode` turns a pymavlink
-message object into bytes (sequence numbers, CRC, MAVLink 2 framing) and
-:meth:`MavCodec.decode` turns received bytes into message objects. Messages
-are built with :attr:`MavCodec.mav` (``codec.mav.heartbeat_encode(...)``),
-never hand-packed.
+message object into bytes (sequence numbers, CRC, MAVLink 2 framing, and the
+signature when signing is on) and :meth:`MavCodec.decode` turns received
+bytes into message objects. Messages are built with :attr:`MavCodec.mav`
+(``codec.mav.heartbeat_encode(...)``), never hand-packed.
+
+With a signing key (:mod:`offboard.link.signing`) every frame sent is signed
+and every frame received must carry a good signature on an increasing stream
+timestamp, except the unsigned allowlist; rejections are counted by kind in
+:meth:`MavCodec.statistics` (``signing``), apart from ``bad_frames`` (CRC,
+framing, garbage).
 """
 
 from __future__ import annotations
@@ -13,12 +19,29 @@ from __future__ import annotations
 # pymavlink 2.4.x has no ESC_STATUS (291) in any dialect.
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from offboard.link.signing import DEFAULT_UNSIGNED_IDS, VerifyingMAVLink
+
 mavlink = mavlink2  # constants and message classes (MAV_CMD_*, MAVLink_*_message)
+
+_SIGNATURE_REJECT = "Invalid signature"
 
 
 class MavCodec:
-    def __init__(self, sysid: int, compid: int) -> None:
-        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    def __init__(
+        self,
+        sysid: int,
+        compid: int,
+        signing_key: bytes | None = None,
+        unix_time_s: float = 0.0,
+        unsigned_ids: tuple[int, ...] = DEFAULT_UNSIGNED_IDS,
+    ) -> None:
+        if signing_key is None:
+            self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        else:
+            self.mav = VerifyingMAVLink(
+                sysid, compid, signing_key, unix_time_s, unsigned_ids=unsigned_ids
+            )
+        self.signing = signing_key is not None
         self.mav.robust_parsing = True
         self.bad_frames = 0
         self.encoded = 0
@@ -26,18 +49,21 @@ class MavCodec:
 
     def encode(self, msg: mavlink2.MAVLink_message) -> bytes:
         self.encoded += 1
-        return msg.pack(self.mav)
+        frame = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256  # as MAVLink.send does
+        return frame
 
     def decode(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         out = []
         try:
             msgs = self.mav.parse_buffer(data) or []
-        except mavlink2.MAVError:
-            self.bad_frames += 1
-            return out
+        except Exception:  # robust parsing turns MAVError into BAD_DATA; anything
+            self.bad_frames += 1  # else pymavlink raises on hostile bytes is a bad frame
+            msgs = []
         for m in msgs:
             if m.get_type() == "BAD_DATA":
-                self.bad_frames += 1
+                if getattr(m, "reason", "") != _SIGNATURE_REJECT:  # counted by kind
+                    self.bad_frames += 1
             else:
                 out.append(m)
         self.decoded += len(out)
@@ -48,5 +74,12 @@ class MavCodec:
         self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
         return out
 
-    def statistics(self) -> dict[str, int]:
-        return {"encoded": self.encoded, "decoded": self.decoded, "bad_frames": self.bad_frames}
+    def statistics(self) -> dict:
+        out: dict = {
+            "encoded": self.encoded,
+            "decoded": self.decoded,
+            "bad_frames": self.bad_frames,
+        }
+        if self.signing:
+            out["signing"] = self.mav.signing_stats.as_dict()
+        return out

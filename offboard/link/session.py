@@ -82,6 +82,7 @@ class ExitCode(enum.IntEnum):
     DIVERGED = 7  # tracking error above session.divergence_error_m
     NOT_SETTLED = 8  # did not settle at the reference start in time
     VEHICLE_START_FAILED = 9  # the bundled vehicle did not start
+    VEHICLE_RESTARTED = 10  # the vehicle's clock went back: it restarted mid-session
     INTERRUPTED = 130  # SIGINT (Ctrl-C); safe state reached
     TERMINATED = 143  # SIGTERM; safe state reached
 
@@ -202,7 +203,14 @@ class Session:
         self._stop_code: ExitCode | None = None
         self._stop_reason = ""
         self._ctrl_t = 0.0
-        self.stats = {"commands_sent": 0, "commands_retried": 0, "state_samples": 0}
+        self._behind = 0  # consecutive states far behind the newest (restart detection)
+        self.stats = {
+            "commands_sent": 0,
+            "commands_retried": 0,
+            "state_samples": 0,
+            "states_old": 0,  # duplicate or reordered (ignored)
+            "states_behind": 0,  # more than restart_backstep_s behind the newest
+        }
 
     # ------------------------------------------------------------ properties
     @property
@@ -253,6 +261,37 @@ class Session:
         elif kind == "STATUSTEXT":
             text = msg.text.decode() if isinstance(msg.text, bytes) else msg.text
             self.events.add(now_s, f"vehicle says: {text.rstrip(chr(0))}")
+
+    def accept_state_time(self, time_usec: int, now_s: float) -> bool:
+        """Is a decoded state with this vehicle time new? Older or equal times are
+        ignored (duplicates, reordering); ``restart_confirm_states`` in a row more
+        than ``restart_backstep_s`` behind the newest mean the vehicle restarted
+        (its boot clock began again): the session stops safely, exit 10. A single
+        stray old frame never stops it; a newer state resets the count."""
+        latest = self.latest
+        if latest is None or time_usec > latest.time_usec:
+            self._behind = 0
+            return True
+        if latest.time_usec - time_usec <= self.spec.restart_backstep_s * 1e6:
+            self.stats["states_old"] += 1
+            return False
+        self.stats["states_behind"] += 1
+        self._behind += 1
+        if self._behind == self.spec.restart_confirm_states and self.phase is not Phase.DONE:
+            reason = (
+                f"the vehicle restarted: its clock went back from "
+                f"{latest.time_usec * 1e-6:.3f} s to {time_usec * 1e-6:.3f} s"
+            )
+            self.last_rx_s = now_s
+            if self.phase in (Phase.WAIT_HEARTBEAT, Phase.CONFIGURE, Phase.WAIT_STATE):
+                self.exit_code, self.exit_reason = ExitCode.VEHICLE_RESTARTED, reason
+                self.events.add(now_s, f"FAILED: {reason}")
+                self._set_phase(Phase.DONE, now_s)
+            elif self.phase in (Phase.SAFE, Phase.LANDING, Phase.DISARM):
+                self.events.add(now_s, f"{reason} (already ending the flight)")
+            else:
+                self._finish(ExitCode.VEHICLE_RESTARTED, reason, now_s)
+        return False
 
     def on_state(self, sample: StateSample, now_s: float) -> None:
         self.latest = sample
@@ -549,6 +588,10 @@ class Session:
             and now_s - self.last_rx_s > link_timeout
         ):
             was = self.phase.value
+            if self.was_offboard or (self.heartbeat.armed and self.streaming):
+                # best effort, once: if only the downlink is lost, the vehicle holds
+                # now instead of flying the last setpoint until its own failsafe
+                self._send(self.safe_mode_command())
             self._fail(
                 ExitCode.LINK_LOST,
                 f"the vehicle stopped talking: nothing received for "

@@ -5,7 +5,9 @@ All conversions NED/FRD -> ENU/FLU happen here, at the link edge:
 - ODOMETRY (331): ``time_usec`` is the sample time on the vehicle's clock;
   frame_id LOCAL_NED; position NED; ``q`` = q_ned_frd; rates FRD; the velocity
   frame is ``child_frame_id``: BODY_FRD (older PX4) -> rotated into NED with q,
-  LOCAL_NED (current PX4) -> used as is. Other frames are rejected (counted).
+  LOCAL_NED (current PX4) -> used as is. Other frames, non-unit or NaN
+  quaternions, non-finite values and values beyond the plausibility bounds
+  (MAX_POSITION_M, MAX_SPEED_M_S, MAX_RATE_RAD_S) are rejected.
 - Rotor speeds for Omega_T (eq 2): ESC_STATUS (291, rpm per rotor, airframe
   order) when the dialect knows it (PyPI pymavlink 2.4.50 does not), else
   ESC_TELEMETRY_1_TO_4 (rpm), else ACTUATOR_OUTPUT_STATUS (375) carrying rpm
@@ -37,6 +39,13 @@ MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+# Plausibility bounds at the link edge (far beyond any multicopter, far below
+# where float arithmetic of the controllers could overflow): a state or rotor
+# speed outside them is dropped and counted, like a non-finite one.
+MAX_POSITION_M = 1.0e6
+MAX_SPEED_M_S = 1.0e3
+MAX_RATE_RAD_S = 1.0e3
+MAX_ROTOR_RPM = 1.0e6
 
 # PX4 custom_mode = main << 16 | sub << 24 (MAVLINK_PROFILE.md)
 PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STAB"}
@@ -112,6 +121,12 @@ def decode_odometry(msg, rotor_speed_sum_rad_s: float = 0.0) -> StateSample | No
     vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.rollspeed, msg.pitchspeed)
     if not all(math.isfinite(v) for v in (*vals, msg.yawspeed)):
         return None
+    if (
+        max(abs(msg.x), abs(msg.y), abs(msg.z)) > MAX_POSITION_M
+        or max(abs(msg.vx), abs(msg.vy), abs(msg.vz)) > MAX_SPEED_M_S
+        or max(abs(msg.rollspeed), abs(msg.pitchspeed), abs(msg.yawspeed)) > MAX_RATE_RAD_S
+    ):
+        return None
     q_ned_frd = (q_ned_frd[0] / n, q_ned_frd[1] / n, q_ned_frd[2] / n, q_ned_frd[3] / n)
     vel = (float(msg.vx), float(msg.vy), float(msg.vz))
     if msg.child_frame_id == MAV_FRAME_BODY_FRD:
@@ -147,6 +162,6 @@ def decode_rotor_speeds(
         t = int(msg.time_usec)
     else:
         return None
-    if len(rpm) != n_rotors or not all(math.isfinite(r) for r in rpm):
+    if len(rpm) != n_rotors or not all(math.isfinite(r) and abs(r) <= MAX_ROTOR_RPM for r in rpm):
         return None
     return t, tuple(abs(float(r)) * RPM_TO_RAD_S for r in rpm)
