@@ -12,6 +12,7 @@ import sys
 from typing import Any
 
 from quadcore.config import ConfigError, from_mapping, load_yaml
+from quadcore.signing import SigningKeyError
 from sim_bridge.config import SimBridgeConfig, resolve_path
 
 DEFAULT_CONFIG = "configs/sim_bridge/default.yaml"
@@ -47,6 +48,10 @@ OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
     ("--disarm-land-s", ("fc.disarm_after_land_s",), float,
      "COM_DISARM_LAND: disarm this long after landing [s]; 0 off"),
     ("--log", ("log.directory",), str, "write sim_bridge.tlog and truth.csv into this directory"),
+    ("--signing-key-file", ("link.signing_key_file",), str,
+     "MAVLink 2 signing: key file (64 hex digits, or a passphrase hashed with SHA-256 as "
+     "MAVProxy does; must not be accessible by others). Signs all it sends, drops unsigned "
+     "(except HEARTBEAT, RADIO_STATUS), wrongly signed and replayed frames"),
 ]  # fmt: skip
 
 
@@ -109,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         from sim_bridge.runner import Runner
 
         runner = Runner(cfg)
-    except (ConfigError, OSError) as exc:
+    except (ConfigError, SigningKeyError, OSError) as exc:
         print(f"sim_bridge: {exc}", file=sys.stderr)
         return 2
 

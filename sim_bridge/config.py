@@ -23,6 +23,10 @@ class LinkSpec:
     api_port: int = spec(min=1, max=65535, doc="offboard/API peer port on 127.0.0.1 (14540)")
     gcs_port: int = spec(min=0, max=65535, doc="GCS peer port on 127.0.0.1 (14550); 0 disables")
     peer_address: str = spec(doc="address the vehicle sends to before any peer spoke")
+    signing_key_file: str | None = spec(
+        default=None,
+        doc="MAVLink 2 signing key file (64 hex digits or a passphrase); null: no signing",
+    )
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config
 from quadcore.scenario import ScenarioSpec
+from quadcore.signing import load_signing_key
 from sim_bridge.config import SimBridgeConfig, resolve_path
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
@@ -71,7 +72,10 @@ class Runner:
         self.monotonic, self.sleep, self.unix_time = monotonic, sleep, unix_time
         self.vehicle = build_vehicle(cfg)
         self.server = VehicleServer(self.vehicle, cfg)
-        self.codec = Codec()
+        key = None
+        if cfg.link.signing_key_file:
+            key = load_signing_key(resolve_path(cfg.link.signing_key_file))
+        self.codec = Codec(signing_key=key, unix_time_s=unix_time())
         link = cfg.link
         peers = [(link.peer_address, link.api_port)]
         if link.gcs_port:
@@ -115,6 +119,8 @@ class Runner:
     ) -> None:
         """Encode, log and send the server's outbox; frames due together share datagrams."""
         outbox, self.server.outbox = self.server.outbox, []
+        if self.codec.signing is not None and outbox:
+            self.codec.signing.advance_clock(self.unix_time())
         if exempt:  # lockstep: the handshake goes out first, alone, so the client
             # computes its answer while the other streams are still being encoded
             first = [m for m in outbox if m.get_msgId() in exempt]
@@ -141,8 +147,12 @@ class Runner:
         if now_frames:
             self.transport.send_frames(now_frames)
 
-    def _decode(self, data: bytes, t_sim: float) -> list[M.MAVLink_message]:
+    def _decode(self, data: bytes, t_sim: float, addr=None) -> list[M.MAVLink_message]:  # noqa: ANN001
+        """Decode one datagram; its sender becomes a peer only if it held an
+        accepted frame (not for garbage, nor for rejected unsigned frames)."""
         msgs = self.codec.decode(data)
+        if msgs and addr is not None:
+            self.transport.learn(addr)
         if self.logs:
             for m in msgs:
                 self.logs.tlog.write(self._link_time_unix(t_sim), bytes(m.get_msgbuf()))
@@ -194,14 +204,14 @@ class Runner:
             if late > REANCHOR_S:
                 t0 += late
             t_sim = v.t_s
-            for data, _addr in tr.recv_all():
+            for item in tr.recv_all():
                 if self.uplink.passthrough:
-                    self._deliver(data, t_sim)
+                    self._deliver(item, t_sim)
                 else:
-                    self.uplink.push(now, data)
+                    self.uplink.push(now, item)
             if not self.uplink.passthrough:
-                for data in self.uplink.pop_due(now):
-                    self._deliver(data, t_sim)
+                for item in self.uplink.pop_due(now):
+                    self._deliver(item, t_sim)
             server.after_change()
             server.telemetry(t_sim)
             self._flush_outbox(now, t_sim)
@@ -213,8 +223,9 @@ class Runner:
                 self.logs.flush()
                 next_flush = now + 0.5
 
-    def _deliver(self, data: bytes, t_sim: float) -> None:
-        for msg in self._decode(data, t_sim):
+    def _deliver(self, item: tuple[bytes, tuple] | bytes, t_sim: float) -> None:
+        data, addr = item if isinstance(item, tuple) else (item, None)
+        for msg in self._decode(data, t_sim, addr):
             sp = self.server.handle(msg, t_sim)
             if sp is not None:
                 self.vehicle.submit_setpoint(sp)
@@ -242,8 +253,8 @@ class Runner:
                         self._flush_outbox(t_k, t_k, impair=False)
                         last_hb = now
                     if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now))):
-                        for data, _addr in tr.recv_all():
-                            pending.extend(self._decode(data, t_k))
+                        for data, addr in tr.recv_all():
+                            pending.extend(self._decode(data, t_k, addr))
                     continue
                 msg = pending.popleft()
                 sp = server.handle(msg, t_k)
@@ -286,6 +297,7 @@ class Runner:
             "lateness_max_ms": late[-1] * 1e3 if late else None,
             "overruns": self.overruns,
             "codec": vars(self.codec.stats),
+            "signing": self.codec.signing.stats.as_dict() if self.codec.signing else None,
             "setpoints": {
                 "accepted": v.setpoint_stats.accepted,
                 "clamped": v.setpoint_stats.clamped,

@@ -9,6 +9,7 @@ link:
   api_port: 14540                # offboard / MAVSDK
   gcs_port: 14550                # QGroundControl / MAVProxy; 0 disables
   peer_address: 127.0.0.1
+  signing_key_file: null         # MAVLink 2 signing key (hex or passphrase, mode 0600); null: off
 lockstep:
   enabled: false
   rate_hz: null                  # null: scenario control_rate_hz

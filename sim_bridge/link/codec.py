@@ -2,7 +2,8 @@
 
 The vehicle speaks as sysid 1 / compid 1 (PX4 autopilot). Decoding is robust:
 garbage, bad CRCs, truncated frames and MAVLink 1 frames never raise; they
-are counted in :class:`CodecStats`.
+are counted in :class:`CodecStats`. With a signing key, every frame sent is
+signed and received frames go through the signing policy (link/signing.py).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from dataclasses import dataclass  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from sim_bridge.link.signing import ACCEPTED, SigningPolicy  # noqa: E402
 
 SYSID, COMPID = 1, 1
 
@@ -35,12 +38,25 @@ class _Sink:
 
 
 class Codec:
-    def __init__(self, sysid: int = SYSID, compid: int = COMPID) -> None:
+    """``signing_key``: sign every frame sent and pass received frames through
+    :class:`sim_bridge.link.signing.SigningPolicy` (rejected ones are dropped and
+    counted there); None: no signing (signatures on received frames are ignored)."""
+
+    def __init__(
+        self,
+        sysid: int = SYSID,
+        compid: int = COMPID,
+        signing_key: bytes | None = None,
+        unix_time_s: float = 0.0,
+    ) -> None:
         self.mav = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.rx = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
-        self.rx.robust_parsing = True
+        self.rx.robust_parsing = True  # keyless: decodes signed frames, the policy judges
         self.stats = CodecStats()
+        self.signing: SigningPolicy | None = None
+        if signing_key is not None:
+            self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s)
 
     def encode(self, msg: mavlink.MAVLink_message) -> bytes | None:
         """One MAVLink 2 frame (sequence numbers advance); None (counted) if the
@@ -65,6 +81,14 @@ class Codec:
         for m in msgs:
             if isinstance(m, mavlink.MAVLink_bad_data) or m.get_type() in ("BAD_DATA", "UNKNOWN"):
                 self.stats.rx_bad += 1
+                continue
+            if (
+                self.signing is not None
+                and self.signing.verdict(
+                    m.get_msgbuf(), m.get_msgId(), m.get_srcSystem(), m.get_srcComponent()
+                )
+                not in ACCEPTED
+            ):
                 continue
             if m.get_msgbuf()[:1] == b"\xfe":
                 self.stats.rx_mavlink1 += 1  # accepted, as PX4 does, but counted

@@ -1,8 +1,10 @@
 """UDP transport: one socket bound to the vehicle port, a set of peers.
 
 Datagrams go to the configured peers (API link 127.0.0.1:14540, GCS link
-127.0.0.1:14550 unless disabled) and to every address that has sent us a
-datagram ("reply to whoever talks"), at most ``max_peers`` of them.
+127.0.0.1:14550 unless disabled) and to every address the runner ``learn``s:
+one that sent a datagram holding an accepted MAVLink frame ("reply to whoever
+talks"; garbage and frames rejected by signing do not count), at most
+``max_peers`` of them.
 """
 
 from __future__ import annotations
@@ -43,7 +45,6 @@ class UdpTransport:
             except OSError:  # e.g. ICMP port unreachable reported on Linux
                 continue
             self.rx_datagrams += 1
-            self.learn(addr)
             out.append((data, addr))
         return out
 
