@@ -258,7 +258,7 @@ class Runner:
                     continue
                 msg = pending.popleft()
                 sp = server.handle(msg, t_k)
-                if msg.get_type() in SETPOINT_TYPES:
+                if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
                     answered = True
                     last_hb = self.monotonic()
                     if sp is not None:
@@ -308,6 +308,10 @@ class Runner:
                 "unsupported_commands": self.server.stats.unsupported_commands,
                 "handler_errors": self.server.stats.handler_errors,
                 "setpoint_state_age_s_last": self.server.stats.setpoint_state_age_s_last,
+            },
+            "ownership": {
+                "owner": self.server.ownership.owner,
+                **vars(self.server.ownership.stats),
             },
             "link": {
                 "rx_datagrams": self.transport.rx_datagrams,

@@ -24,6 +24,7 @@ from sim_bridge.fc.commander import (
 )
 from sim_bridge.fc.loops import yaw_of
 from sim_bridge.fc.modes import Mode, mode_from_px4
+from sim_bridge.fc.ownership import SetpointOwnership
 from sim_bridge.link.codec import COMPID, SYSID, mavlink
 from sim_bridge.link.params import ParamDef, ParamTable
 from sim_bridge.link.telemetry import (
@@ -92,6 +93,9 @@ class VehicleServer:
         self.params = ParamTable(vehicle.fc_params, vehicle.onboard.hover_thrust_norm, SYSID)
         self.noise = StateNoise(cfg.noise)
         self.stats = ServerStats()
+        self.ownership = SetpointOwnership()
+        self.refused_last = False  # the last setpoint handled was refused (ownership)
+        self._refusal_text_t: dict[tuple[int, int], float] = {}
         self.outbox: list[M.MAVLink_message] = []
         self._last_shown = self._shown()
         self._snap: Snapshot | None = None
@@ -117,6 +121,7 @@ class VehicleServer:
         """STATUSTEXTs of FC events, and a HEARTBEAT at once when mode/arming changed."""
         for severity, text in self.vehicle.commander.drain_events():
             self._text(severity, text)
+        self.ownership.sync(self.vehicle.commander.mode)  # released on leaving OFFBOARD
         shown = self._shown()
         if shown != self._last_shown:
             self._last_shown = shown
@@ -195,6 +200,19 @@ class VehicleServer:
                     self._param_value(d, self.params.index_of(d.name))
         return None
 
+    def _refused(self, src: tuple[int, int], what: str, t: float | None = None) -> None:
+        """STATUSTEXT for a refusal by ownership; for setpoints (``t`` given) at most
+        one per source per second, so that a flood cannot flood the link back."""
+        if t is not None:
+            last = self._refusal_text_t.get(src)
+            if last is not None and t - last < 1.0:
+                return
+            if len(self._refusal_text_t) > 256:
+                self._refusal_text_t.clear()
+            self._refusal_text_t[src] = t
+        o = self.ownership.owner
+        self._text(SEVERITY_WARNING, f"{what} denied: offboard owned by {o[0]}/{o[1]}")
+
     def _for_us(self, msg: M.MAVLink_message) -> bool:
         ok = msg.target_system in (0, SYSID) and msg.target_component in (0, COMPID)
         if not ok:
@@ -211,8 +229,14 @@ class VehicleServer:
     # -------------------------------------------------------- setpoints
     def _setpoint(self, msg: M.MAVLink_message, mtype: str) -> sp.Setpoint | None:
         stats = self.vehicle.setpoint_stats
+        self.refused_last = False
         if mtype != "HIL_ACTUATOR_CONTROLS" and msg.target_system not in (0, SYSID):
             self.stats.ignored_other_target += 1
+            return None
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        self.refused_last = not self.ownership.allows_setpoint(src, self.vehicle.commander.mode)
+        if self.refused_last:
+            self._refused(src, "Setpoint", self.vehicle.t_s)
             return None
         self.stats.setpoints_received += 1
         if mtype == "HIL_ACTUATOR_CONTROLS":
@@ -257,9 +281,15 @@ class VehicleServer:
         v, c = self.vehicle, self.vehicle.commander
         st = v.state_ned()
         yaw = yaw_of(st.q_ned_frd)
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        own = self.ownership
         if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
             force = _finite(p[1]) and round(p[1]) == FORCE_MAGIC
             if _finite(p[0]) and round(p[0]) == 1:
+                if not own.allows_command(src, c.mode):
+                    self._ack(msg, command, MAV_RESULT_DENIED)
+                    self._refused(src, "Arming")
+                    return
                 self._outcome(msg, command, c.arm(t, v.landed, force))
             elif _finite(p[0]) and round(p[0]) == 0:
                 self._outcome(msg, command, c.disarm(t, v.landed, force))
@@ -276,9 +306,20 @@ class VehicleServer:
             if mode is None:
                 self._text(SEVERITY_WARNING, "Mode change denied: mode not supported")
                 self._ack(msg, command, MAV_RESULT_UNSUPPORTED)
+            elif not own.allows_command(src, c.mode, mode):
+                self._ack(msg, command, MAV_RESULT_DENIED)
+                self._refused(src, "Mode change")
             else:
-                self._outcome(msg, command, c.set_mode(t, mode, st.pos_ned_m, yaw))
+                o = c.set_mode(t, mode, st.pos_ned_m, yaw)
+                if o.accepted and mode is Mode.OFFBOARD:
+                    own.claim(src)
+                own.sync(c.mode)
+                self._outcome(msg, command, o)
         elif command == M.MAV_CMD_NAV_TAKEOFF:
+            if not own.allows_command(src, c.mode, Mode.TAKEOFF):
+                self._ack(msg, command, MAV_RESULT_DENIED)
+                self._refused(src, "Takeoff")
+                return
             alt = None
             if _finite(p[6]):
                 alt = p[6] - self.cfg.fc.home_alt_m  # p7 is AMSL (PX4)
@@ -304,6 +345,10 @@ class VehicleServer:
             self._send_once(M.MAVLINK_MSG_ID_HOME_POSITION)
             self._ack(msg, command, MAV_RESULT_ACCEPTED)
         elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not own.allows_command(src, c.mode):
+                self._ack(msg, command, MAV_RESULT_DENIED)
+                self._refused(src, "Interval change")
+                return
             mid = int(p[0]) if _finite(p[0]) else -1
             ok = _finite(p[1]) and self.scheduler.set_interval_us(mid, p[1], t)
             self._ack(msg, command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
