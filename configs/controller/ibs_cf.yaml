@@ -17,14 +17,12 @@ limits:
   attitude_integral_max_rad_s: 1.0
   position_integral_max_m_s: 5.0
 command_filter:
-  # Gamma of eq 41 is a bandwidth (ERRATA 6). The filters trade the size of
-  # the moment spikes against robustness: with saturating rotors, slow filters
-  # (Gamma 40, TD w_n 30) give the smallest spikes on the paper scenario but
-  # lose 3 of 12 random large-error starts (1 m, 0.3 rad, 1 rad/s); Gamma 100,
-  # w_n 80 recover all 12 and still cut IBS's spikes ~8x (docs/paper_claims.md).
-  Gamma_1_s: [100.0, 100.0, 100.0]
+  # Gamma of eq 41 is a bandwidth (ERRATA 6): 40 rad/s, twice the rate loop's
+  # A2 = 20, so v1f follows v1, and below the 50 rad/s ESC bandwidth.
+  Gamma_1_s: [40.0, 40.0, 40.0]
 tracking_differentiator:
-  # eq 43 as a critically damped second-order filter, w_n = 80 rad/s:
-  # F1 = w_n^2, F2 = 2 w_n.
-  F1_1_s2: [6400.0, 6400.0, 6400.0]
-  F2_1_s: [160.0, 160.0, 160.0]
+  # eq 43 as a critically damped second-order filter, w_n = 30 rad/s:
+  # F1 = w_n^2, F2 = 2 w_n. Faster filters (ibs_cf_fast_filters.yaml) give
+  # larger moment spikes and fail with a slow ESC at 50 Hz (docs/paper_claims.md).
+  F1_1_s2: [900.0, 900.0, 900.0]
+  F2_1_s: [60.0, 60.0, 60.0]

@@ -1,7 +1,7 @@
-# IBS-CF with slow filters (Gamma 40 1/s, TD w_n 30 rad/s): the smallest
-# moment spikes on the paper scenario, but a smaller region of attraction
-# when the rotors saturate. Kept to reproduce that trade-off
-# (python -m tools.paper_study --robustness 12; docs/paper_claims.md).
+# IBS-CF with faster filters (Gamma 100 1/s, TD w_n 80 rad/s) than ibs_cf.yaml:
+# kept to show the trade-off (python -m tools.paper_study --robustness 12 and
+# --controller-dir; docs/paper_claims.md): larger moment spikes, and unstable
+# with a slow ESC (K_m 25) at 50 Hz, where the slower filters fly.
 kind: ibs_cf
 gains:
   Lambda1_1_s2: [2.0, 2.0, 2.0]
@@ -18,8 +18,8 @@ limits:
   attitude_integral_max_rad_s: 1.0
   position_integral_max_m_s: 5.0
 command_filter:
-  Gamma_1_s: [40.0, 40.0, 40.0]
+  Gamma_1_s: [100.0, 100.0, 100.0]
 tracking_differentiator:
-  # critically damped, w_n = 30 rad/s: F1 = w_n^2, F2 = 2 w_n
-  F1_1_s2: [900.0, 900.0, 900.0]
-  F2_1_s: [60.0, 60.0, 60.0]
+  # critically damped, w_n = 80 rad/s: F1 = w_n^2, F2 = 2 w_n
+  F1_1_s2: [6400.0, 6400.0, 6400.0]
+  F2_1_s: [160.0, 160.0, 160.0]
