@@ -236,13 +236,18 @@ class OffboardApp:
         """Drain the socket; returns True if a new ODOMETRY arrived."""
         new_state = False
         now = self.clock.now_s()
-        for data in self.transport.recv_all():
+        target = self.cfg.link.target_sysid
+        for data, addr in self.transport.recv_all():
+            from_target = False
             for msg in self.codec.decode(data):
                 self.rx_count += 1
                 if self.log and self.log.tlog:
                     self.log.tlog.write(self.unix_time(), bytes(msg.get_msgbuf()))
-                if msg.get_srcSystem() != self.cfg.link.target_sysid:
+                if msg.get_srcSystem() != target:
                     continue
+                if not from_target:  # reply to the vehicle, not to whoever spoke last
+                    from_target = True
+                    self.transport.set_peer(addr)
                 kind = msg.get_type()
                 if kind == "ODOMETRY":
                     sample = decode_odometry(msg, self.rotor_sum_rad_s)

@@ -10,7 +10,9 @@ With a signing key (:mod:`offboard.link.signing`) every frame sent is signed
 and every frame received must carry a good signature on an increasing stream
 timestamp, except the unsigned allowlist; rejections are counted by kind in
 :meth:`MavCodec.statistics` (``signing``), apart from ``bad_frames`` (CRC,
-framing, garbage).
+framing, garbage). Frames of message ids the dialect does not know are
+dropped and counted (``unknown_ids``): pymavlink hands them out before any
+CRC or signature check.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ class MavCodec:
         self.signing = signing_key is not None
         self.mav.robust_parsing = True
         self.bad_frames = 0
+        self.unknown_ids = 0
         self.encoded = 0
         self.decoded = 0
 
@@ -64,6 +67,10 @@ class MavCodec:
             if m.get_type() == "BAD_DATA":
                 if getattr(m, "reason", "") != _SIGNATURE_REJECT:  # counted by kind
                     self.bad_frames += 1
+            elif isinstance(m, mavlink2.MAVLink_unknown):
+                # an id the dialect lacks: pymavlink returns it before any CRC or
+                # signature check, so it is never trusted (nor used)
+                self.unknown_ids += 1
             else:
                 out.append(m)
         self.decoded += len(out)
@@ -79,6 +86,7 @@ class MavCodec:
             "encoded": self.encoded,
             "decoded": self.decoded,
             "bad_frames": self.bad_frames,
+            "unknown_ids": self.unknown_ids,
         }
         if self.signing:
             out["signing"] = self.mav.signing_stats.as_dict()

@@ -210,6 +210,7 @@ class Session:
             "state_samples": 0,
             "states_old": 0,  # duplicate or reordered (ignored)
             "states_behind": 0,  # more than restart_backstep_s behind the newest
+            "states_ahead": 0,  # implausibly far ahead of the newest (dropped)
         }
 
     # ------------------------------------------------------------ properties
@@ -264,12 +265,21 @@ class Session:
 
     def accept_state_time(self, time_usec: int, now_s: float) -> bool:
         """Is a decoded state with this vehicle time new? Older or equal times are
-        ignored (duplicates, reordering); ``restart_confirm_states`` in a row more
+        ignored (duplicates, reordering), and so are times more than
+        link_timeout_s + 2.5 s ahead; ``restart_confirm_states`` in a row more
         than ``restart_backstep_s`` behind the newest mean the vehicle restarted
         (its boot clock began again): the session stops safely, exit 10. A single
         stray old frame never stops it; a newer state resets the count."""
         latest = self.latest
-        if latest is None or time_usec > latest.time_usec:
+        if latest is None:
+            return True
+        if time_usec > latest.time_usec:
+            # a jump ahead by more than the link could have been silent (we would
+            # have stopped) is no state of this vehicle's clock: a corrupted or
+            # forged frame, dropped so that it cannot hide the genuine stream
+            if time_usec - latest.time_usec > (self.spec.link_timeout_s + 2.5) * 1e6:
+                self.stats["states_ahead"] += 1
+                return False
             self._behind = 0
             return True
         if latest.time_usec - time_usec <= self.spec.restart_backstep_s * 1e6:

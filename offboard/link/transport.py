@@ -1,8 +1,11 @@
 """Datagram transports: UDP (the real link) and an in-memory pair (tests).
 
 A transport moves whole datagrams and knows nothing of MAVLink. The UDP
-transport binds ``bind_address:port`` and replies to the last sender (as a
-MAVSDK ``udpin://`` link does); before anyone spoke it has no peer and
+transport binds ``bind_address:port`` and sends to its peer: the address the
+application adopts with :meth:`set_peer` - offboard adopts the sender of a
+datagram that held a (verified, with signing) message from the target system,
+so a stranger's datagram cannot redirect the setpoint stream (a MAVSDK
+``udpin://`` link replies to whoever spoke last). Before a peer is adopted
 :meth:`send` drops (and counts) the datagram.
 """
 
@@ -16,7 +19,8 @@ from typing import Protocol
 
 class Transport(Protocol):
     def send(self, data: bytes) -> bool: ...
-    def recv_all(self) -> list[bytes]: ...
+    def recv_all(self) -> list[tuple[bytes, object]]: ...
+    def set_peer(self, addr: object) -> None: ...
     def wait_readable(self, timeout_s: float) -> bool: ...
     def statistics(self) -> dict[str, int]: ...
     def close(self) -> None: ...
@@ -36,6 +40,7 @@ class UdpTransport:
         self.sent = 0
         self.dropped_no_peer = 0
         self.send_errors = 0
+        self.peer_changes = 0
 
     @property
     def port(self) -> int:
@@ -53,7 +58,8 @@ class UdpTransport:
         self.sent += 1
         return True
 
-    def recv_all(self) -> list[bytes]:
+    def recv_all(self) -> list[tuple[bytes, object]]:
+        """Every datagram waiting, with its sender's address."""
         out = []
         while True:
             try:
@@ -62,8 +68,12 @@ class UdpTransport:
                 return out
             except OSError:  # ICMP port unreachable from a dead peer
                 continue
-            self.peer = addr
-            out.append(data)
+            out.append((data, addr))
+
+    def set_peer(self, addr: object) -> None:
+        if addr != self.peer:
+            self.peer_changes += 1
+            self.peer = addr  # type: ignore[assignment]
 
     def wait_readable(self, timeout_s: float) -> bool:
         try:
@@ -77,6 +87,7 @@ class UdpTransport:
             "sent": self.sent,
             "dropped_no_peer": self.dropped_no_peer,
             "send_errors": self.send_errors,
+            "peer_changes": self.peer_changes,
         }
 
     def close(self) -> None:
@@ -95,10 +106,13 @@ class MemoryTransport:
         self.other.inbox.append(data)
         return True
 
-    def recv_all(self) -> list[bytes]:
-        out = list(self.inbox)
+    def recv_all(self) -> list[tuple[bytes, object]]:
+        out = [(d, None) for d in self.inbox]
         self.inbox.clear()
         return out
+
+    def set_peer(self, addr: object) -> None:
+        pass
 
     def wait_readable(self, timeout_s: float) -> bool:
         return bool(self.inbox)
