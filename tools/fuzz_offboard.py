@@ -217,7 +217,8 @@ class PerfectVehicle:
                 if m.command == 400:
                     self.armed = m.param1 == 1.0
                 elif m.command == 176:
-                    self.mode = (int(m.param2) << 16) | (int(m.param3) << 24)
+                    main, sub = (int(x) if math.isfinite(x) else 0 for x in (m.param2, m.param3))
+                    self.mode = (main << 16) | (sub << 24)
                     if self.mode == 0x06040000:
                         self.t_land = t
                 out.append(self.frame(mav.command_ack_encode(m.command, 0, 0, 0, 245, 191)))

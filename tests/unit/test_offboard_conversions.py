@@ -210,6 +210,31 @@ def test_odometry_with_bad_frame_or_quaternion_is_rejected():
         assert decode_odometry(_through_wire(vehicle, client, m)) is None
 
 
+@pytest.mark.parametrize("field", range(9))
+@pytest.mark.parametrize("value", [math.inf, -math.nan, 3.4e38, 2e6, -2e6])
+def test_odometry_with_non_finite_or_implausible_values_is_rejected(field, value):
+    # position beyond 1e6 m, speed beyond 1e3 m/s, rate beyond 1e3 rad/s: dropped at
+    # the link edge so no controller ever computes with them (also fuzzed:
+    # tests/unit/test_offboard_fuzz.py)
+    vehicle, client = MavCodec(1, 1), MavCodec(245, 191)
+    nan21 = [math.nan] * 21
+    v = [0.0] * 9
+    v[field] = value
+    m = vehicle.mav.odometry_encode(1, 1, 1, *v[:3], [1, 0, 0, 0], *v[3:], nan21, nan21)
+    assert decode_odometry(_through_wire(vehicle, client, m)) is None
+    v[field] = 999.0  # large but plausible: accepted
+    m = vehicle.mav.odometry_encode(1, 1, 1, *v[:3], [1, 0, 0, 0], *v[3:], nan21, nan21)
+    assert decode_odometry(_through_wire(vehicle, client, m)) is not None
+
+
+def test_rotor_speeds_non_finite_or_implausible_are_rejected():
+    vehicle, client = MavCodec(1, 1), MavCodec(245, 191)
+    for bad in (math.nan, math.inf, 3.4e38, -2e6):
+        rpm = [5000.0, bad, 5000.0, 5000.0] + [0.0] * 28
+        m = _through_wire(vehicle, client, vehicle.mav.actuator_output_status_encode(7, 15, rpm))
+        assert decode_rotor_speeds(m) is None
+
+
 def test_rotor_speeds_from_actuator_output_status_and_signed_sum():
     vehicle, client = MavCodec(1, 1), MavCodec(245, 191)
     rpm = [5000.0, 5000.0, 4000.0, 4000.0]
@@ -250,3 +275,14 @@ def test_codec_survives_garbage_and_truncated_frames():
     (m,) = client.decode(hb)  # the next datagram is not swallowed
     assert m.get_type() == "HEARTBEAT"
     assert client.statistics()["decoded"] == 1
+    # an id the dialect does not know is dropped and counted (pymavlink hands such
+    # frames out before checking CRC or signature)
+    unknown = bytearray(hb)
+    unknown[7:10] = (0x08, 0x00, 0x02)  # msgid 131080
+    assert client.decode(bytes(unknown)) == [] and client.statistics()["unknown_ids"] == 1
+
+
+def test_codec_sequence_numbers_increase():
+    vehicle = MavCodec(1, 1)
+    seqs = [vehicle.encode(vehicle.mav.heartbeat_encode(2, 12, 0, 0, 3))[4] for _ in range(300)]
+    assert seqs[:3] == [0, 1, 2] and seqs[256] == 0

@@ -276,3 +276,63 @@ def test_safe_mode_command_per_autopilot():
     h.s.autopilot = "ardupilot"
     m = h.s.safe_mode_command()
     assert (m.param1, m.param2) == (1.0, 9.0) and math.isnan(m.param3)  # LAND
+
+
+def _feed_state(h, t_usec):
+    """A state through the app's path: accept_state_time, then on_state."""
+    st = h.v.state(t_usec * 1e-6)
+    if h.s.accept_state_time(st.time_usec, h.t):
+        h.s.on_state(st, h.t)
+
+
+def test_vehicle_restart_clock_going_back_stops_safely_with_exit_10():
+    v = ScriptedPX4(armed=True, mode=PX4_OFFBOARD)
+    h = Harness(v)
+    h.step(send_heartbeat=True)
+    h.run_until(Phase.FLY)
+    h.step(250)
+    newest = h.s.latest.time_usec
+    assert newest > 1_000_000
+    # two stray old states, then a genuine newer one: nothing happens (count reset)
+    _feed_state(h, 1000)
+    _feed_state(h, 5000)
+    _feed_state(h, newest + 4000)
+    assert h.s.phase is Phase.FLY and h.s.stats["states_behind"] == 2
+    # the vehicle restarted: its clock begins again; three in a row confirm it
+    for t_us in (4000, 8000, 12000):
+        _feed_state(h, t_us)
+    assert h.s.exit_code is ExitCode.VEHICLE_RESTARTED
+    assert "restarted" in h.s.exit_reason and h.s.phase is Phase.SAFE
+    assert h.s.latest.time_usec == newest + 4000  # the old vehicle's states are not mixed in
+    h.step(3, send_state=False)
+    assert v.mode == PX4_LAND  # the restarted vehicle is asked for the safe mode
+
+
+def test_duplicate_reordered_and_far_ahead_states_are_ignored():
+    v = ScriptedPX4(armed=True, mode=PX4_OFFBOARD)
+    h = Harness(v)
+    h.step(send_heartbeat=True)
+    h.run_until(Phase.FLY)
+    newest = h.s.latest.time_usec
+    assert not h.s.accept_state_time(newest, h.t)  # duplicate
+    assert not h.s.accept_state_time(newest - 4000, h.t)  # reordered
+    assert not h.s.accept_state_time(newest + 10**9, h.t)  # 1000 s ahead: not this clock
+    assert not h.s.accept_state_time(2**64 - 1, h.t)
+    assert h.s.accept_state_time(newest + 4000, h.t)
+    assert h.s.stats["states_old"] == 2 and h.s.stats["states_ahead"] == 2
+    assert h.s.phase is Phase.FLY
+
+
+def test_link_lost_in_flight_asks_for_the_safe_mode_once():
+    v = ScriptedPX4(armed=True, mode=PX4_OFFBOARD)
+    h = Harness(v)
+    h.step(send_heartbeat=True)
+    h.run_until(Phase.FLY)
+    sent = []
+    t = h.t
+    while not h.s.done and t < h.t + 5:
+        sent += h.s.poll(t)  # nothing received any more
+        t += PERIOD
+    assert h.s.exit_code is ExitCode.LINK_LOST
+    modes = [m for m in sent if m.get_type() == "COMMAND_LONG" and m.command == MAV_CMD_DO_SET_MODE]
+    assert len(modes) == 1 and (modes[0].param2, modes[0].param3) == (4.0, 6.0)  # AUTO.LAND
