@@ -35,6 +35,10 @@ M = mavlink
 LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated time
 HANDSHAKE = (M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
+# real time: at most this many datagrams per physics tick (~2 ms of decoding at worst);
+# under a flood the rest waits in (or overflows) the socket buffer instead of the
+# physics falling behind
+RX_BUDGET = 64
 
 
 def set_timer_slack_ns(ns: int = 1) -> bool:
@@ -150,8 +154,13 @@ class Runner:
     def _decode(self, data: bytes, t_sim: float, addr=None) -> list[M.MAVLink_message]:  # noqa: ANN001
         """Decode one datagram; its sender becomes a peer only if it held an
         accepted frame (not for garbage, nor for rejected unsigned frames)."""
-        msgs = self.codec.decode(data)
-        if msgs and addr is not None:
+        msgs = self.codec.decode(data, self.server.fast_drop)
+        fd = self.codec.fast_dropped
+        if fd is not None:
+            self.server.note_fast_drop(*fd[1:])
+            if self.logs:
+                self.logs.tlog.write(self._link_time_unix(t_sim), fd[0])
+        if (msgs or fd is not None) and addr is not None:
             self.transport.learn(addr)
         if self.logs:
             for m in msgs:
@@ -204,7 +213,7 @@ class Runner:
             if late > REANCHOR_S:
                 t0 += late
             t_sim = v.t_s
-            for item in tr.recv_all():
+            for item in tr.recv_all(RX_BUDGET):
                 if self.uplink.passthrough:
                     self._deliver(item, t_sim)
                 else:

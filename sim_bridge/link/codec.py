@@ -12,6 +12,7 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
@@ -19,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from sim_bridge.link.signing import ACCEPTED, SigningPolicy  # noqa: E402
 
 SYSID, COMPID = 1, 1
+_CRC_EXTRA = [bytes([i]) for i in range(256)]
 
 
 @dataclass
@@ -28,6 +30,7 @@ class CodecStats:
     rx_mavlink1: int = 0  # MAVLink 1 frames (accepted)
     tx_messages: int = 0
     tx_encode_errors: int = 0  # a message that could not be packed (a bug; never sent)
+    rx_fast_dropped: int = 0  # valid frames dropped unparsed by the caller's ``drop`` rule
 
 
 class _Sink:
@@ -55,6 +58,8 @@ class Codec:
         self.rx.robust_parsing = True  # keyless: decodes signed frames, the policy judges
         self.stats = CodecStats()
         self.signing: SigningPolicy | None = None
+        # (frame, msgid, sysid, compid) the last decode() fast-dropped, else None
+        self.fast_dropped: tuple[bytes, int, int, int] | None = None
         if signing_key is not None:
             self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s)
 
@@ -69,8 +74,37 @@ class Codec:
         self.stats.tx_messages += 1
         return frame
 
-    def decode(self, data: bytes) -> list[mavlink.MAVLink_message]:
-        """All valid MAVLink 2 messages in ``data``; everything else is counted."""
+    def decode(
+        self, data: bytes, drop: Callable[[int, int, int], bool] | None = None
+    ) -> list[mavlink.MAVLink_message]:
+        """All valid MAVLink 2 messages in ``data``; everything else is counted.
+
+        Fast path (load): a datagram that is exactly one MAVLink 2 frame whose
+        (msgid, sysid, compid) ``drop`` (a pure predicate) says would be ignored is
+        checked (CRC, and the signing policy) without being parsed, counted, kept in
+        ``fast_dropped`` for the caller (log, counters), and not returned - a few us
+        instead of ~30 us per message."""
+        self.fast_dropped = None
+        if drop is not None and len(data) >= 12 and data[0] == 0xFD:
+            n = 12 + data[1]
+            if len(data) == (n + 13 if data[2] & 1 else n):
+                msgid = data[7] | data[8] << 8 | data[9] << 16
+                cls = mavlink.mavlink_map.get(msgid)
+                if cls is not None and drop(msgid, data[5], data[6]):
+                    crc = mavlink.x25crc(data[1 : n - 2])
+                    crc.accumulate(_CRC_EXTRA[cls.crc_extra])
+                    if crc.crc != data[n - 2] | data[n - 1] << 8:
+                        self.stats.rx_bad += 1
+                        return []
+                    if (
+                        self.signing is not None
+                        and self.signing.verdict(data, msgid, data[5], data[6]) not in ACCEPTED
+                    ):
+                        return []
+                    self.stats.rx_messages += 1
+                    self.stats.rx_fast_dropped += 1
+                    self.fast_dropped = (data, msgid, data[5], data[6])
+                    return []
         out = []
         try:
             msgs = self.rx.parse_buffer(data) or []

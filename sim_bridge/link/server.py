@@ -45,6 +45,9 @@ SETPOINT_TYPES = frozenset(
         "SET_POSITION_TARGET_LOCAL_NED",
     }
 )
+SETPOINT_IDS = frozenset({93, 139, 82, 84})
+# ids _handle acts on; any other valid message is ignored (so it may be fast-dropped)
+HANDLED_IDS = SETPOINT_IDS | {76, 75, 111, 4, 21, 20, 23}
 FORCE_MAGIC = 21196
 SYS_STANDBY, SYS_ACTIVE, SYS_CRITICAL = 3, 4, 5
 
@@ -212,6 +215,22 @@ class VehicleServer:
             self._refusal_text_t[src] = t
         o = self.ownership.owner
         self._text(SEVERITY_WARNING, f"{what} denied: offboard owned by {o[0]}/{o[1]}")
+
+    def fast_drop(self, msgid: int, sysid: int, compid: int) -> bool:
+        """Would this message be ignored (pure)? Messages the vehicle does not act
+        on, and setpoints from a source that does not own OFFBOARD: the codec then
+        skips parsing them (load)."""
+        if msgid not in HANDLED_IDS:
+            return True
+        return msgid in SETPOINT_IDS and self.ownership.foreign(
+            (sysid, compid), self.vehicle.commander.mode
+        )
+
+    def note_fast_drop(self, msgid: int, sysid: int, compid: int) -> None:
+        """Count a fast-dropped message as ``handle`` would have."""
+        if msgid in SETPOINT_IDS:
+            self.ownership.stats.setpoints_refused += 1
+            self._refused((sysid, compid), "Setpoint", self.vehicle.t_s)
 
     def _for_us(self, msg: M.MAVLink_message) -> bool:
         ok = msg.target_system in (0, SYSID) and msg.target_component in (0, COMPID)

@@ -101,6 +101,6 @@ def test_owner_flies_intruder_ignored_and_counted_gcs_land_accepted():
         sim.stop()
     st = json.loads(sim.stats_line.split("sim_bridge: stats ", 1)[1])["ownership"]
     # step 1 exactly, step 3 until the failsafe (the last few came after it), step 5's one
-    assert n1 + 40 + 1 <= st["setpoints_refused"] <= n1 + n3 + 1, (st, n1, n3)
+    assert n1 + n3 - 5 <= st["setpoints_refused"] <= n1 + n3 + 1, (st, n1, n3)
     assert st["commands_refused"] == 1
     assert st["claims"] == 2 and st["releases"] == 2 and st["owner"] is None

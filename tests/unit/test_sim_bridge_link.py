@@ -99,3 +99,13 @@ def test_state_noise_is_seeded_and_only_on_the_published_state():
     assert v.snapshot() == truth  # the vehicle's own state is untouched
     off = StateNoise(CFG.noise)  # default config: disabled
     assert off.apply(truth) is truth
+
+
+def test_fast_drop_ids_match_the_handled_message_types():
+    from sim_bridge.link.server import HANDLED_IDS, SETPOINT_IDS, SETPOINT_TYPES
+
+    ids = {getattr(mavlink, f"MAVLINK_MSG_ID_{t}") for t in SETPOINT_TYPES}
+    assert ids == SETPOINT_IDS
+    names = ("COMMAND_LONG", "COMMAND_INT", "TIMESYNC", "PING", "PARAM_REQUEST_LIST",
+             "PARAM_REQUEST_READ", "PARAM_SET")  # fmt: skip
+    assert HANDLED_IDS == ids | {getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names}
