@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import traceback
 from typing import Any
 
 from quadcore.config import ConfigError, from_mapping, load_yaml
@@ -74,7 +75,26 @@ def build_parser() -> argparse.ArgumentParser:
                     help="seeded Gaussian noise on the published state")  # fmt: skip
     ap.add_argument("--max-time-s", type=float, default=None,
                     help="stop after this much simulated time")  # fmt: skip
+    for direction in ("uplink", "downlink"):
+        ap.add_argument(f"--{direction}-outage", action="append", default=None,
+                        metavar="START:DURATION",
+                        help=f"{direction} outage: everything lost during [START, START + "
+                        "DURATION) s of vehicle time; repeatable")  # fmt: skip
+    ap.add_argument("--fail-at-s", type=float, default=None, metavar="S",
+                    help="fault injection: raise an internal error at vehicle time S "
+                    "(tests the error exit: logs flushed, exit code 1)")  # fmt: skip
     return ap
+
+
+def _outages(flag: str, values: list[str]) -> list[dict]:
+    out = []
+    for v in values:
+        try:
+            start, duration = (float(x) for x in v.split(":"))
+        except ValueError:
+            raise ConfigError(f"{flag}: expected START:DURATION in seconds, got {v!r}") from None
+        out.append({"start_s": start, "duration_s": duration})
+    return out
 
 
 def _set(data: dict, dotted: str, value: Any) -> None:
@@ -104,10 +124,19 @@ def load(args: argparse.Namespace) -> SimBridgeConfig:
         _set(data, "lockstep.enabled", True)
     if args.noise is not None:
         _set(data, "noise.enabled", args.noise)
+    for direction in ("uplink", "downlink"):
+        values = getattr(args, f"{direction}_outage")
+        if values:
+            _set(data, f"impairment.{direction}.outages", _outages(f"--{direction}-outage", values))
     return from_mapping(data, SimBridgeConfig, source=f"{path} (with command-line overrides)")
 
 
+EXIT_OK, EXIT_ERROR, EXIT_CONFIG = 0, 1, 2
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Exit codes: 0 stopped (SIGINT/SIGTERM, --max-time-s), 1 internal error while
+    running (logs flushed and closed first), 2 bad config/CLI/key (nothing started)."""
     args = build_parser().parse_args(argv)
     try:
         cfg = load(args)
@@ -116,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         runner = Runner(cfg)
     except (ConfigError, SigningKeyError, OSError) as exc:
         print(f"sim_bridge: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_CONFIG
+    runner.fail_at_s = args.fail_at_s
 
     def on_signal(_signum: int, _frame: object) -> None:
         runner.stop = True
@@ -124,20 +154,26 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     print(runner.describe(), flush=True)
-    if args.max_time_s is not None:
-        max_steps = round(args.max_time_s * runner.vehicle.physics_rate_hz)
-        try:
-            if runner.lockstep:
-                n_sub = max(1, round(runner.vehicle.physics_rate_hz / runner.lockstep_rate_hz))
-                runner.run_lockstep(max_steps=max(1, max_steps // n_sub))
-            else:
-                runner.run_realtime(max_steps=max_steps)
-        finally:
-            runner.close()
-    else:
-        runner.run()
+    code = EXIT_OK
+    try:
+        if args.max_time_s is not None:
+            max_steps = round(args.max_time_s * runner.vehicle.physics_rate_hz)
+            try:
+                if runner.lockstep:
+                    n_sub = max(1, round(runner.vehicle.physics_rate_hz / runner.lockstep_rate_hz))
+                    runner.run_lockstep(max_steps=max(1, max_steps // n_sub))
+                else:
+                    runner.run_realtime(max_steps=max_steps)
+            finally:
+                runner.close()
+        else:
+            runner.run()  # closes (flushes) the logs whatever happens
+    except Exception as exc:  # an error exit: logs are already closed by the finally
+        print(f"sim_bridge: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+        traceback.print_exc(file=sys.stderr)
+        code = EXIT_ERROR
     print(f"sim_bridge: stats {runner.statistics_json()}", file=sys.stderr, flush=True)
-    return 0
+    return code
 
 
 if __name__ == "__main__":

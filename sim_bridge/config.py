@@ -30,10 +30,21 @@ class LinkSpec:
 
 
 @dataclass(frozen=True)
+class Outage:
+    """A link outage: everything in this direction is lost during the window
+    [start_s, start_s + duration_s) of *vehicle* time (boot time, as stamped in
+    its messages; in real time it runs with the wall clock from the start)."""
+
+    start_s: float = spec(min=0.0)
+    duration_s: float = spec(min=0.0, min_exclusive=True, max=3600.0)
+
+
+@dataclass(frozen=True)
 class DirectionImpairment:
     latency_s: float = spec(min=0.0, max=10.0)
     jitter_s: float = spec(min=0.0, max=10.0, doc="uniform extra delay in [0, jitter_s]")
     loss_prob: float = spec(min=0.0, max=1.0)
+    outages: tuple[Outage, ...] = spec(default=(), doc="timed total-loss windows")
 
 
 @dataclass(frozen=True)

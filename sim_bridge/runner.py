@@ -93,6 +93,7 @@ class Runner:
         self.lockstep_rate_hz = cfg.lockstep.rate_hz or self.vehicle.scenario.control_rate_hz
         self.truth_div = max(1, round(self.vehicle.physics_rate_hz / cfg.log.truth_rate_hz))
         self.stop = False
+        self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
         self.lateness_s: deque[float] = deque(maxlen=120_000)
         self.overruns = 0
         self.steps = 0
@@ -136,12 +137,16 @@ class Runner:
                         self.logs.tlog.write(self._link_time_unix(t_sim), f)
                 outbox = [m for m in outbox if m.get_msgId() not in exempt]
         now_frames = []
+        cut = bool(self.downlink.outages) and self.downlink.in_outage(t_sim)
         for msg in outbox:
             frame = self.codec.encode(msg)
             if frame is None:
                 continue
             if self.logs:
                 self.logs.tlog.write(self._link_time_unix(t_sim), frame)
+            if cut and msg.get_msgId() not in exempt:
+                self.downlink.outage_lost += 1
+                continue  # a downlink outage (lockstep handshake frames excepted)
             if not impair or self.downlink.passthrough or msg.get_msgId() in exempt:
                 now_frames.append(frame)
             else:
@@ -201,6 +206,8 @@ class Runner:
         next_flush = 0.0
         n = 0
         while not self.stop and (max_steps is None or n < max_steps):
+            if self.fail_at_s is not None and v.t_s >= self.fail_at_s:
+                raise RuntimeError(f"injected fault at vehicle time {v.t_s:.3f} s")
             deadline = t0 + v.k * dt
             now = self.monotonic()
             if now < deadline:
@@ -214,6 +221,9 @@ class Runner:
                 t0 += late
             t_sim = v.t_s
             for item in tr.recv_all(RX_BUDGET):
+                if self.uplink.outages and self.uplink.in_outage(t_sim):
+                    self.uplink.outage_lost += 1
+                    continue
                 if self.uplink.passthrough:
                     self._deliver(item, t_sim)
                 else:
@@ -249,6 +259,8 @@ class Runner:
         n = 0
         while not self.stop and (max_steps is None or n < max_steps):
             t_k = v.t_s
+            if self.fail_at_s is not None and t_k >= self.fail_at_s:
+                raise RuntimeError(f"injected fault at vehicle time {t_k:.3f} s")
             server.after_change()
             server.telemetry(t_k, force=HANDSHAKE)
             self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
@@ -266,6 +278,12 @@ class Runner:
                             pending.extend(self._decode(data, t_k, addr))
                     continue
                 msg = pending.popleft()
+                if self.uplink.outages and self.uplink.in_outage(t_k):
+                    self.uplink.outage_lost += 1  # lost; a setpoint still answers the step
+                    if msg.get_type() in SETPOINT_TYPES:
+                        answered = True
+                        last_hb = self.monotonic()
+                    continue
                 sp = server.handle(msg, t_k)
                 if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
                     answered = True
@@ -327,6 +345,8 @@ class Runner:
                 "tx_datagrams": self.transport.tx_datagrams,
                 "uplink_lost": self.uplink.lost,
                 "downlink_lost": self.downlink.lost,
+                "uplink_outage_lost": self.uplink.outage_lost,
+                "downlink_outage_lost": self.downlink.outage_lost,
             },
         }
 

@@ -4,6 +4,8 @@ Pure: times are passed in (wall-clock seconds in real time, simulated seconds
 in lockstep, so lockstep runs stay deterministic). Each item is lost with
 ``loss_prob``, else delivered at t + latency + U(0, jitter); delivery keeps
 the send order (no reordering: a later item never overtakes an earlier one).
+Timed outages (``spec.outages``) are windows of vehicle time in which the shell
+drops everything in this direction (:meth:`Impairment.in_outage`).
 """
 
 from __future__ import annotations
@@ -24,7 +26,13 @@ class Impairment(Generic[T]):
         self.queue: deque[tuple[float, T]] = deque()
         self.sent = 0
         self.lost = 0
+        self.outage_lost = 0
+        self.outages = tuple((o.start_s, o.start_s + o.duration_s) for o in spec.outages)
         self._last_due = float("-inf")
+
+    def in_outage(self, t_vehicle: float) -> bool:
+        """True inside an outage window (the caller drops and counts in outage_lost)."""
+        return any(a <= t_vehicle < b for a, b in self.outages)
 
     @property
     def passthrough(self) -> bool:
