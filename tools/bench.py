@@ -617,6 +617,121 @@ def _render(r: dict, lines: list[str], ind: str) -> None:
             lines.append(f"{ind}{k:36s} {v}")
 
 
+def performance_doc(results: dict, table: str) -> str:
+    """docs/performance.md from one run: the machine, the command, the table,
+    and the targets of the issues with the measured figure beside each."""
+    m = results["machine"]
+    sec = results["sections"]
+    mode = results["mode"]
+    cmd = (
+        "python -m tools.bench"
+        + (" --full" if mode == "full" else "")
+        + " --doc docs/performance.md"
+    )
+
+    def get(*path):
+        d = sec
+        for k in path:
+            if not isinstance(d, dict) or k not in d:
+                return None
+            d = d[k]
+        return d
+
+    rows = []
+
+    def target(what, goal, value, ok):
+        shown = "not measured" if value is None else value
+        verdict = "" if value is None else ("met" if ok else "**not met**")
+        rows.append(f"| {what} | {goal} | {shown} | {verdict} |")
+
+    v = get("controller", "per_call_us", "ibs_cf_step", "median")
+    target("IBS-CF controller step (whole cascade)", "<= 25 us", v and f"{v:.1f} us", v and v <= 25)
+    v = get("plant", "per_call_us", "plant_rk4_step", "median")
+    target("plant step (rigid body RK4 + 4 rotors)", "<= 70 us", v and f"{v:.1f} us", v and v <= 70)
+    v = get("closed_loop", "paper_scenario_20s_wall_s", "median")
+    target("20 s paper scenario in process", "<= 1.5 s", v and f"{v:.2f} s", v and v <= 1.5)
+    v = get("vehicle", "realtime", "cpu_share_of_one_core")
+    target(
+        "vehicle real time: CPU share",
+        "<= 40 % of a core",
+        v and f"{100 * v:.0f} %",
+        v and v <= 0.4,
+    )
+    v = get("vehicle", "realtime", "physics_lateness_p99_ms")
+    target("vehicle real time: physics lateness p99", "<= 1 ms", v and f"{v:.2f} ms", v and v <= 1)
+    v = get("vehicle", "lockstep_default_streams", "real_time_factor")
+    target(
+        "vehicle lockstep, minimal 250 Hz client",
+        ">= 10x real time",
+        v and f"{v:.1f}x",
+        v and v >= 10,
+    )
+    o = get("offboard", "realtime_250hz")
+    if o:
+        target(
+            "offboard 250 Hz: achieved rate",
+            "within 0.2 %",
+            f"{o['rate_error_pct']:+.3f} %",
+            abs(o["rate_error_pct"]) <= 0.2,
+        )
+        target(
+            "offboard 250 Hz: tick lateness p99",
+            "<= 1 ms",
+            f"{o['lateness_ms']['p99']:.2f} ms",
+            o["lateness_ms"]["p99"] <= 1,
+        )
+        target(
+            "offboard 250 Hz: controller + I/O per tick (p50)",
+            "<= 200 us",
+            f"{o['controller_plus_io_us']['p50']:.0f} us",
+            o["controller_plus_io_us"]["p50"] <= 200,
+        )
+        target(
+            "offboard 250 Hz: end-to-end latency p50",
+            "<= 0.5 ms",
+            f"{o['e2e_latency_ms']['p50']:.2f} ms",
+            o["e2e_latency_ms"]["p50"] <= 0.5,
+        )
+    v = get("offboard", "lockstep_250hz", "paper_20s_equivalent_wall_s")
+    target(
+        "offboard lockstep: 20 s paper scenario at 250 Hz",
+        "<= 2.5 s",
+        v and f"{v:.2f} s",
+        v and v <= 2.5,
+    )
+    return "\n".join(
+        [
+            "# Performance",
+            "",
+            f"Latest {mode}-mode run of the project's one benchmark command, on "
+            f"{m['cpus']} CPUs, {m['platform']}, Python {m['python']}, numpy {m['numpy']}, "
+            f"{m['date_utc']} UTC. Reproduce with:",
+            "",
+            "```sh",
+            cmd,
+            "```",
+            "",
+            "Every figure is a median over repeats with p25..p75 in brackets; every",
+            "comparison is a ratio of two things measured in the same run, alternating.",
+            "Absolute figures move with the machine's load (this is a shared 2-core VM);",
+            "the ratios hold. Not part of the tests' pass/fail.",
+            "",
+            "## Targets of the issues",
+            "",
+            "| what | target | measured | |",
+            "|---|---|---|---|",
+            *rows,
+            "",
+            "## The whole table",
+            "",
+            "```",
+            table,
+            "```",
+            "",
+        ]
+    )
+
+
 def machine() -> dict:
     return {
         "python": platform.python_version(),
@@ -636,6 +751,9 @@ def main(argv: list[str] | None = None) -> int:
         "--only", default="", help=f"comma-separated sections of: {', '.join(SECTIONS)}"
     )
     ap.add_argument("--out", default="runs/bench", help="folder for bench.json")
+    ap.add_argument(
+        "--doc", metavar="FILE", help="also write the Markdown report (docs/performance.md)"
+    )
     args = ap.parse_args(argv)
     names = [s for s in args.only.split(",") if s] or list(SECTIONS)
     unknown = [s for s in names if s not in SECTIONS]
@@ -656,11 +774,15 @@ def main(argv: list[str] | None = None) -> int:
             results["sections"][name] = {"error": f"{type(exc).__name__}: {exc}"}
         results["sections"][name]["section_wall_s"] = time.perf_counter() - t0
     results["comparisons"] = comparisons(results["sections"])
-    print(render(results))
+    table = render(results)
     if results["comparisons"]:
-        print("== comparisons (same run)")
-        _render(results["comparisons"], lines := [], "  ")
-        print("\n".join(lines))
+        lines = ["== comparisons (same run)"]
+        _render(results["comparisons"], lines, "  ")
+        table += "\n" + "\n".join(lines)
+    print(table)
+    if args.doc:
+        Path(args.doc).write_text(performance_doc(results, table))
+        print(f"written {args.doc}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(results, indent=2, default=str))
