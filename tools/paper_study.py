@@ -222,69 +222,37 @@ def plot_figures(logs: dict[str, RunLog], out: Path) -> list[Path]:
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
 
-    series = [
-        (
-            "fig02_err_x",
-            "Fig. 2: position error in x",
-            "e_x [m]",
-            lambda g: g.ref_pos_enu[:, 0] - g.pos_enu[:, 0],
-        ),
-        (
-            "fig03_err_y",
-            "Fig. 3: position error in y",
-            "e_y [m]",
-            lambda g: g.ref_pos_enu[:, 1] - g.pos_enu[:, 1],
-        ),
-        (
-            "fig04_err_z",
-            "Fig. 4: position error in z",
-            "e_z [m]",
-            lambda g: g.ref_pos_enu[:, 2] - g.pos_enu[:, 2],
-        ),
-        (
-            "fig05_verr_x",
-            "Fig. 5: velocity error in x",
-            "[m/s]",
-            lambda g: g.ref_vel_enu[:, 0] - g.vel_enu[:, 0],
-        ),
-        (
-            "fig06_verr_y",
-            "Fig. 6: velocity error in y",
-            "[m/s]",
-            lambda g: g.ref_vel_enu[:, 1] - g.vel_enu[:, 1],
-        ),
-        (
-            "fig07_verr_z",
-            "Fig. 7: velocity error in z",
-            "[m/s]",
-            lambda g: g.ref_vel_enu[:, 2] - g.vel_enu[:, 2],
-        ),
-        (
-            "fig08_roll",
-            "Fig. 8: roll angle phi",
-            "phi [deg]",
-            lambda g: np.degrees(g.euler_rad[:, 0]),
-        ),
-        (
-            "fig09_pitch",
-            "Fig. 9: pitch angle theta",
-            "theta [deg]",
-            lambda g: np.degrees(g.euler_rad[:, 1]),
-        ),
-        (
-            "fig10_U1",
-            "Fig. 10: collective thrust U1 (commanded)",
-            "U1 [N]",
-            lambda g: g.U_cmd[:, 0],
-        ),
-        ("fig11_U2", "Fig. 11: rolling moment U2 (commanded)", "U2 [N m]", lambda g: g.U_cmd[:, 1]),
-        (
-            "fig12_U3",
-            "Fig. 12: pitching moment U3 (commanded)",
-            "U3 [N m]",
-            lambda g: g.U_cmd[:, 2],
-        ),
-    ]
+    series = []
+    for i, ax in enumerate("xyz"):  # Figs 2-4 and 5-7
+        series.append(
+            (
+                f"fig{2 + i:02d}_err_{ax}",
+                f"Fig. {2 + i}: position error in {ax}",
+                f"e_{ax} [m]",
+                lambda g, i=i: g.ref_pos_enu[:, i] - g.pos_enu[:, i],
+            )
+        )
+    for i, ax in enumerate("xyz"):
+        series.append(
+            (
+                f"fig{5 + i:02d}_verr_{ax}",
+                f"Fig. {5 + i}: velocity error in {ax}",
+                "[m/s]",
+                lambda g, i=i: g.ref_vel_enu[:, i] - g.vel_enu[:, i],
+            )
+        )
+    series += [
+        ("fig08_roll", "Fig. 8: roll angle phi", "phi [deg]",
+         lambda g: np.degrees(g.euler_rad[:, 0])),
+        ("fig09_pitch", "Fig. 9: pitch angle theta", "theta [deg]",
+         lambda g: np.degrees(g.euler_rad[:, 1])),
+        ("fig10_U1", "Fig. 10: collective thrust U1 (commanded)", "U1 [N]",
+         lambda g: g.U_cmd[:, 0]),
+        ("fig11_U2", "Fig. 11: rolling moment U2 (commanded)", "U2 [N m]",
+         lambda g: g.U_cmd[:, 1]),
+        ("fig12_U3", "Fig. 12: pitching moment U3 (commanded)", "U3 [N m]",
+         lambda g: g.U_cmd[:, 2]),
+    ]  # fmt: skip
     for name, title, ylabel, fn in series:
         fig, ax = plt.subplots(figsize=(7, 3.2))
         for k, log in logs.items():

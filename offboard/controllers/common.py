@@ -216,6 +216,19 @@ class RotationalModel:
             self.cf5 * p * q,
         )
 
+    def moments(
+        self, omega: Vec3, Omega_T: float, g0t_z: Vec3, rate_dot: Vec3, A2: Vec3, z2: Vec3
+    ) -> Vec3:
+        """v2 = g1^-1 (-f1 + g0^T z + rate-dot + A2 z2), g1^-1 = diag(Ix, Iy, Iz):
+        eq 22 (IBS: z = z1, rate-dot = v1-dot) and eq 53 (IBS-CF: z = zbar1,
+        rate-dot = v1f-dot)."""
+        f1 = self.f1(omega, Omega_T)
+        return (
+            self.Ix * (-f1[0] + g0t_z[0] + rate_dot[0] + A2[0] * z2[0]),
+            self.Iy * (-f1[1] + g0t_z[1] + rate_dot[1] + A2[1] * z2[1]),
+            self.Iz * (-f1[2] + g0t_z[2] + rate_dot[2] + A2[2] * z2[2]),
+        )
+
 
 def _axis_law(
     l2: float,

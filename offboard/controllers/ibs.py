@@ -73,15 +73,8 @@ class IBSController(Cascade):
             dv1 = (0.0, 0.0, 0.0)
         else:
             dv1 = ((v1[0] - vp[0]) / dt, (v1[1] - vp[1]) / dt, (v1[2] - vp[2]) / dt)
-        gz = g0_t_mul(t, z1)
-        f1 = self.rot.f1(x.omega_flu, x.rotor_speed_sum_rad_s)
-        rot = self.rot
-        # eq 22: v2 = g1^-1 (-f1 + g0^T z1 + v1-dot + A2 z2), g1^-1 = diag(Ix, Iy, Iz)
-        U234 = (
-            rot.Ix * (-f1[0] + gz[0] + dv1[0] + A2[0] * z2[0]),
-            rot.Iy * (-f1[1] + gz[1] + dv1[1] + A2[1] * z2[1]),
-            rot.Iz * (-f1[2] + gz[2] + dv1[2] + A2[2] * z2[2]),
-        )
+        # eq 22: v2 = g1^-1 (-f1 + g0^T z1 + v1-dot + A2 z2)
+        U234 = self.rot.moments(x.omega_flu, x.rotor_speed_sum_rad_s, g0_t_mul(t, z1), dv1, A2, z2)
         xi1_next = integrate_clamped(xi1, z1, dt, self.limits.attitude_integral_max_rad_s)
         diag = {"z1": z1, "z2": z2, "xi1": xi1, "v1": v1, "dx1d": dx1d, "dv1": dv1}
         return U234, v1, IBSState(xi1_next, x1d, v1), diag

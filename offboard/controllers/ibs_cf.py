@@ -97,15 +97,9 @@ class IBSCFController(Cascade):
         zbar1 = (z1[0] - eps[0], z1[1] - eps[1], z1[2] - eps[2])  # eq 50
         dv = (v1[0] - v1f[0], v1[1] - v1f[1], v1[2] - v1f[2])
         dv1f = (Gm[0] * dv[0], Gm[1] * dv[1], Gm[2] * dv[2])  # eq 41: v1f-dot
-        gz = g0_t_mul(t, zbar1)
-        f1 = self.rot.f1(x.omega_flu, x.rotor_speed_sum_rad_s)
-        rot = self.rot
-        # eq 53: v2 = g1^-1 (-f1 + g0^T zbar1 + v1f-dot + A2 z2~), g1^-1 = diag(Ix, Iy, Iz)
-        U234 = (
-            rot.Ix * (-f1[0] + gz[0] + dv1f[0] + A2[0] * z2[0]),
-            rot.Iy * (-f1[1] + gz[1] + dv1f[1] + A2[1] * z2[1]),
-            rot.Iz * (-f1[2] + gz[2] + dv1f[2] + A2[2] * z2[2]),
-        )
+        # eq 53: v2 = g1^-1 (-f1 + g0^T zbar1 + v1f-dot + A2 z2~)
+        omega, Omega_T = x.omega_flu, x.rotor_speed_sum_rad_s
+        U234 = self.rot.moments(omega, Omega_T, g0_t_mul(t, zbar1), dv1f, A2, z2)
 
         # --- propagate the filters over [t_k, t_k+1) (exact ZOH, filters.py)
         cf = self._cf_f  # eq 41: v1f+ = v1 - e^(-Gamma dt) (v1 - v1f)
