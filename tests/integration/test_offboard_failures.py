@@ -6,14 +6,16 @@ import os
 import subprocess
 import time
 
+import pytest
 from pymavlink import mavutil
 
-from tests.helpers import REPO, SimBridge, free_udp_port
+from tests.helpers import REPO, free_udp_port
+from tests.integration.offboard_faults_common import Flight
 from tests.integration.offboard_run import (
     Result,
     offboard_cmd,
     run_offboard,
-    sim_config_with,
+    short_scenario,
     wait_for_phase,
 )
 
@@ -39,49 +41,125 @@ def test_no_vehicle_is_exit_3_naming_the_port(tmp_path):
     assert_complete_logs(r, 3)
 
 
-def test_bad_config_is_exit_2_naming_the_key(tmp_path):
-    bad = tmp_path / "bad.yaml"
-    text = (REPO / "configs/offboard/default.yaml").read_text()
-    bad.write_text(text.replace("stale_state_s: 0.02", "stale_state_s: -0.02"))
-    r = run_offboard("--config", str(bad), log_dir=tmp_path / "runs")
-    assert r.rc == 2, r
-    assert "scheduler.stale_state_s" in r.stderr and str(bad) in r.stderr
-    assert r.run_dir is None  # nothing started
+# Bad configuration and command lines, each rejected before anything starts
+# (no run folder, no bundled vehicle) with exit 2 and a message naming the file
+# (or <command line>), the key and the reason. Edits of default.yaml:
+# (name, text edit (old, new) or extra text appended, vehicle YAML edit, expected words)
+DEFAULT = (REPO / "configs/offboard/default.yaml").read_text()
+VEHICLE = (REPO / "configs/vehicle/px4_quad_x.yaml").read_text()
+CONFIG_CASES = {
+    "malformed_yaml": (("link:\n", "link: [unclosed\n"), None, ["malformed YAML"]),
+    "wrong_type_number": (("rate_hz: null", "rate_hz: fast"), None,
+                          ["scheduler.rate_hz", "must be a number"]),
+    "wrong_type_bool": (("lockstep: false", "lockstep: 3"), None,
+                        ["'lockstep'", "must be true or false"]),
+    "unknown_key": (("  settle_time_s:", "  bogus_key: 1\n  settle_time_s:"), None,
+                    ["unknown key 'session.bogus_key'"]),
+    "rate_zero": (("rate_hz: null", "rate_hz: 0"), None, ["scheduler.rate_hz", ">= 1.0"]),
+    "negative_latency": (("  latency_s: 0.0", "  latency_s: -0.01"), None,
+                         ["bundled.latency_s", ">= 0.0"]),
+    "negative_stale_bound": (("stale_state_s: 0.02", "stale_state_s: -0.02"), None,
+                             ["scheduler.stale_state_s", "> 0.0"]),
+    "bad_port": (("port: 14540", "port: 70000"), None, ["link.port", "<= 65535"]),
+    "stale_above_link_timeout": (("stale_state_s: 0.02", "stale_state_s: 2.0"), None,
+                                 ["scheduler.stale_state_s", "session.link_timeout_s"]),
+    "same_ids_as_vehicle": ([("  sysid: 245", "  sysid: 1"), ("  compid: 191", "  compid: 1")],
+                            None, ["link.sysid", "target"]),
+    "not_a_mapping": (None, None, ["expected a mapping"]),
+    "rotor_limits_inverted": (None, ("rotor_speed_min_rad_s: 0.0", "rotor_speed_min_rad_s: 950.0"),
+                              ["rotor_speed_min_rad_s must be below rotor_speed_max_rad_s"]),
+    "negative_mass": (None, ("mass_kg: 2.25", "mass_kg: -2.25"), ["mass_kg"]),
+}  # fmt: skip
+CLI_CASES = {
+    "rate_not_a_number": (["--rate-hz", "fast"], ["--rate-hz", "not a number"]),
+    "rate_zero": (["--rate-hz", "0"], ["--rate-hz", "must be in [1, 2000]"]),
+    "port_zero": (["--udp", "0"], ["--udp", "must be in [1, 65535]"]),
+    "port_too_big": (["--udp", "70000"], ["--udp", "must be in [1, 65535]"]),
+    "negative_latency": (["--latency-ms", "-5"], ["<command line>", "bundled.latency_s"]),
+    "loss_above_one": (["--loss", "2"], ["<command line>", "bundled.loss_prob", "<= 1.0"]),
+    "negative_comp_latency": (["--compensation-latency-ms", "-1"], ["compensation.latency_s"]),
+    "zero_heartbeat_timeout": (["--heartbeat-timeout-s", "0"], ["session.heartbeat_timeout_s"]),
+    "bad_choice": (["--controller", "pid"], ["invalid choice: 'pid'"]),
+    "unknown_option": (["--bogus"], ["unrecognized arguments: --bogus"]),
+    "missing_config": (["--config", "/nonexistent/offboard.yaml"],
+                       ["/nonexistent/offboard.yaml", "cannot read"]),
+}  # fmt: skip
 
 
-def test_bad_cli_value_is_exit_2(tmp_path):
-    r = run_offboard("--rate-hz", "fast", log_dir=tmp_path / "runs")
-    assert r.rc == 2 and "--rate-hz" in r.stderr and "not a number" in r.stderr, r
-    r = run_offboard("--controller", "pid", log_dir=tmp_path / "runs")
-    assert r.rc == 2 and "invalid choice: 'pid'" in r.stderr, r
+@pytest.fixture(scope="module")
+def rejected(tmp_path_factory):
+    """Run every bad case as its own offboard process, all at once (each only
+    parses and exits): name -> (returncode, stderr, log_dir)."""
+    tmp = tmp_path_factory.mktemp("bad_config")
+    argvs = {}
+    for name, (edit, vedit, _words) in CONFIG_CASES.items():
+        text = DEFAULT
+        if name == "not_a_mapping":
+            text = "- 1\n- 2\n"
+        elif edit is not None:
+            for old, new in edit if isinstance(edit, list) else [edit]:
+                assert old in text, old
+                text = text.replace(old, new, 1)
+        if vedit is not None:
+            vfile = tmp / f"{name}_vehicle.yaml"
+            vfile.write_text(VEHICLE.replace(vedit[0], vedit[1]))
+            text = text.replace("configs/vehicle/px4_quad_x.yaml", str(vfile))
+        cfg = tmp / f"{name}.yaml"
+        cfg.write_text(text)
+        # (external, short heartbeat wait: a case that wrongly passes fails fast, rc 3)
+        argvs[f"config:{name}"] = ["--config", str(cfg), "--vehicle", "external",
+                                   "--heartbeat-timeout-s", "0.5"]  # fmt: skip
+    for name, (argv, _words) in CLI_CASES.items():
+        argvs[f"cli:{name}"] = argv
+    procs = {}
+    for key, argv in argvs.items():
+        log_dir = tmp / key.replace(":", "_")
+        procs[key] = (subprocess.Popen(
+            offboard_cmd(*argv, log_dir=log_dir), cwd=REPO, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True,
+        ), log_dir)  # fmt: skip
+    out = {}
+    for key, (p, log_dir) in procs.items():
+        _o, err = p.communicate(timeout=60)
+        out[key] = (p.returncode, err, log_dir)
+    return out
+
+
+@pytest.mark.parametrize("name", list(CONFIG_CASES))
+def test_bad_config_file_is_exit_2_naming_file_key_and_reason(rejected, name):
+    rc, err, log_dir = rejected[f"config:{name}"]
+    assert rc == 2, err
+    for w in CONFIG_CASES[name][2]:
+        assert w in err, (w, err)
+    file_named = f"{name}_vehicle.yaml" if CONFIG_CASES[name][1] else f"{name}.yaml"
+    assert file_named in err, err
+    assert not log_dir.exists()  # nothing started: no run folder, no vehicle
+
+
+@pytest.mark.parametrize("name", list(CLI_CASES))
+def test_bad_cli_value_is_exit_2(rejected, name):
+    rc, err, log_dir = rejected[f"cli:{name}"]
+    assert rc == 2, err
+    for w in CLI_CASES[name][1]:
+        assert w in err, (w, err)
+    assert not log_dir.exists()
 
 
 def _external_flight(tmp_path, action):
-    """offboard --vehicle external against a real-time sim_bridge that starts
-    airborne in OFFBOARD; ``action(sim)`` is done once the flight runs."""
-    port = free_udp_port()
-    cfg = sim_config_with(tmp_path, start_mode="offboard")
-    sim = SimBridge("--config", str(cfg), "--start", "hover", api_port=port)
-    log_dir = tmp_path / "runs"
-    cmd = offboard_cmd("--vehicle", "external", "--no-figures", port=port, log_dir=log_dir)
-    proc = subprocess.Popen(
-        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    """offboard --vehicle external against a real-time sim_bridge airborne in
+    OFFBOARD; ``action(vehicle)`` is done once the flight runs."""
+    f = Flight(tmp_path, short_scenario(tmp_path, 20.0))
     try:
-        wait_for_phase(log_dir, "fly", timeout=20)
+        wait_for_phase(f.log_dir, "fly", timeout=20)
         time.sleep(0.5)
-        action(sim)
-        out, err = proc.communicate(timeout=20)
+        action(f.vehicle)
+        return f.wait(20)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-        sim.stop(9)
-    return Result(subprocess.CompletedProcess(cmd, proc.returncode, out, err), log_dir)
+        f.close()
 
 
 def test_vehicle_killed_mid_flight_is_exit_6(tmp_path):
-    r = _external_flight(tmp_path, lambda sim: sim.proc.kill())
+    r = _external_flight(tmp_path, lambda vehicle: vehicle.kill())
     assert r.rc == 6, r
     assert "stopped talking" in r.stderr or "state stream stopped" in r.stderr
     assert_complete_logs(r, 6)
@@ -89,7 +167,7 @@ def test_vehicle_killed_mid_flight_is_exit_6(tmp_path):
 
 
 def test_vehicle_failsafe_mode_change_is_exit_5(tmp_path):
-    def force_hold(sim: SimBridge) -> None:
+    def force_hold(sim) -> None:
         # A GCS (or the vehicle's own failsafe) switches to Hold: offboard must notice.
         gcs = mavutil.mavlink_connection(
             f"udpout:127.0.0.1:{sim.bind_port}", source_system=255, source_component=190
