@@ -25,7 +25,9 @@ src_system=66, src_component=1) -> Iterator[bytes]``
   command ids with extreme params, known parameter names, wrong target ids
 - ``random_payload``: a valid frame (correct CRC) around random payload bytes
 - ``mavlink1``: a MAVLink 1 frame (valid or corrupted)
-- ``signed_junk``: a valid frame with the signed flag and a random signature block
+- ``signed_junk``: a frame with the signed flag: either set after the CRC with a
+  random signature block, or properly signed with a random key (good CRC, wrong
+  signature)
 - ``multi``: 2..5 of the above in one datagram
 
 ``VEHICLE_INBOUND`` — every message type sim_bridge handles; ``VEHICLE_TELEMETRY`` —
@@ -276,8 +278,17 @@ def _one(rng: random.Random, kind: str, mav, mav1, classes, tgt) -> bytes:  # no
             f[i] ^= 1 << rng.randrange(8)
         return bytes(f)
     if kind == "signed_junk":
-        f[2] |= M.MAVLINK_IFLAG_SIGNED
-        return bytes(f) + bytes(rng.randrange(256) for _ in range(13))
+        if rng.random() < 0.5:  # flag set after the CRC, random signature block
+            f[2] |= M.MAVLINK_IFLAG_SIGNED
+            return bytes(f) + bytes(rng.randrange(256) for _ in range(13))
+        # a well-formed frame signed with a random key (good CRC, wrong signature)
+        signer = M.MAVLink(None, srcSystem=mav.srcSystem, srcComponent=mav.srcComponent)
+        sg = signer.signing
+        sg.secret_key = bytes(rng.randrange(256) for _ in range(32))
+        sg.sign_outgoing, sg.link_id = True, rng.randrange(256)
+        sg.timestamp = rng.randrange(2**48 - 1)
+        signer.seq = mav.seq
+        return _valid_frame(rng, signer, classes, tgt)
     raise ValueError(kind)
 
 
@@ -352,8 +363,11 @@ def run_vehicle_fuzz(
     rate_hz: float = 10_000.0,
     extra_args: Sequence[str] = (),
     log_dir: str | None = None,
+    signing_key_file: str | None = None,
 ) -> dict:
-    """Fuzz a fresh sim_bridge process; returns a summary with ``ok`` and ``failures``."""
+    """Fuzz a fresh sim_bridge process; returns a summary with ``ok`` and ``failures``.
+    With ``signing_key_file`` the vehicle runs with signing and the probes are signed
+    (the fuzz frames are not, apart from the ``signed_junk`` kind)."""
     api, vport = _free_port(), _free_port()
     while vport == api:
         vport = _free_port()
@@ -365,6 +379,8 @@ def run_vehicle_fuzz(
         sys.executable, "-m", "sim_bridge.cli", "--udp", str(api), "--bind-port", str(vport),
         "--gcs-port", "0", "--start", "hover", "--log", log_dir, *extra_args,
     ]  # fmt: skip
+    if signing_key_file:
+        cmd += ["--signing-key-file", signing_key_file]
     proc = subprocess.Popen(
         cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
@@ -375,7 +391,14 @@ def run_vehicle_fuzz(
     fz.bind(("127.0.0.1", 0))
     target = ("127.0.0.1", vport)
     mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
-    mav.robust_parsing = True
+    mav.robust_parsing = True  # keyless: parses signed frames without judging them
+    probe_mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    if signing_key_file:
+        from quadcore.signing import load_signing_key
+
+        sg = probe_mav.signing
+        sg.secret_key, sg.sign_outgoing, sg.link_id = load_signing_key(signing_key_file), True, 5
+        sg.timestamp = int((time.time() - 1420070400) * 100_000)
     res: dict = {"frames": frames, "seed": seed, "failures": []}
     fail = res["failures"].append
     hb_times: list[float] = []
@@ -419,7 +442,7 @@ def run_vehicle_fuzz(
             probe_pending = None
         if probe_pending is None:
             mon.sendto(
-                M.MAVLink_command_long_message(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0).pack(mav),
+                M.MAVLink_command_long_message(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0).pack(probe_mav),
                 target,
             )
             probes_sent += 1
@@ -513,6 +536,7 @@ def run_vehicle_fuzz(
             "codec": st["codec"],
             "handler_errors": st["server"]["handler_errors"],
             "setpoints": st["setpoints"],
+            "signing": st.get("signing"),
             "lateness_p99_ms": st["lateness_p99_ms"],
             "lateness_max_ms": st["lateness_max_ms"],
             "sim_time_s": st["sim_time_s"],

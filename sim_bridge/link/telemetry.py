@@ -51,6 +51,9 @@ STATE_MESSAGES = frozenset(
     }
 )
 MAX_INTERVAL_US = 2**31 - 1
+# SET_MESSAGE_INTERVAL may not raise the sum of all stream rates above this (the
+# defaults send ~360 msg/s; ODOMETRY at 1 kHz on top stays well inside)
+MAX_TOTAL_RATE_HZ = 3000.0
 REQUESTABLE = frozenset(STREAMS) | {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 
 SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
@@ -79,14 +82,25 @@ class TelemetryScheduler:
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT and not 0 <= interval_us <= 1e6:
             return False  # the liveness signal cannot be slowed below 1 Hz or turned off
         if interval_us < 0:
-            self.interval_s[msg_id] = None
+            new = None
         elif interval_us == 0:
-            self.interval_s[msg_id] = self.default_interval_s[msg_id]
+            new = self.default_interval_s[msg_id]
         else:
-            self.interval_s[msg_id] = max(interval_us * 1e-6, 1e-4)
+            new = max(interval_us * 1e-6, 1e-4)
+        old_total = self.total_rate_hz()
+        proposed = dict(self.interval_s)
+        proposed[msg_id] = new
+        if self.total_rate_hz(proposed) > max(MAX_TOTAL_RATE_HZ, old_total):
+            return False  # telemetry budget: a client cannot make the vehicle flood
+        self.interval_s[msg_id] = new
         self.next_due[msg_id] = t
         self._active = [m for m, i in self.interval_s.items() if i is not None]
         return True
+
+    def total_rate_hz(self, intervals: dict[int, float | None] | None = None) -> float:
+        """Messages per second of all streams (each at most once per 1 ms tick)."""
+        iv = self.interval_s if intervals is None else intervals
+        return sum(1.0 / max(i, 1e-3) for i in iv.values() if i is not None)
 
     def interval_us(self, msg_id: int) -> int:
         i = self.interval_s.get(msg_id)

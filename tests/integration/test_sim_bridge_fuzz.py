@@ -62,6 +62,20 @@ def test_fuzz_running_vehicle_short():
     _check(run_vehicle_fuzz(6000, seed=1))
 
 
+def test_fuzz_running_vehicle_with_signing(tmp_path):
+    """With signing on, the fuzz frames are dropped by the signing policy (counted),
+    while the signed probes are still answered."""
+    from quadcore.signing import write_key_file
+    from tools.fuzz_mavlink import run_vehicle_fuzz
+
+    key = write_key_file(tmp_path / "key", "fuzz passphrase")
+    res = run_vehicle_fuzz(3000, seed=3, signing_key_file=str(key))
+    _check(res)
+    sg = res["vehicle"]["signing"]
+    assert sg["signed_ok"] >= res["probes"]
+    assert sg["unsigned_rejected"] > 1000 and sg["bad_signature"] > 50
+
+
 @pytest.mark.skipif(not os.environ.get("FUZZ_FRAMES"), reason="long fuzz: set FUZZ_FRAMES")
 def test_fuzz_running_vehicle_long():
     from tools.fuzz_mavlink import run_vehicle_fuzz
