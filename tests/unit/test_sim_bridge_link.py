@@ -109,3 +109,55 @@ def test_fast_drop_ids_match_the_handled_message_types():
     names = ("COMMAND_LONG", "COMMAND_INT", "TIMESYNC", "PING", "PARAM_REQUEST_LIST",
              "PARAM_REQUEST_READ", "PARAM_SET")  # fmt: skip
     assert HANDLED_IDS == ids | {getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names}
+
+
+def _frame(msg, sysid: int = 66, key: bytes | None = None) -> bytes:  # noqa: ANN001
+    mav = mavlink.MAVLink(None, sysid, 1)
+    if key is not None:
+        mav.signing.secret_key, mav.signing.sign_outgoing = key, True
+        mav.signing.timestamp = int((1.7e9 - 1420070400) * 100_000)
+    return bytes(msg.pack(mav))
+
+
+def test_codec_fast_path_drops_only_checked_frames_the_caller_would_ignore():
+    sp = M.MAVLink_set_attitude_target_message(0, 1, 1, 0x07, [1, 0, 0, 0], 0, 0, 0, 0.5)
+    cmd = M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    c = Codec()
+    drop = lambda msgid, sysid, compid: msgid == 82 and sysid == 66  # noqa: E731
+    assert c.decode(_frame(sp), drop) == [] and c.fast_dropped[1:] == (82, 66, 1)
+    assert c.stats.rx_fast_dropped == 1 and c.stats.rx_messages == 1
+    bad = bytearray(_frame(sp))
+    bad[12] ^= 0x40  # payload bit: CRC no longer matches
+    assert c.decode(bytes(bad), drop) == [] and c.fast_dropped is None
+    assert c.stats.rx_bad == 1
+    (m,) = c.decode(_frame(sp, sysid=255), drop)  # not dropped: parsed normally
+    assert m.get_type() == "SET_ATTITUDE_TARGET" and c.fast_dropped is None
+    (m,) = c.decode(_frame(cmd), drop)
+    assert m.get_type() == "COMMAND_LONG"
+    two = _frame(sp) + _frame(sp)  # more than one frame: the normal path
+    assert len(c.decode(two, drop)) == 2
+
+
+def test_codec_fast_path_respects_signing():
+    key = bytes(range(32))
+    sp = M.MAVLink_set_attitude_target_message(0, 1, 1, 0x07, [1, 0, 0, 0], 0, 0, 0, 0.5)
+    c = Codec(signing_key=key, unix_time_s=1.7e9)
+    always = lambda *_: True  # noqa: E731
+    assert c.decode(_frame(sp), always) == [] and c.fast_dropped is None  # unsigned
+    assert c.signing.stats.unsigned_rejected == 1
+    assert c.decode(_frame(sp, key=bytes(32)), always) == [] and c.fast_dropped is None
+    assert c.signing.stats.bad_signature == 1
+    assert c.decode(_frame(sp, key=key), always) == [] and c.fast_dropped is not None
+    assert c.signing.stats.signed_ok == 1
+
+
+def test_outage_windows_in_vehicle_time():
+    spec = DirectionImpairment(0.0, 0.0, 0.0, outages=())
+    assert not Impairment(spec, random.Random(1)).in_outage(1.0)
+    args = ["--uplink-outage", "1.0:0.5", "--uplink-outage", "3:1", "--downlink-outage", "2:2"]
+    cfg = load(build_parser().parse_args(args))
+    up = Impairment(cfg.impairment.uplink, random.Random(1))
+    assert [up.in_outage(t) for t in (0.99, 1.0, 1.49, 1.5, 3.5, 4.0)] == [
+        False, True, True, False, True, False,
+    ]  # fmt: skip
+    assert Impairment(cfg.impairment.downlink, random.Random(1)).in_outage(3.9)
