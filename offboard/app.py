@@ -329,7 +329,7 @@ class OffboardApp:
             if (
                 sess.phase in (Phase.TAKEOFF, Phase.SETTLE, Phase.FLY)
                 and self.last_fresh_tick_s is not None
-                and wake_s - self.last_fresh_tick_s > self.cfg.session.link_timeout_s
+                and wake_s - self.last_fresh_tick_s > self.cfg.session.stale_abort_s
             ):
                 sess.request_stop(
                     ExitCode.LINK_LOST,

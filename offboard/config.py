@@ -60,6 +60,10 @@ class SessionSpec:
     streams_off_ids: tuple[int, ...] = spec(
         min=0, max=65535, doc="message ids whose streams offboard turns off (decode cost)"
     )
+    stale_abort_s: float = spec(
+        default=0.5, min=0.0, min_exclusive=True, max=60.0,
+        doc="controlled phase without a fresh state this long: safe state, exit 6",
+    )  # fmt: skip
     restart_backstep_s: float = spec(
         default=0.5, min=0.0, min_exclusive=True, doc="state time this far back: vehicle restart"
     )
@@ -144,6 +148,11 @@ class OffboardConfig:
             return (
                 f"key 'scheduler.stale_state_s' ({self.scheduler.stale_state_s}) must be below "
                 f"'session.link_timeout_s' ({self.session.link_timeout_s})"
+            )
+        if not self.scheduler.stale_state_s < self.session.stale_abort_s:
+            return (
+                f"key 'session.stale_abort_s' ({self.session.stale_abort_s}) must be above "
+                f"'scheduler.stale_state_s' ({self.scheduler.stale_state_s})"
             )
         if self.vehicle == "bundled" and self.bundled.bind_port == ln.port:
             return f"key 'bundled.bind_port' must differ from 'link.port' ({ln.port})"

@@ -33,6 +33,8 @@ session:
   end_action: land                 # land: Land then disarm; hold: Hold (stays armed, airborne)
   land_timeout_s: 30.0
   link_timeout_s: 1.0              # no telemetry for 1 s (= PX4 COM_OF_LOSS_T): exit 6
+  stale_abort_s: 0.5               # no fresh state for 0.5 s while controlling: safe state, exit 6
+                                   # (motors level: 1 s of the last rotor speeds drifted 3 m)
   divergence_error_m: 5.0          # tracking error above this: abort to the safe state, exit 7
   hover_thrust_param: MPC_THR_HOVER
   # Streams offboard does not use, turned off (best effort) to save decode time:

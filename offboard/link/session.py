@@ -444,9 +444,11 @@ class Session:
                 )
 
     def _fail(self, code: ExitCode, reason: str, now_s: float) -> None:
-        """The vehicle took over: record and stop (do not fight its failsafe)."""
+        """The vehicle took over: record and stop (do not fight its failsafe). A
+        failure while already ending for another failure keeps the first cause."""
         self.events.add(now_s, f"FAILED: {reason}")
-        self.exit_code, self.exit_reason = code, reason
+        if self.exit_code is None or self.exit_code is ExitCode.OK:
+            self.exit_code, self.exit_reason = code, reason
         self._cmd = None
         self._queue = []
         self._set_phase(Phase.DONE, now_s)

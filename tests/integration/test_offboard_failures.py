@@ -65,6 +65,8 @@ CONFIG_CASES = {
                                  ["scheduler.stale_state_s", "session.link_timeout_s"]),
     "same_ids_as_vehicle": ([("  sysid: 245", "  sysid: 1"), ("  compid: 191", "  compid: 1")],
                             None, ["link.sysid", "target"]),
+    "stale_abort_below_stale_bound": (("stale_abort_s: 0.5", "stale_abort_s: 0.01"), None,
+                                      ["session.stale_abort_s", "scheduler.stale_state_s"]),
     "not_a_mapping": (None, None, ["expected a mapping"]),
     "rotor_limits_inverted": (None, ("rotor_speed_min_rad_s: 0.0", "rotor_speed_min_rad_s: 950.0"),
                               ["rotor_speed_min_rad_s must be below rotor_speed_max_rad_s"]),

@@ -27,9 +27,10 @@ PERIOD = 0.004  # 250 Hz
 
 
 def test_vehicle_restarted_mid_flight_is_detected_and_ends_safely_exit_10(tmp_path):
-    # link_timeout_s 3 s: long enough for a restart (~1 s to start sim_bridge) to be
-    # seen as a restart rather than as a lost link (which would be exit 6)
-    cfg = offboard_config(tmp_path, session={"link_timeout_s": 3.0})
+    # link_timeout_s and stale_abort_s 3 s: long enough for a restart (~1 s to start
+    # sim_bridge) to be seen as a restart; with the defaults a restart slower than
+    # 0.5 s ends as a lost state stream first (exit 6) - also safe
+    cfg = offboard_config(tmp_path, session={"link_timeout_s": 3.0, "stale_abort_s": 3.0})
     sc = short_scenario(tmp_path, 30.0)
     f = Flight(tmp_path, sc, "--config", str(cfg), "--end", "hold")
     try:
@@ -87,9 +88,9 @@ LOSS = {
     # downlink (vehicle -> offboard) cut: offboard's state goes stale after
     # stale_state_s (20 ms); it re-sends the last setpoint, counted as stale ticks
     "down-0.2": ("down", 0.2, {}, (), 0),
-    # 1 s is exactly the default link_timeout_s (the limit); with 1.5 s it rides through
-    "down-1": ("down", 1.0, {"link_timeout_s": 1.5}, (), 0),
-    # longer than link_timeout_s: "the vehicle stopped talking", exit 6, Hold sent once
+    # longer than stale_abort_s (0.5 s): safe state (Hold) requested, exit 6 (at the
+    # motors level 1 s of the last rotor speeds would drift metres)
+    "down-1": ("down", 1.0, {}, (), 6),
     "down-5": ("down", 5.0, {}, (), 6),
     # uplink (offboard -> vehicle) cut: the vehicle misses setpoints; shorter than
     # its COM_OF_LOSS_T (1 s) it flies on, nothing for offboard to see
@@ -111,7 +112,7 @@ def test_link_loss_window(tmp_path, case):
     try:
         wait_for_event(f.log_dir, "-> fly", 30)
         time.sleep(1.0)
-        f.proxy.cut(direction, window)
+        t_cut = f.proxy.cut(direction, window)
         r = f.wait(40)
         dropped = dict(f.proxy.dropped)
     finally:
@@ -130,11 +131,13 @@ def test_link_loss_window(tmp_path, case):
         assert stale < 10  # offboard saw nothing wrong
         assert s["flight_time_s"] > 3.9
     if code == 6:
-        assert "stopped talking" in r.stderr or "state stream stopped" in r.stderr
+        assert "state stream stopped" in r.stderr, r
+        # stale_abort_s after the last state before the cut (tolerance: scheduling)
+        dt = event_time(r.events, "stop requested: no fresh state") - t_cut
+        assert 0.45 < dt < 0.8, dt
         sent = [m for m in read_tlog(r.run_dir / "offboard.tlog")
                 if m.get_type() == "COMMAND_LONG" and m.command == 176]  # fmt: skip
-        assert sent and sent[-1].param2 == 4.0 and sent[-1].param3 == 3.0  # Hold, once
-        t_cut = event_time(r.events, "-> fly")  # lower bound; the exit follows the cut
-        assert event_time(r.events, "FAILED: the vehicle stopped talking") > t_cut
+        assert sent and sent[-1].param2 == 4.0 and sent[-1].param3 == 3.0  # Hold requested
+        assert s["tracking_max_error_m"] < 1.0  # stopped before the open loop drifted far
     if code == 5:
         assert "left OFFBOARD on its own (now AUTO.HOLD" in r.stderr, r

@@ -26,7 +26,7 @@ from tests.integration.offboard_run import short_scenario
 CASES = {
     "SIGINT": (130, "stop requested: SIGINT"),
     "SIGTERM": (143, "stop requested: SIGTERM"),
-    "error": (6, "FAILED: the vehicle stopped talking"),
+    "error": (6, "stop requested: no fresh state"),
 }
 
 
@@ -68,8 +68,9 @@ def test_logs_complete_up_to_the_stop(tmp_path, how):
     ev = r.events
     t_fly = event_time(ev, "-> fly")
     t_stop = event_time(ev, needle)
-    if how == "error":  # detected after link_timeout_s (1 s) of silence
-        assert 0.9 < t_stop - t_kill < 1.6, (t_stop, t_kill)
+    if how == "error":  # detected after stale_abort_s (0.5 s) without a state
+        assert 0.45 < t_stop - t_kill < 1.0, (t_stop, t_kill)
+        assert "FAILED: the vehicle stopped talking" in ev  # and then total silence
     else:  # handled at the next tick
         assert 0.0 <= t_stop - t_kill < 0.3, (t_stop, t_kill)
     assert ev.rstrip().endswith("-> done")
