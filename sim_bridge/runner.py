@@ -27,7 +27,7 @@ from sim_bridge.config import SimBridgeConfig, resolve_path
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
 from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
-from sim_bridge.link.transport import UdpTransport
+from sim_bridge.link.transport import UdpTransport, prioritise
 from sim_bridge.logs import Logs
 from sim_bridge.vehicle import Vehicle
 
@@ -35,10 +35,13 @@ M = mavlink
 LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated time
 HANDSHAKE = (M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
-# real time: at most this many datagrams per physics tick (~2 ms of decoding at worst);
-# under a flood the rest waits in (or overflows) the socket buffer instead of the
-# physics falling behind
-RX_BUDGET = 64
+# real time, per physics tick: read at most RX_READ_MAX datagrams (cheap), then process
+# them - the OFFBOARD owner's first, the other sources round-robin - for at most
+# RX_TIME_BUDGET_S (at least RX_GUARANTEED of them); the rest are shed and counted, so
+# that a flood costs the physics rate nothing and the owner little
+RX_READ_MAX = 64
+RX_TIME_BUDGET_S = 0.00025
+RX_GUARANTEED = 4
 
 
 def set_timer_slack_ns(ns: int = 1) -> bool:
@@ -96,6 +99,7 @@ class Runner:
         self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
         self.lateness_s: deque[float] = deque(maxlen=120_000)
         self.overruns = 0
+        self.rx_shed = 0  # datagrams dropped by the receive budget (load)
         self.steps = 0
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
@@ -220,17 +224,18 @@ class Runner:
             if late > REANCHOR_S:
                 t0 += late
             t_sim = v.t_s
-            for item in tr.recv_all(RX_BUDGET):
-                if self.uplink.outages and self.uplink.in_outage(t_sim):
-                    self.uplink.outage_lost += 1
-                    continue
-                if self.uplink.passthrough:
-                    self._deliver(item, t_sim)
-                else:
+            arrived = tr.recv_all(RX_READ_MAX)
+            if arrived and self.uplink.outages and self.uplink.in_outage(t_sim):
+                self.uplink.outage_lost += len(arrived)
+                arrived = []
+            if self.uplink.passthrough:
+                batch = arrived
+            else:
+                for item in arrived:
                     self.uplink.push(now, item)
-            if not self.uplink.passthrough:
-                for item in self.uplink.pop_due(now):
-                    self._deliver(item, t_sim)
+                batch = self.uplink.pop_due(now) if self.uplink.queue else []
+            if batch:
+                self._process(batch, t_sim)
             server.after_change()
             server.telemetry(t_sim)
             self._flush_outbox(now, t_sim)
@@ -241,6 +246,17 @@ class Runner:
             if self.logs and now >= next_flush:
                 self.logs.flush()
                 next_flush = now + 0.5
+
+    def _process(self, batch: list[tuple[bytes, tuple]], t_sim: float) -> None:
+        """Deliver one tick's datagrams within the receive budget (see RX_*)."""
+        if len(batch) > RX_GUARANTEED:
+            batch = prioritise(batch, self.server.ownership.owner)
+        end = self.monotonic() + RX_TIME_BUDGET_S
+        for i, item in enumerate(batch):
+            if i >= RX_GUARANTEED and self.monotonic() > end:
+                self.rx_shed += len(batch) - i
+                return
+            self._deliver(item, t_sim)
 
     def _deliver(self, item: tuple[bytes, tuple] | bytes, t_sim: float) -> None:
         data, addr = item if isinstance(item, tuple) else (item, None)
@@ -342,6 +358,7 @@ class Runner:
             },
             "link": {
                 "rx_datagrams": self.transport.rx_datagrams,
+                "rx_shed": self.rx_shed,
                 "tx_datagrams": self.transport.tx_datagrams,
                 "uplink_lost": self.uplink.lost,
                 "downlink_lost": self.downlink.lost,

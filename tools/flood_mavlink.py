@@ -3,7 +3,8 @@
 ``python -m tools.flood_mavlink --port VEHICLE_PORT --rate 10000 --seconds 5``
 sends, from sysid 66 / compid 1 by default, a repeating mix of valid messages that
 need no reply: the four offboard setpoint types (towards a point 20 m away, so an
-applied one would show) and HEARTBEATs, one message per datagram, paced in 1 ms
+applied one would show) and HEARTBEATs (``--mix commands``: messages the vehicle
+answers instead), one message per datagram, paced in 1 ms
 bursts on absolute deadlines. Loopback only (the host must be 127.x.x.x), bounded in
 time. Prints one JSON line: messages sent, seconds, achieved rate.
 """
@@ -26,9 +27,20 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 M = mavlink
 
 
-def flood_frames(sysid: int = 66, compid: int = 1, n: int = 1000) -> list[bytes]:
-    """``n`` valid frames (sequence numbers advancing), cycled by the flooder."""
+def flood_frames(
+    sysid: int = 66, compid: int = 1, n: int = 1000, mix: str = "setpoints"
+) -> list[bytes]:
+    """``n`` valid frames (sequence numbers advancing), cycled by the flooder.
+    ``mix``: "setpoints" (the four setpoint types + HEARTBEAT: nothing to answer) or
+    "commands" (COMMAND_LONG REQUEST_MESSAGE, PING, PARAM_REQUEST_READ: each answered)."""
     mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    if mix == "commands":
+        msgs = [
+            M.MAVLink_command_long_message(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0),
+            M.MAVLink_ping_message(1, 2, 0, 0),
+            M.MAVLink_param_request_read_message(1, 1, b"COM_OF_LOSS_T", -1),
+        ]
+        return [bytes(msgs[i % len(msgs)].pack(mav)) for i in range(n)]
     msgs = [
         M.MAVLink_set_position_target_local_ned_message(
             0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x0FF8, 20.0, -20.0, -10.0, 0, 0, 0, 0, 0, 0, 0, 0
@@ -41,10 +53,12 @@ def flood_frames(sysid: int = 66, compid: int = 1, n: int = 1000) -> list[bytes]
     return [bytes(msgs[i % len(msgs)].pack(mav)) for i in range(n)]
 
 
-def flood(host: str, port: int, rate_hz: float, seconds: float, sysid: int = 66) -> dict:
+def flood(
+    host: str, port: int, rate_hz: float, seconds: float, sysid: int = 66, mix: str = "setpoints"
+) -> dict:
     if not ipaddress.ip_address(host).is_loopback:
         raise ValueError("flooding is for loopback only")
-    frames = flood_frames(sysid)
+    frames = flood_frames(sysid, mix=mix)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     target = (host, port)
@@ -85,10 +99,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=10_000.0, help="messages per second")
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--sysid", type=int, default=66)
+    ap.add_argument("--mix", choices=("setpoints", "commands"), default="setpoints")
     args = ap.parse_args(argv)
     if not 0 < args.seconds <= 600 or not 0 < args.rate <= 100_000:
         ap.error("--seconds in (0, 600], --rate in (0, 100000]")
-    print(json.dumps(flood(args.host, args.port, args.rate, args.seconds, args.sysid)), flush=True)
+    res = flood(args.host, args.port, args.rate, args.seconds, args.sysid, args.mix)
+    print(json.dumps(res), flush=True)
     return 0
 
 

@@ -79,32 +79,35 @@ class Codec:
     ) -> list[mavlink.MAVLink_message]:
         """All valid MAVLink 2 messages in ``data``; everything else is counted.
 
-        Fast path (load): a datagram that is exactly one MAVLink 2 frame whose
-        (msgid, sysid, compid) ``drop`` (a pure predicate) says would be ignored is
-        checked (CRC, and the signing policy) without being parsed, counted, kept in
-        ``fast_dropped`` for the caller (log, counters), and not returned - a few us
-        instead of ~30 us per message."""
+        Fast path (load): a datagram that is exactly one MAVLink 2 frame of a known
+        id is CRC-checked and, with signing, judged by the policy *before* pymavlink
+        parses it, so rejected frames cost a few us instead of ~30 us. If ``drop`` (a
+        pure predicate on msgid, sysid, compid) says the caller would ignore it, it
+        is not parsed at all: counted, kept in ``fast_dropped`` for the caller (log,
+        counters) and not returned."""
         self.fast_dropped = None
-        if drop is not None and len(data) >= 12 and data[0] == 0xFD:
+        judged = False  # the signing verdict of this (single-frame) datagram is made
+        if (drop is not None or self.signing is not None) and len(data) >= 12 and (data[0] == 0xFD):
             n = 12 + data[1]
             if len(data) == (n + 13 if data[2] & 1 else n):
                 msgid = data[7] | data[8] << 8 | data[9] << 16
                 cls = mavlink.mavlink_map.get(msgid)
-                if cls is not None and drop(msgid, data[5], data[6]):
+                dropping = cls is not None and drop is not None and drop(msgid, data[5], data[6])
+                if cls is not None and (dropping or self.signing is not None):
                     crc = mavlink.x25crc(data[1 : n - 2])
                     crc.accumulate(_CRC_EXTRA[cls.crc_extra])
                     if crc.crc != data[n - 2] | data[n - 1] << 8:
                         self.stats.rx_bad += 1
                         return []
-                    if (
-                        self.signing is not None
-                        and self.signing.verdict(data, msgid, data[5], data[6]) not in ACCEPTED
-                    ):
+                    if self.signing is not None:
+                        if self.signing.verdict(data, msgid, data[5], data[6]) not in ACCEPTED:
+                            return []
+                        judged = True
+                    if dropping:
+                        self.stats.rx_messages += 1
+                        self.stats.rx_fast_dropped += 1
+                        self.fast_dropped = (data, msgid, data[5], data[6])
                         return []
-                    self.stats.rx_messages += 1
-                    self.stats.rx_fast_dropped += 1
-                    self.fast_dropped = (data, msgid, data[5], data[6])
-                    return []
         out = []
         try:
             msgs = self.rx.parse_buffer(data) or []
@@ -118,6 +121,7 @@ class Codec:
                 continue
             if (
                 self.signing is not None
+                and not judged
                 and self.signing.verdict(
                     m.get_msgbuf(), m.get_msgId(), m.get_srcSystem(), m.get_srcComponent()
                 )

@@ -15,6 +15,41 @@ import socket
 Address = tuple[str, int]
 
 
+def frame_source(data: bytes) -> tuple[int, int] | None:
+    """(sysid, compid) claimed by the first frame of a datagram (header only)."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[5], data[6]
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[3], data[4]
+    return None
+
+
+def prioritise(
+    items: list[tuple[bytes, Address]], owner: tuple[int, int] | None
+) -> list[tuple[bytes, Address]]:
+    """Processing order under load (pure): the OFFBOARD owner's datagrams first, then
+    the other sources round-robin (each source's own order kept), so that a flood from
+    one source cannot starve the others when the receive budget runs out."""
+    first: list[tuple[bytes, Address]] = []
+    groups: dict[object, list[tuple[bytes, Address]]] = {}
+    for it in items:
+        src = frame_source(it[0])
+        if owner is not None and src == owner:
+            first.append(it)
+        else:
+            groups.setdefault(src, []).append(it)
+    queues = list(groups.values())
+    i = 0
+    while queues:
+        q = queues[i % len(queues)]
+        first.append(q.pop(0))
+        if not q:
+            queues.remove(q)
+        else:
+            i += 1
+    return first
+
+
 class UdpTransport:
     def __init__(
         self, bind: Address, peers: list[Address], max_peers: int = 8, rcvbuf: int = 1 << 20

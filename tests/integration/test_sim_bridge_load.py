@@ -91,7 +91,8 @@ def test_flood_from_another_system_while_the_owner_flies():
     hb_gap = max(b - a for a, b in zip(hb_t, hb_t[1:], strict=False))
     ack_lat.sort()
     print(
-        f"\nflood: {flood}\nvehicle rx_datagrams {st['link']['rx_datagrams']}, refused "
+        f"\nflood: {flood}\nvehicle rx_datagrams {st['link']['rx_datagrams']} (shed "
+        f"{st['link']['rx_shed']}), refused "
         f"setpoints {st['ownership']['setpoints_refused']}, lateness p50/p99/max "
         f"{st['lateness_p50_ms']:.3f}/{st['lateness_p99_ms']:.3f}/{st['lateness_max_ms']:.3f}"
         f" ms, overruns {st['overruns']}/{st['physics_steps']}\nowner ACK latency "
@@ -101,7 +102,11 @@ def test_flood_from_another_system_while_the_owner_flies():
     )
     assert flood["sent"] >= 0.9 * RATE * FLOOD_S  # the flood really happened
     assert st["link"]["rx_datagrams"] >= 0.9 * flood["sent"]  # and reached the vehicle
-    assert st["ownership"]["setpoints_refused"] >= 0.7 * flood["sent"]  # 4 of 5 are setpoints
+    # every flood datagram was refused (4 of 5 are setpoints) or ignored, or shed by the
+    # receive budget when the machine was too busy (counted; most were not)
+    handled = st["link"]["rx_datagrams"] - st["link"]["rx_shed"]
+    assert st["link"]["rx_shed"] < 0.5 * st["link"]["rx_datagrams"]
+    assert st["ownership"]["setpoints_refused"] >= 0.75 * handled
     assert st["setpoints"]["accepted"] < 1000  # only the owner's 50 Hz
     assert len(ack_lat) >= 15  # the owner's probes were answered throughout
     assert max(errs) < 0.3

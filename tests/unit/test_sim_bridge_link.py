@@ -161,3 +161,33 @@ def test_outage_windows_in_vehicle_time():
         False, True, True, False, True, False,
     ]  # fmt: skip
     assert Impairment(cfg.impairment.downlink, random.Random(1)).in_outage(3.9)
+
+
+def test_codec_signing_verdict_once_per_frame_on_both_paths():
+    key = bytes(range(32))
+    cmd = M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    c = Codec(signing_key=key, unix_time_s=1.7e9)
+    (m,) = c.decode(_frame(cmd, key=key))  # single frame: judged on the fast path
+    assert m.get_type() == "COMMAND_LONG"
+    both = _frame(cmd, sysid=70, key=key) + _frame(cmd, sysid=71, key=key)
+    assert len(c.decode(both)) == 2  # two frames: judged after parsing
+    assert c.signing.stats.as_dict()["signed_ok"] == 3
+    assert c.signing.stats.replayed == 0
+    assert c.decode(_frame(cmd)) == [] and c.signing.stats.unsigned_rejected == 1
+
+
+def test_prioritise_owner_first_then_sources_round_robin():
+    from sim_bridge.link.transport import frame_source, prioritise
+
+    hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 4)
+    a = [(_frame(hb, sysid=66), ("x", i)) for i in range(5)]  # the flooder
+    b = [(_frame(hb, sysid=70), ("y", i)) for i in range(2)]
+    own = [(_frame(hb, sysid=255), ("o", i)) for i in range(2)]
+    junk = [(b"\x00\x01", ("j", 0))]
+    items = a[:3] + own[:1] + b + a[3:] + junk + own[1:]
+    out = prioritise(items, (255, 1))
+    assert out[:2] == own  # the owner first, in order
+    assert out[2:8] == [a[0], b[0], junk[0], a[1], b[1], a[2]]  # round-robin
+    assert sorted(out, key=id) == sorted(items, key=id)  # nothing lost
+    assert frame_source(own[0][0]) == (255, 1) and frame_source(b"\x00") is None
+    assert prioritise(items, None)[0] == a[0]
