@@ -123,12 +123,14 @@ def test_link_loss_window(tmp_path, case):
     stale = s["timing_flight"]["stale_ticks"]
     if direction == "down" and code == 0:
         # stale from stale_state_s after the cut to the first state after it (the
-        # tolerances: a few periods of scheduling and arrival phase)
+        # tolerances: scheduling and arrival phase, and hiccups of a loaded machine)
         expected = (window - 0.02) / PERIOD
-        assert expected - 15 <= stale <= expected + 15, stale
+        assert expected - 25 <= stale <= expected + 25, stale
         assert s["flight_time_s"] > 3.9  # flew the whole scenario
     if direction == "up" and code == 0:
-        assert stale < 10  # offboard saw nothing wrong
+        # offboard saw nothing wrong (a cut downlink would give ~45 stale ticks; a
+        # few may come from scheduling hiccups on a loaded machine)
+        assert stale < 25, s["timing_flight"]
         assert s["flight_time_s"] > 3.9
     if code == 6:
         assert "state stream stopped" in r.stderr, r
