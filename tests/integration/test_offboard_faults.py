@@ -83,6 +83,20 @@ def test_stalled_tick_is_skipped_and_counted_never_burst(tmp_path, stall_s):
     assert s["tracking_max_error_m"] < 0.6  # the vehicle kept flying
 
 
+def test_stall_longer_than_com_of_loss_t_lets_the_vehicle_fail_safe_exit_5(tmp_path):
+    # 1.5 s without setpoints > COM_OF_LOSS_T (1 s): the vehicle holds on its own;
+    # offboard, back from the stall, reports it and does not fight it
+    cfg = offboard_config(tmp_path, faults={"stall_at_s": 0.5, "stall_s": 1.5})
+    f = Flight(tmp_path, short_scenario(tmp_path, 3.0), "--config", str(cfg), "--end", "hold")
+    try:
+        r = f.wait(40)
+    finally:
+        f.close()
+    assert r.rc == 5, r
+    assert "left OFFBOARD on its own (now AUTO.HOLD" in r.stderr
+    assert r.summary["link"]["scheduler"]["overruns"] >= 1.5 / PERIOD - 5
+
+
 # (direction, window s, offboard config, vehicle args, exit code, what offboard sees)
 LOSS = {
     # downlink (vehicle -> offboard) cut: offboard's state goes stale after
