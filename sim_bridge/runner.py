@@ -27,7 +27,7 @@ from sim_bridge.config import SimBridgeConfig, resolve_path
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
 from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
-from sim_bridge.link.transport import UdpTransport, prioritise
+from sim_bridge.link.transport import UdpTransport, frame_source
 from sim_bridge.logs import Logs
 from sim_bridge.vehicle import Vehicle
 
@@ -35,13 +35,21 @@ M = mavlink
 LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated time
 HANDSHAKE = (M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
-# real time, per physics tick: read at most RX_READ_MAX datagrams (cheap), then process
-# them - the OFFBOARD owner's first, the other sources round-robin - for at most
-# RX_TIME_BUDGET_S (at least RX_GUARANTEED of them); the rest are shed and counted, so
-# that a flood costs the physics rate nothing and the owner little
+# caused by a request but sent to every peer (the rest of a request's replies go to its
+# sender only, real time)
+BROADCAST_IDS = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_STATUSTEXT})
+# real time, per physics tick: read at most RX_READ_MAX datagrams (cheap) into two
+# queues, the OFFBOARD owner's and everybody else's; process the owner's first, then
+# the others in arrival order, for at most RX_BUDGET_S (RX_BUDGET_LATE_S when the tick
+# is late; at least RX_GUARANTEED datagrams). What is left waits for the next ticks; the
+# others' queue holds at most RX_BACKLOG_MAX, newer ones beyond are shed and counted.
+# So a burst is delayed, not lost, a flood costs the physics rate little, and it
+# cannot starve the owner (unless it spoofs the owner's ids: signing prevents that)
 RX_READ_MAX = 64
-RX_TIME_BUDGET_S = 0.00025
+RX_BUDGET_S = 0.0005
+RX_BUDGET_LATE_S = 0.00025
 RX_GUARANTEED = 4
+RX_BACKLOG_MAX = 4096
 
 
 def set_timer_slack_ns(ns: int = 1) -> bool:
@@ -100,6 +108,9 @@ class Runner:
         self.lateness_s: deque[float] = deque(maxlen=120_000)
         self.overruns = 0
         self.rx_shed = 0  # datagrams dropped by the receive budget (load)
+        self._directed: list[tuple[M.MAVLink_message, tuple]] = []  # replies to one peer
+        self._rx_owner: deque[tuple[bytes, tuple]] = deque()  # received, not yet handled
+        self._rx_other: deque[tuple[bytes, tuple]] = deque()
         self.steps = 0
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
@@ -140,9 +151,14 @@ class Runner:
                     for f in frames:
                         self.logs.tlog.write(self._link_time_unix(t_sim), f)
                 outbox = [m for m in outbox if m.get_msgId() not in exempt]
-        now_frames = []
+        items = [(m, None) for m in outbox]
+        if self._directed:  # replies first: an ACK precedes the HEARTBEAT it causes
+            items = self._directed + items
+            self._directed = []
+        now_frames: list[bytes] = []
+        directed: dict[tuple, list[bytes]] = {}
         cut = bool(self.downlink.outages) and self.downlink.in_outage(t_sim)
-        for msg in outbox:
+        for msg, dest in items:
             frame = self.codec.encode(msg)
             if frame is None:
                 continue
@@ -152,11 +168,14 @@ class Runner:
                 self.downlink.outage_lost += 1
                 continue  # a downlink outage (lockstep handshake frames excepted)
             if not impair or self.downlink.passthrough or msg.get_msgId() in exempt:
-                now_frames.append(frame)
+                (now_frames if dest is None else directed.setdefault(dest, [])).append(frame)
             else:
-                self.downlink.push(t_link, frame)
+                self.downlink.push(t_link, (frame, dest))
         if self.downlink.queue:
-            now_frames.extend(self.downlink.pop_due(t_link))
+            for frame, dest in self.downlink.pop_due(t_link):
+                (now_frames if dest is None else directed.setdefault(dest, [])).append(frame)
+        for dest, frames in directed.items():
+            self.transport.send_frames(frames, to=dest)
         if now_frames:
             self.transport.send_frames(now_frames)
 
@@ -234,8 +253,8 @@ class Runner:
                 for item in arrived:
                     self.uplink.push(now, item)
                 batch = self.uplink.pop_due(now) if self.uplink.queue else []
-            if batch:
-                self._process(batch, t_sim)
+            if batch or self._rx_owner or self._rx_other:
+                self._process(batch, t_sim, late)
             server.after_change()
             server.telemetry(t_sim)
             self._flush_outbox(now, t_sim)
@@ -247,19 +266,43 @@ class Runner:
                 self.logs.flush()
                 next_flush = now + 0.5
 
-    def _process(self, batch: list[tuple[bytes, tuple]], t_sim: float) -> None:
-        """Deliver one tick's datagrams within the receive budget (see RX_*)."""
-        if len(batch) > RX_GUARANTEED:
-            batch = prioritise(batch, self.server.ownership.owner)
-        end = self.monotonic() + RX_TIME_BUDGET_S
-        for i, item in enumerate(batch):
-            if i >= RX_GUARANTEED and self.monotonic() > end:
-                self.rx_shed += len(batch) - i
-                return
-            self._deliver(item, t_sim)
+    def _process(self, batch: list[tuple[bytes, tuple]], t_sim: float, late: float) -> None:
+        """Queue this tick's datagrams and deliver within the receive budget (RX_*)."""
+        owner, mine, other = self.server.ownership.owner, self._rx_owner, self._rx_other
+        for item in batch:
+            if owner is not None and frame_source(item[0]) == owner:
+                mine.append(item)
+            elif len(other) < RX_BACKLOG_MAX:
+                other.append(item)
+            else:
+                self.rx_shed += 1
+        end = self.monotonic() + (RX_BUDGET_LATE_S if late > self.vehicle.dt else RX_BUDGET_S)
+        n = 0
+        while mine or other:
+            if n >= RX_GUARANTEED and self.monotonic() > end:
+                break
+            self._deliver(mine.popleft() if mine else other.popleft(), t_sim)
+            n += 1
 
     def _deliver(self, item: tuple[bytes, tuple] | bytes, t_sim: float) -> None:
+        """Handle one datagram. Real time: the replies it causes (ACKs, PING, TIMESYNC,
+        PARAM_VALUE, requested messages) go only to its sender, as PX4 answers on the
+        link a request came from; HEARTBEATs and STATUSTEXTs go to every peer."""
         data, addr = item if isinstance(item, tuple) else (item, None)
+        outbox = self.server.outbox
+        mark = len(outbox)
+        self._handle_datagram(data, addr, t_sim)
+        if addr is not None and len(self.server.outbox) > mark:
+            outbox = self.server.outbox
+            new = outbox[mark:]
+            del outbox[mark:]
+            for m in new:
+                if m.get_msgId() in BROADCAST_IDS:
+                    outbox.append(m)
+                else:
+                    self._directed.append((m, addr))
+
+    def _handle_datagram(self, data: bytes, addr, t_sim: float) -> None:  # noqa: ANN001
         for msg in self._decode(data, t_sim, addr):
             sp = self.server.handle(msg, t_sim)
             if sp is not None:

@@ -87,25 +87,27 @@ class UdpTransport:
         r, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
         return bool(r)
 
-    def send(self, data: bytes) -> None:
-        for addr in self.peers:
+    def send(self, data: bytes, to: Address | None = None) -> None:
+        """To every peer, or only to ``to``."""
+        for addr in self.peers if to is None else (to,):
             try:
                 self.sock.sendto(data, addr)
                 self.tx_datagrams += 1
             except OSError:  # nobody listening (ECONNREFUSED), buffer full: UDP drops
                 self.tx_errors += 1
 
-    def send_frames(self, frames: list[bytes]) -> None:
+    def send_frames(self, frames: list[bytes], to: Address | None = None) -> None:
         """Send whole MAVLink frames, packed into datagrams of at most ``mtu`` bytes
-        (as PX4 does; MAVLink parsers accept several frames per datagram)."""
+        (as PX4 does; MAVLink parsers accept several frames per datagram), to every
+        peer or only to ``to``."""
         buf = b""
         for f in frames:
             if buf and len(buf) + len(f) > self.mtu:
-                self.send(buf)
+                self.send(buf, to)
                 buf = b""
             buf += f
         if buf:
-            self.send(buf)
+            self.send(buf, to)
 
     def close(self) -> None:
         self.sock.close()

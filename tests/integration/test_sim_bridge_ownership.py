@@ -65,13 +65,16 @@ def test_owner_flies_intruder_ignored_and_counted_gcs_land_accepted():
         assert dev < 0.3, dev
         # 2. intruder's OFFBOARD switch (and a takeoff) denied, with a STATUSTEXT
         owner.drain()
+        intr.drain()  # its socket overflowed with telemetry while nobody read it
         intr.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, base, 6, 0, 0, 0, 0, 0)
-        ack = owner.recv("COMMAND_ACK", 2.0, lambda m: m.target_system == 66)
+        ack = intr.recv("COMMAND_ACK", 2.0)  # replies go to the requester only
         assert ack is not None and ack.result == M.MAV_RESULT_DENIED
+        assert ack.target_system == 66
         txt = owner.wait_for("STATUSTEXT", 1.0, lambda m: "owned by 255/190" in m.text)
         assert txt is not None
         # 3. owner silent, intruder streaming: the failsafe still fires (not held off)
         owner.drain()
+        _pos_sp(owner.mav, p0)  # the owner's last setpoint
         t_last = time.monotonic()
         hb, n3 = None, 0
         end = t_last + 3.0
@@ -85,8 +88,9 @@ def test_owner_flies_intruder_ignored_and_counted_gcs_land_accepted():
         assert 0.9 <= time.monotonic() - t_last <= 1.6
         # 4. released: the intruder may now take OFFBOARD (its setpoints are fresh)
         _pos_sp(intr.mav, p0)
+        intr.drain()
         intr.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, base, 6, 0, 0, 0, 0, 0)
-        ack = owner.recv("COMMAND_ACK", 2.0, lambda m: m.target_system == 66)
+        ack = intr.recv("COMMAND_ACK", 2.0)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
         _, n = _fly(owner, None, 0.2, intr, p0)  # the new owner streams
         # 5. the old owner, now a GCS: its setpoints ignored, its Land accepted

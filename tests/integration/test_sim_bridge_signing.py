@@ -36,6 +36,23 @@ def _arm(value: int) -> M.MAVLink_message:
     return M.MAVLink_command_long_message(1, 1, ARM, 0, value, 0, 0, 0, 0, 0, 0)
 
 
+def _raw_ack(raw: socket.socket, timeout: float = 2.0):  # noqa: ANN202
+    """The next COMMAND_ACK sent to ``raw`` (replies go to the requester only)."""
+    parser = M.MAVLink(None)
+    parser.robust_parsing = True
+    raw.settimeout(0.1)
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            data = raw.recv(65535)
+        except TimeoutError:
+            continue
+        for m in parser.parse_buffer(data) or []:
+            if m.get_type() == "COMMAND_ACK":
+                return m
+    return None
+
+
 def _armed(c: Client) -> bool:
     hb = c.wait_heartbeat(2.0)
     assert hb is not None
@@ -86,15 +103,16 @@ def test_signed_link_accepts_signed_and_drops_unsigned_wrong_key_and_replayed(tm
             captured = _arm(1).pack(holder)
             raw.sendto(captured, target)
             good_sent += 1
-            ack = c.recv("COMMAND_ACK", 2.0, lambda m: m.target_system == 68)
+            ack = _raw_ack(raw)
             assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+            assert ack.target_system == 68
             assert _armed(c)
             raw.sendto(_arm(0).pack(holder), target)
             good_sent += 1
-            assert c.recv("COMMAND_ACK", 2.0, lambda m: m.target_system == 68) is not None
+            assert _raw_ack(raw) is not None
             c.drain()
             raw.sendto(captured, target)  # the replay
-            time.sleep(0.3)
+            assert _raw_ack(raw, 0.5) is None
             assert not _armed(c)
             assert not c.seen("COMMAND_ACK")
         assert c.conn.mav.signing.badsig_count == 0  # everything the vehicle sent verified
