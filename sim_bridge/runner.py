@@ -27,7 +27,7 @@ from sim_bridge.config import SimBridgeConfig, resolve_path
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
 from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
-from sim_bridge.link.transport import UdpTransport, frame_source
+from sim_bridge.link.transport import AnswerRateLimit, UdpTransport, frame_msgid, frame_source
 from sim_bridge.logs import Logs
 from sim_bridge.vehicle import Vehicle
 
@@ -50,6 +50,12 @@ RX_BUDGET_S = 0.0005
 RX_BUDGET_LATE_S = 0.00025
 RX_GUARANTEED = 4
 RX_BACKLOG_MAX = 4096
+# requests the vehicle answers (commands, PING, TIMESYNC, parameter requests): from
+# sources other than the OFFBOARD owner at most this many per second per source and in
+# total (real time); the excess is dropped unparsed and counted (link.rx_rate_limited)
+ANSWERED_IDS = frozenset({75, 76, 4, 111, 20, 21, 23})
+ANSWER_RATE_PER_SOURCE_HZ = 500.0
+ANSWER_RATE_TOTAL_HZ = 1500.0
 
 
 def set_timer_slack_ns(ns: int = 1) -> bool:
@@ -111,6 +117,7 @@ class Runner:
         self._directed: list[tuple[M.MAVLink_message, tuple]] = []  # replies to one peer
         self._rx_owner: deque[tuple[bytes, tuple]] = deque()  # received, not yet handled
         self._rx_other: deque[tuple[bytes, tuple]] = deque()
+        self.answer_limit = AnswerRateLimit(ANSWER_RATE_PER_SOURCE_HZ, ANSWER_RATE_TOTAL_HZ)
         self.steps = 0
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
@@ -276,12 +283,21 @@ class Runner:
                 other.append(item)
             else:
                 self.rx_shed += 1
-        end = self.monotonic() + (RX_BUDGET_LATE_S if late > self.vehicle.dt else RX_BUDGET_S)
+        now = self.monotonic()
+        end = now + (RX_BUDGET_LATE_S if late > self.vehicle.dt else RX_BUDGET_S)
         n = 0
         while mine or other:
             if n >= RX_GUARANTEED and self.monotonic() > end:
                 break
-            self._deliver(mine.popleft() if mine else other.popleft(), t_sim)
+            if mine:
+                self._deliver(mine.popleft(), t_sim)
+            else:
+                item = other.popleft()
+                if frame_msgid(item[0]) in ANSWERED_IDS and not self.answer_limit.allow(
+                    frame_source(item[0]), now
+                ):
+                    continue  # counted in answer_limit.limited
+                self._deliver(item, t_sim)
             n += 1
 
     def _deliver(self, item: tuple[bytes, tuple] | bytes, t_sim: float) -> None:
@@ -402,6 +418,7 @@ class Runner:
             "link": {
                 "rx_datagrams": self.transport.rx_datagrams,
                 "rx_shed": self.rx_shed,
+                "rx_rate_limited": self.answer_limit.limited,
                 "tx_datagrams": self.transport.tx_datagrams,
                 "uplink_lost": self.uplink.lost,
                 "downlink_lost": self.downlink.lost,

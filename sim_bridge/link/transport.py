@@ -24,6 +24,48 @@ def frame_source(data: bytes) -> tuple[int, int] | None:
     return None
 
 
+def frame_msgid(data: bytes) -> int | None:
+    """Message id of the first frame of a datagram (header only)."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return None
+
+
+class AnswerRateLimit:
+    """Token buckets (pure: time passed in) on the requests the vehicle answers, per
+    source and in total, each one second deep, so that a flood of them cannot make
+    the vehicle spend its time answering: ``allow(src, t)`` is False (counted in
+    ``limited``) when either bucket is empty."""
+
+    def __init__(self, per_source_hz: float, total_hz: float, max_sources: int = 1024) -> None:
+        self.per_source_hz, self.total_hz, self.max_sources = per_source_hz, total_hz, max_sources
+        self._src: dict[object, tuple[float, float]] = {}  # source -> (tokens, t)
+        self._total: tuple[float, float] | None = None
+        self.limited = 0
+
+    @staticmethod
+    def _refill(state: tuple[float, float] | None, rate: float, t: float) -> float:
+        if state is None:
+            return rate
+        tokens, last = state
+        return min(rate, tokens + max(0.0, t - last) * rate)
+
+    def allow(self, src: object, t: float) -> bool:
+        if src not in self._src and len(self._src) >= self.max_sources:
+            self._src.clear()
+        s = self._refill(self._src.get(src), self.per_source_hz, t)
+        g = self._refill(self._total, self.total_hz, t)
+        ok = s >= 1.0 and g >= 1.0
+        if ok:
+            s, g = s - 1.0, g - 1.0
+        else:
+            self.limited += 1
+        self._src[src], self._total = (s, t), (g, t)
+        return ok
+
+
 def prioritise(
     items: list[tuple[bytes, Address]], owner: tuple[int, int] | None
 ) -> list[tuple[bytes, Address]]:

@@ -15,6 +15,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from tests.helpers import REPO, Client, SimBridge, mavutil
 
 M = mavutil.mavlink
@@ -22,7 +24,11 @@ MASK_POS_VEL = 0x0DC0  # position + velocity feed-forward; no accel, no yaw/yaw 
 FLOOD_S, RATE = 5.0, 10_000
 
 
-def test_flood_from_another_system_while_the_owner_flies():
+@pytest.mark.parametrize("mix", ["setpoints", "commands"])
+def test_flood_from_another_system_while_the_owner_flies(mix):
+    """``setpoints``: the four setpoint types + HEARTBEAT (refused by ownership);
+    ``commands``: REQUEST_MESSAGE, PING, PARAM_REQUEST_READ, which the vehicle would
+    answer (rate-limited per source: 500/s)."""
     sim = SimBridge("--start", "hover")
     c = Client(sim.api_port)
     flooder = None
@@ -51,7 +57,7 @@ def test_flood_from_another_system_while_the_owner_flies():
         assert c.command_long(M.MAV_CMD_DO_SET_MODE, base, 6, 0).result == 0
         flooder = subprocess.Popen(
             [sys.executable, "-m", "tools.flood_mavlink", "--port", str(sim.bind_port),
-             "--rate", str(RATE), "--seconds", str(FLOOD_S)],
+             "--rate", str(RATE), "--seconds", str(FLOOD_S), "--mix", mix],
             cwd=REPO, stdout=subprocess.PIPE, text=True,
         )  # fmt: skip
         t0 = time.monotonic()
@@ -91,8 +97,8 @@ def test_flood_from_another_system_while_the_owner_flies():
     hb_gap = max(b - a for a, b in zip(hb_t, hb_t[1:], strict=False))
     ack_lat.sort()
     print(
-        f"\nflood: {flood}\nvehicle rx_datagrams {st['link']['rx_datagrams']} (shed "
-        f"{st['link']['rx_shed']}), refused "
+        f"\n{mix} flood: {flood}\nvehicle rx_datagrams {st['link']['rx_datagrams']} (shed "
+        f"{st['link']['rx_shed']}, rate-limited {st['link']['rx_rate_limited']}), refused "
         f"setpoints {st['ownership']['setpoints_refused']}, lateness p50/p99/max "
         f"{st['lateness_p50_ms']:.3f}/{st['lateness_p99_ms']:.3f}/{st['lateness_max_ms']:.3f}"
         f" ms, overruns {st['overruns']}/{st['physics_steps']}\nowner ACK latency "
@@ -102,11 +108,16 @@ def test_flood_from_another_system_while_the_owner_flies():
     )
     assert flood["sent"] >= 0.9 * RATE * FLOOD_S  # the flood really happened
     assert st["link"]["rx_datagrams"] >= 0.9 * flood["sent"]  # and reached the vehicle
-    # every flood datagram was refused (4 of 5 are setpoints) or ignored, or shed by the
-    # receive budget when the machine was too busy (counted; most were not)
     handled = st["link"]["rx_datagrams"] - st["link"]["rx_shed"]
     assert st["link"]["rx_shed"] < 0.5 * st["link"]["rx_datagrams"]
-    assert st["ownership"]["setpoints_refused"] >= 0.75 * handled
+    if mix == "setpoints":
+        # every flood datagram was refused (4 of 5 are setpoints) or ignored, or shed
+        # by the receive budget when the machine was too busy (counted; most were not)
+        assert st["ownership"]["setpoints_refused"] >= 0.75 * handled
+    else:  # at most 500/s of the flooder's requests answered, the rest dropped unparsed
+        assert st["link"]["rx_rate_limited"] >= 0.8 * flood["sent"]
+        # parsed: the flooder's <= 500/s (+ a one-second bucket) and the owner's ~60/s
+        assert st["codec"]["rx_messages"] <= 500 * (FLOOD_S + 1) + 1000
     assert st["setpoints"]["accepted"] < 1000  # only the owner's 50 Hz
     assert len(ack_lat) >= 15  # the owner's probes were answered throughout
     assert max(errs) < 0.3

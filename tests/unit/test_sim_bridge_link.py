@@ -191,3 +191,17 @@ def test_prioritise_owner_first_then_sources_round_robin():
     assert sorted(out, key=id) == sorted(items, key=id)  # nothing lost
     assert frame_source(own[0][0]) == (255, 1) and frame_source(b"\x00") is None
     assert prioritise(items, None)[0] == a[0]
+
+
+def test_answer_rate_limit_per_source_and_total():
+    from sim_bridge.link.transport import AnswerRateLimit, frame_msgid
+
+    lim = AnswerRateLimit(per_source_hz=10, total_hz=15)
+    a = sum(lim.allow("a", 0.0) for _ in range(30))
+    assert a == 10  # a one-second bucket
+    assert sum(lim.allow("b", 0.0) for _ in range(30)) == 5  # the total is spent
+    assert lim.limited == 45
+    assert lim.allow("a", 0.5)  # refilled by half a second at 10/s
+    assert sum(lim.allow("a", 0.5) for _ in range(10)) == 4
+    cmd = M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    assert frame_msgid(_frame(cmd)) == 76 and frame_msgid(b"") is None
