@@ -183,4 +183,6 @@ def test_offboard_process_killed_mid_flight_vehicle_fails_safe(tmp_path):
     dt = t_fs_log - last_sp
     print(f"\nkilled client: failsafe {dt * 1e3:.1f} ms after the last setpoint (vehicle "
           f"stamps), {t_fs * 1e3:.0f} ms after SIGKILL (test clock)")  # fmt: skip
-    assert 1.0 <= dt <= 1.0 + 0.02 + 0.05, dt
+    # 1 s of vehicle time; the wall-clock stamps of the two ticks may each be late by a
+    # little (tick lateness), hence the 2 ms below
+    assert 1.0 - 0.002 <= dt <= 1.0 + 0.02 + 0.05, dt
