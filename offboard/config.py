@@ -12,9 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadcore.config import ConfigError, from_mapping, load_config, spec, to_dict
+from quadcore.config import (
+    REPO_ROOT,
+    ConfigError,
+    from_mapping,
+    load_config,
+    resolve_path,
+    spec,
+    to_dict,
+)
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "offboard" / "default.yaml"
 OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")
 
@@ -159,14 +166,6 @@ class OffboardConfig:
         if self.faults.stall_s > 0.0 and self.faults.stall_at_s is None:
             return "key 'faults.stall_s' needs 'faults.stall_at_s'"
         return None
-
-
-def resolve_path(path: str) -> Path:
-    """As given if it exists (or is absolute), else relative to the repository."""
-    p = Path(path)
-    if p.is_absolute() or p.exists():
-        return p
-    return REPO_ROOT / p
 
 
 def load_offboard_config(path: str | Path | None = None) -> OffboardConfig:

@@ -30,6 +30,18 @@ import yaml
 T = TypeVar("T")
 
 
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def resolve_path(path: str | Path) -> Path:
+    """A config path as given if it exists (or is absolute), else relative to the
+    repository, so the shipped defaults work from any working directory."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    return REPO_ROOT / p
+
+
 class ConfigError(ValueError):
     """A configuration file is malformed; the message names file and key."""
 

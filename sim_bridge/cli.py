@@ -12,9 +12,9 @@ import sys
 import traceback
 from typing import Any
 
-from quadcore.config import ConfigError, from_mapping, load_yaml
+from quadcore.config import ConfigError, from_mapping, load_yaml, resolve_path
 from quadcore.signing import SigningKeyError
-from sim_bridge.config import SimBridgeConfig, resolve_path
+from sim_bridge.config import SimBridgeConfig
 
 DEFAULT_CONFIG = "configs/sim_bridge/default.yaml"
 

@@ -7,13 +7,9 @@ in the key names. The CLI overrides single keys after loading (see cli.py).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
-from pathlib import Path
 
 from quadcore.config import spec
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 @dataclass(frozen=True)
@@ -176,19 +172,3 @@ class SimBridgeConfig:
         if self.link.gcs_port and self.link.gcs_port == self.link.api_port:
             return "link.gcs_port must differ from link.api_port"
         return None
-
-
-def resolve_path(path: str) -> Path:
-    """A config-relative path: as given if it exists, else relative to the repository."""
-    p = Path(path)
-    if p.is_absolute() or p.exists():
-        return p
-    return REPO_ROOT / p
-
-
-def replace_nested(cfg: SimBridgeConfig, dotted: str, value: object) -> SimBridgeConfig:
-    """``cfg`` with one (dotted) key replaced, e.g. ``link.bind_port``."""
-    head, _, rest = dotted.partition(".")
-    if not rest:
-        return dataclasses.replace(cfg, **{head: value})
-    return dataclasses.replace(cfg, **{head: replace_nested(getattr(cfg, head), rest, value)})

@@ -20,10 +20,10 @@ from collections import deque
 from collections.abc import Callable
 
 from quadcore.airframe import VehicleParams
-from quadcore.config import load_config
+from quadcore.config import load_config, resolve_path
 from quadcore.scenario import ScenarioSpec
 from quadcore.signing import load_signing_key
-from sim_bridge.config import SimBridgeConfig, resolve_path
+from sim_bridge.config import SimBridgeConfig
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
 from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer

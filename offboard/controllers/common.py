@@ -222,11 +222,14 @@ class RotationalModel:
         """v2 = g1^-1 (-f1 + g0^T z + rate-dot + A2 z2), g1^-1 = diag(Ix, Iy, Iz):
         eq 22 (IBS: z = z1, rate-dot = v1-dot) and eq 53 (IBS-CF: z = zbar1,
         rate-dot = v1f-dot)."""
-        f1 = self.f1(omega, Omega_T)
+        p, q, r = omega
+        f1x = self.cf1 * q * r - self.cf2 * q * Omega_T  # f1 of eq 7 (as self.f1)
+        f1y = self.cf3 * p * r + self.cf4 * p * Omega_T
+        f1z = self.cf5 * p * q
         return (
-            self.Ix * (-f1[0] + g0t_z[0] + rate_dot[0] + A2[0] * z2[0]),
-            self.Iy * (-f1[1] + g0t_z[1] + rate_dot[1] + A2[1] * z2[1]),
-            self.Iz * (-f1[2] + g0t_z[2] + rate_dot[2] + A2[2] * z2[2]),
+            self.Ix * (-f1x + g0t_z[0] + rate_dot[0] + A2[0] * z2[0]),
+            self.Iy * (-f1y + g0t_z[1] + rate_dot[1] + A2[1] * z2[1]),
+            self.Iz * (-f1z + g0t_z[2] + rate_dot[2] + A2[2] * z2[2]),
         )
 
 
