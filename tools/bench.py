@@ -424,7 +424,9 @@ def bench_rotorpy(q: bool) -> dict:
             s = rp.step(s, ctrl, dt)
 
     r = alternate({"ours": ours, "rotorpy": theirs}, repeats=3 if q else 5, inner=1)
-    rtf_ours, rtf_rp = sim_s / r["ours"]["median"], sim_s / r["rotorpy"]["median"]
+    # alternate() reports microseconds per call; one call simulates sim_s
+    rtf_ours = sim_s / (r["ours"]["median"] * 1e-6)
+    rtf_rp = sim_s / (r["rotorpy"]["median"] * 1e-6)
     return {
         "available": True,
         "simulated_s_per_repeat": sim_s,
@@ -721,6 +723,33 @@ def performance_doc(results: dict, table: str) -> str:
             "| what | target | measured | |",
             "|---|---|---|---|",
             *rows,
+            "",
+            "## How cost grows",
+            "",
+            "Wall time grows linearly with the simulated duration (section `growth`:",
+            "wall time per simulated second stays within "
+            f"{100 * ((get('growth', 'linearity_duration_max_over_min') or 1) - 1):.0f} % from the",
+            "shortest to the longest run). Against the physics rate it grows less than",
+            "linearly: the wall time per physics step falls as the rate rises, because",
+            "the controller runs at a fixed 250 Hz and its cost per simulated second is",
+            "shared by more physics steps; at high rates the per-step cost tends to",
+            "that of the plant step alone.",
+            "",
+            "## Where the misses come from",
+            "",
+            "- Lockstep (vehicle with a minimal client, and offboard): the two processes",
+            "  alternate, never overlap, so one control period costs the vehicle's work",
+            "  (4 physics steps with the flight-controller loops, telemetry encoding)",
+            "  plus the client's (decode, controller, encode, the per-tick log row)",
+            "  plus two loopback hops. Both sides are plain CPython; reaching the targets",
+            "  needs a cheaper vehicle period (compiled physics, fewer or lazier",
+            "  telemetry encodes) and a cheaper client tick.",
+            "- End-to-end latency: the vehicle reads its socket once per 1 kHz physics",
+            "  step, so a setpoint waits for the next step (and a TIMESYNC reply with it,",
+            "  which sets the estimate's round-trip term); the estimate is state age +",
+            "  send time + half the best TIMESYNC round trip. Meeting 0.5 ms needs an",
+            "  event-driven vehicle loop that applies a setpoint on arrival (sub-stepping",
+            "  the physics), or a 2 kHz physics rate.",
             "",
             "## The whole table",
             "",
