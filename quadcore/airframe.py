@@ -182,9 +182,6 @@ class Mixer:
             [math.sqrt(min(max(c + r + k * y, lo), hi)) for r, y in zip(rp, yw, strict=True)]
         ), True
 
-    def clamp_speeds(self, w: tuple[float, ...] | list[float]) -> tuple[float, ...]:
-        return tuple(min(max(wi, self.w_min), self.w_max) for wi in w)
-
 
 def _invert4(m: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
     """Inverse of a 4x4 matrix by Gauss-Jordan elimination with partial pivoting."""

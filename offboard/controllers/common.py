@@ -197,7 +197,8 @@ def integrate_clamped(xi: Vec3, z: Vec3, dt: float, lim: float) -> Vec3:
 
 
 class RotationalModel:
-    """f1 and g1^-1 of eq 7 from the nominal vehicle (eq 8's coefficients)."""
+    """f1 and g1^-1 of eq 7 from the nominal vehicle (eq 8's coefficients), applied in
+    :meth:`moments`."""
 
     def __init__(self, vehicle: VehicleParams) -> None:
         I = vehicle.inertia_kg_m2
@@ -208,14 +209,6 @@ class RotationalModel:
         self.cf4 = vehicle.rotor_inertia_kg_m2 / I.y
         self.cf5 = (I.x - I.y) / I.z
 
-    def f1(self, omega: Vec3, Omega_T: float) -> Vec3:
-        p, q, r = omega
-        return (
-            self.cf1 * q * r - self.cf2 * q * Omega_T,
-            self.cf3 * p * r + self.cf4 * p * Omega_T,
-            self.cf5 * p * q,
-        )
-
     def moments(
         self, omega: Vec3, Omega_T: float, g0t_z: Vec3, rate_dot: Vec3, A2: Vec3, z2: Vec3
     ) -> Vec3:
@@ -223,7 +216,7 @@ class RotationalModel:
         eq 22 (IBS: z = z1, rate-dot = v1-dot) and eq 53 (IBS-CF: z = zbar1,
         rate-dot = v1f-dot)."""
         p, q, r = omega
-        f1x = self.cf1 * q * r - self.cf2 * q * Omega_T  # f1 of eq 7 (as self.f1)
+        f1x = self.cf1 * q * r - self.cf2 * q * Omega_T  # f1 of eq 7
         f1y = self.cf3 * p * r + self.cf4 * p * Omega_T
         f1z = self.cf5 * p * q
         return (

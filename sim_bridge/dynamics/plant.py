@@ -176,7 +176,3 @@ class QuadrotorPlant:
             ((Iz - Ix) * p * r + Ipz * p * Omega_T + U3 + dist[4]) / Iy,
             ((Ix - Iy) * p * q + U4 + dist[5]) / Iz,
         )
-
-    def specific_thrust_and_moments(self, x: Sequence[float]) -> tuple[float, ...]:
-        """(U1, U2, U3, U4) produced by the actual rotor speeds in ``x``."""
-        return self.mixer.forward(x[13:17])
