@@ -114,6 +114,8 @@ class Mixer:
         self.w_min = params.rotor_speed_min_rad_s
         self.w_max = params.rotor_speed_max_rad_s
         self._sq_lo, self._sq_hi = self.w_min**2, self.w_max**2
+        tol = 1e-12 * self._sq_hi  # round-off is not saturation
+        self._sq_lo_tol, self._sq_hi_tol = self._sq_lo - tol, self._sq_hi + tol
 
     def forward(self, w: tuple[float, ...] | list[float]) -> tuple[float, float, float, float]:
         """Rotor speeds [rad/s] -> (U1 [N], U2, U3, U4 [N m])."""
@@ -145,11 +147,8 @@ class Mixer:
         s2 = b1 * U1 + b2 * U2 + b3 * U3 + b4 * U4
         s3 = c1 * U1 + c2 * U2 + c3 * U3 + c4 * U4
         s4 = d1 * U1 + d2 * U2 + d3 * U3 + d4 * U4
-        tol = 1e-12 * hi  # round-off is not saturation
-        if (
-            lo - tol <= s1 <= hi + tol and lo - tol <= s2 <= hi + tol
-            and lo - tol <= s3 <= hi + tol and lo - tol <= s4 <= hi + tol
-        ):  # fmt: skip
+        lt, ht = self._sq_lo_tol, self._sq_hi_tol
+        if lt <= s1 <= ht and lt <= s2 <= ht and lt <= s3 <= ht and lt <= s4 <= ht:
             sqrt = math.sqrt
             return (
                 sqrt(lo if s1 < lo else hi if s1 > hi else s1),

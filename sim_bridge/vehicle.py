@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import flu_to_frd, quat_conj, quat_rotate
@@ -39,8 +39,7 @@ def scenario_start_enu(scenario: ScenarioSpec) -> tuple[tuple[float, float, floa
     return tuple(p.start_enu_m), p.yaw_rad
 
 
-@dataclass(frozen=True)
-class Snapshot:
+class Snapshot(NamedTuple):
     """One sampled state for telemetry, stamped with its sample time."""
 
     t_s: float
@@ -174,7 +173,7 @@ class Vehicle:
         x = self.x
         self.w_cmd = self.onboard.update(self.k, st, cmd, self.setpoint, self.on_ground)
         if self._has_disturbances:
-            self.dist = self.disturbances.sample(self.t_s)
+            self.dist = self.disturbances.sample(self.k * self.dt)
         x_next, self.on_ground = self.ground.step(x, self.w_cmd, self.dt, self.dist)
         if not math.isfinite(sum(x_next)):  # never happens with validated inputs
             raise FloatingPointError(f"non-finite plant state at t={self.t_s}")
@@ -182,4 +181,4 @@ class Vehicle:
         self.x = x_next
         self.k += 1
         st = self.state_ned()
-        cmd.update(self.t_s, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))
+        cmd.update(self.k * self.dt, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))

@@ -32,15 +32,6 @@ N_STATE = 17
 ZERO_DIST = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def _axpy13(x: Sequence[float], h: float, k: Sequence[float]) -> tuple:
-    """x[:13] + h k (an RK4 stage state; rotor speeds are not part of it)."""
-    return (
-        x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3], x[4] + h * k[4],
-        x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7], x[8] + h * k[8], x[9] + h * k[9],
-        x[10] + h * k[10], x[11] + h * k[11], x[12] + h * k[12],
-    )  # fmt: skip
-
-
 class QuadrotorPlant:
     """Pure plant model: no clock, no I/O. ``step`` maps (x, u, dt) -> x_next."""
 
@@ -51,7 +42,11 @@ class QuadrotorPlant:
         self._m_inv = 1.0 / p.mass_kg
         self._g = p.gravity_m_s2
         self._Ix, self._Iy, self._Iz = p.inertia_kg_m2.x, p.inertia_kg_m2.y, p.inertia_kg_m2.z
+        self._Iy_Iz = self._Iy - self._Iz  # the inertia differences of eq 2
+        self._Iz_Ix = self._Iz - self._Ix
+        self._Ix_Iy = self._Ix - self._Iy
         self._Ipz = p.rotor_inertia_kg_m2
+        self._w_lo, self._w_hi = p.rotor_speed_min_rad_s, p.rotor_speed_max_rad_s
         self._Km = p.esc_gain_1_s  # None: ideal ESC, rotor speed = command
         (r1, r2, r3, r4) = self.mixer.matrix
         self._rows = (r1, r2, r3, r4)
@@ -93,11 +88,30 @@ class QuadrotorPlant:
         are propagated exactly: w(t) = w_cmd + (w0 - w_cmd) e^(-K_m t). The
         rigid body (13 states) is integrated by classic RK4, its stages fed
         with the exact rotor speeds at t, t + dt/2 and t + dt.
+
+        This is ``derivative()`` (``_wrench`` + ``_rigid``) and RK4 written out
+        with local variables, for speed: the same operations in the same order,
+        so the same floats (tests/unit/test_fast_paths.py checks it). A change
+        to the model goes into ``_rigid`` / ``_wrench`` and here alike.
         """
-        lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
-        c1, c2, c3, c4 = (lo if w < lo else hi if w > hi else w for w in w_cmd)
-        if self._Km is None:
-            wa = wb = wc = (c1, c2, c3, c4)
+        lo, hi = self._w_lo, self._w_hi
+        c1, c2, c3, c4 = w_cmd
+        c1 = lo if c1 < lo else hi if c1 > hi else c1
+        c2 = lo if c2 < lo else hi if c2 > hi else c2
+        c3 = lo if c3 < lo else hi if c3 > hi else c3
+        c4 = lo if c4 < lo else hi if c4 > hi else c4
+        (a1, a2, a3, a4), (b1, b2, b3, b4), (e1, e2, e3, e4), (f1, f2, f3, f4) = self._rows
+        g1, g2, g3, g4 = self._spin
+        # wrench (U1, U2, U3, U4, Omega_T) of the rotor speeds at t, t + dt/2, t + dt
+        # (eq 4, Omega_T of eq 2); a: stage 1, b: stages 2 and 3, c: stage 4
+        if self._Km is None:  # ideal ESC: rotor speeds = command over the whole step
+            s1, s2, s3, s4 = c1 * c1, c2 * c2, c3 * c3, c4 * c4
+            U1a = U1b = U1c = a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4
+            U2a = U2b = U2c = b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4
+            U3a = U3b = U3c = e1 * s1 + e2 * s2 + e3 * s3 + e4 * s4
+            U4a = U4b = U4c = f1 * s1 + f2 * s2 + f3 * s3 + f4 * s4
+            OTa = OTb = OTc = g1 * c1 + g2 * c2 + g3 * c3 + g4 * c4
+            wc1, wc2, wc3, wc4 = c1, c2, c3, c4
         else:
             if dt != self._esc_dt:
                 self._esc_half, self._esc_full = (
@@ -107,38 +121,125 @@ class QuadrotorPlant:
                 self._esc_dt = dt
             eh, ef = self._esc_half, self._esc_full
             w1, w2, w3, w4 = x[13], x[14], x[15], x[16]
-            wa = (w1, w2, w3, w4)
-            wb = (
-                c1 + (w1 - c1) * eh,
-                c2 + (w2 - c2) * eh,
-                c3 + (w3 - c3) * eh,
-                c4 + (w4 - c4) * eh,
-            )
-            wc = (
-                c1 + (w1 - c1) * ef,
-                c2 + (w2 - c2) * ef,
-                c3 + (w3 - c3) * ef,
-                c4 + (w4 - c4) * ef,
-            )
-        ua, ub, uc = self._wrench(wa), self._wrench(wb), self._wrench(wc)
-        rigid = self._rigid
+            s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+            U1a = a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4
+            U2a = b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4
+            U3a = e1 * s1 + e2 * s2 + e3 * s3 + e4 * s4
+            U4a = f1 * s1 + f2 * s2 + f3 * s3 + f4 * s4
+            OTa = g1 * w1 + g2 * w2 + g3 * w3 + g4 * w4
+            wb1 = c1 + (w1 - c1) * eh  # eq 5, exact: w(t + dt/2)
+            wb2 = c2 + (w2 - c2) * eh
+            wb3 = c3 + (w3 - c3) * eh
+            wb4 = c4 + (w4 - c4) * eh
+            s1, s2, s3, s4 = wb1 * wb1, wb2 * wb2, wb3 * wb3, wb4 * wb4
+            U1b = a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4
+            U2b = b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4
+            U3b = e1 * s1 + e2 * s2 + e3 * s3 + e4 * s4
+            U4b = f1 * s1 + f2 * s2 + f3 * s3 + f4 * s4
+            OTb = g1 * wb1 + g2 * wb2 + g3 * wb3 + g4 * wb4
+            wc1 = c1 + (w1 - c1) * ef  # eq 5, exact: w(t + dt)
+            wc2 = c2 + (w2 - c2) * ef
+            wc3 = c3 + (w3 - c3) * ef
+            wc4 = c4 + (w4 - c4) * ef
+            s1, s2, s3, s4 = wc1 * wc1, wc2 * wc2, wc3 * wc3, wc4 * wc4
+            U1c = a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4
+            U2c = b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4
+            U3c = e1 * s1 + e2 * s2 + e3 * s3 + e4 * s4
+            U4c = f1 * s1 + f2 * s2 + f3 * s3 + f4 * s4
+            OTc = g1 * wc1 + g2 * wc2 + g3 * wc3 + g4 * wc4
+        m_inv, grav, Ipz = self._m_inv, self._g, self._Ipz
+        Ix, Iy, Iz = self._Ix, self._Iy, self._Iz
+        Iyz, Izx, Ixy = self._Iy_Iz, self._Iz_Ix, self._Ix_Iy
+        d0, d1, d2, d3, d4, d5 = dist
+        x0, x1, x2, vx0, vy0, vz0, qw0, qx0, qy0, qz0, p0, q0, r0 = x[:13]
         h = 0.5 * dt
-        k1 = rigid(x, ua, dist)
-        k2 = rigid(_axpy13(x, h, k1), ub, dist)
-        k3 = rigid(_axpy13(x, h, k2), ub, dist)
-        k4 = rigid(_axpy13(x, dt, k3), uc, dist)
+        # Each stage: the derivative of _rigid (eq 1, quaternion kinematics, eq 2)
+        # at the stage state, then the next stage state x + h k (positions are not
+        # needed: the derivative does not depend on them).
+        # k1 at x, rotor speeds at t
+        f = U1a * m_inv
+        ax1 = 2.0 * (qx0 * qz0 + qw0 * qy0) * f + d0  # eq 1
+        ay1 = 2.0 * (qy0 * qz0 - qw0 * qx0) * f + d1
+        az1 = (1.0 - 2.0 * (qx0 * qx0 + qy0 * qy0)) * f - grav + d2
+        dqw1 = 0.5 * (-qx0 * p0 - qy0 * q0 - qz0 * r0)  # q_dot = 1/2 q (x) [0, omega]
+        dqx1 = 0.5 * (qw0 * p0 + qy0 * r0 - qz0 * q0)
+        dqy1 = 0.5 * (qw0 * q0 - qx0 * r0 + qz0 * p0)
+        dqz1 = 0.5 * (qw0 * r0 + qx0 * q0 - qy0 * p0)
+        dp1 = (Iyz * q0 * r0 - Ipz * q0 * OTa + U2a + d3) / Ix  # eq 2
+        dq1 = (Izx * p0 * r0 + Ipz * p0 * OTa + U3a + d4) / Iy
+        dr1 = (Ixy * p0 * q0 + U4a + d5) / Iz
+        vx, vy, vz = vx0 + h * ax1, vy0 + h * ay1, vz0 + h * az1
+        qw, qx, qy, qz = qw0 + h * dqw1, qx0 + h * dqx1, qy0 + h * dqy1, qz0 + h * dqz1
+        p, q, r = p0 + h * dp1, q0 + h * dq1, r0 + h * dr1
+        # k2 at x + dt/2 k1, rotor speeds at t + dt/2
+        vx2, vy2, vz2 = vx, vy, vz
+        f = U1b * m_inv
+        ax2 = 2.0 * (qx * qz + qw * qy) * f + d0  # eq 1
+        ay2 = 2.0 * (qy * qz - qw * qx) * f + d1
+        az2 = (1.0 - 2.0 * (qx * qx + qy * qy)) * f - grav + d2
+        dqw2 = 0.5 * (-qx * p - qy * q - qz * r)  # q_dot = 1/2 q (x) [0, omega]
+        dqx2 = 0.5 * (qw * p + qy * r - qz * q)
+        dqy2 = 0.5 * (qw * q - qx * r + qz * p)
+        dqz2 = 0.5 * (qw * r + qx * q - qy * p)
+        dp2 = (Iyz * q * r - Ipz * q * OTb + U2b + d3) / Ix  # eq 2
+        dq2 = (Izx * p * r + Ipz * p * OTb + U3b + d4) / Iy
+        dr2 = (Ixy * p * q + U4b + d5) / Iz
+        vx, vy, vz = vx0 + h * ax2, vy0 + h * ay2, vz0 + h * az2
+        qw, qx, qy, qz = qw0 + h * dqw2, qx0 + h * dqx2, qy0 + h * dqy2, qz0 + h * dqz2
+        p, q, r = p0 + h * dp2, q0 + h * dq2, r0 + h * dr2
+        # k3 at x + dt/2 k2, rotor speeds at t + dt/2
+        vx3, vy3, vz3 = vx, vy, vz
+        ax3 = 2.0 * (qx * qz + qw * qy) * f + d0  # eq 1 (f: same U1 as k2)
+        ay3 = 2.0 * (qy * qz - qw * qx) * f + d1
+        az3 = (1.0 - 2.0 * (qx * qx + qy * qy)) * f - grav + d2
+        dqw3 = 0.5 * (-qx * p - qy * q - qz * r)  # q_dot = 1/2 q (x) [0, omega]
+        dqx3 = 0.5 * (qw * p + qy * r - qz * q)
+        dqy3 = 0.5 * (qw * q - qx * r + qz * p)
+        dqz3 = 0.5 * (qw * r + qx * q - qy * p)
+        dp3 = (Iyz * q * r - Ipz * q * OTb + U2b + d3) / Ix  # eq 2
+        dq3 = (Izx * p * r + Ipz * p * OTb + U3b + d4) / Iy
+        dr3 = (Ixy * p * q + U4b + d5) / Iz
+        vx, vy, vz = vx0 + dt * ax3, vy0 + dt * ay3, vz0 + dt * az3
+        qw, qx, qy, qz = qw0 + dt * dqw3, qx0 + dt * dqx3, qy0 + dt * dqy3, qz0 + dt * dqz3
+        p, q, r = p0 + dt * dp3, q0 + dt * dq3, r0 + dt * dr3
+        # k4 at x + dt k3, rotor speeds at t + dt
+        f = U1c * m_inv
+        ax4 = 2.0 * (qx * qz + qw * qy) * f + d0  # eq 1
+        ay4 = 2.0 * (qy * qz - qw * qx) * f + d1
+        az4 = (1.0 - 2.0 * (qx * qx + qy * qy)) * f - grav + d2
+        dqw4 = 0.5 * (-qx * p - qy * q - qz * r)  # q_dot = 1/2 q (x) [0, omega]
+        dqx4 = 0.5 * (qw * p + qy * r - qz * q)
+        dqy4 = 0.5 * (qw * q - qx * r + qz * p)
+        dqz4 = 0.5 * (qw * r + qx * q - qy * p)
+        dp4 = (Iyz * q * r - Ipz * q * OTc + U2c + d3) / Ix  # eq 2
+        dq4 = (Izx * p * r + Ipz * p * OTc + U3c + d4) / Iy
+        dr4 = (Ixy * p * q + U4c + d5) / Iz
+        # x + dt/6 (k1 + 2 k2 + 2 k3 + k4); k4's position derivative is vx, vy, vz
         c = dt / 6.0
-        out = [
-            xi + c * (a + 2.0 * b + 2.0 * cc + d)
-            for xi, a, b, cc, d in zip(x[:13], k1, k2, k3, k4, strict=True)
+        qw = qw0 + c * (dqw1 + 2.0 * dqw2 + 2.0 * dqw3 + dqw4)
+        qx = qx0 + c * (dqx1 + 2.0 * dqx2 + 2.0 * dqx3 + dqx4)
+        qy = qy0 + c * (dqy1 + 2.0 * dqy2 + 2.0 * dqy3 + dqy4)
+        qz = qz0 + c * (dqz1 + 2.0 * dqz2 + 2.0 * dqz3 + dqz4)
+        n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)  # renormalise
+        return [
+            x0 + c * (vx0 + 2.0 * vx2 + 2.0 * vx3 + vx),
+            x1 + c * (vy0 + 2.0 * vy2 + 2.0 * vy3 + vy),
+            x2 + c * (vz0 + 2.0 * vz2 + 2.0 * vz3 + vz),
+            vx0 + c * (ax1 + 2.0 * ax2 + 2.0 * ax3 + ax4),
+            vy0 + c * (ay1 + 2.0 * ay2 + 2.0 * ay3 + ay4),
+            vz0 + c * (az1 + 2.0 * az2 + 2.0 * az3 + az4),
+            qw * n,
+            qx * n,
+            qy * n,
+            qz * n,
+            p0 + c * (dp1 + 2.0 * dp2 + 2.0 * dp3 + dp4),
+            q0 + c * (dq1 + 2.0 * dq2 + 2.0 * dq3 + dq4),
+            r0 + c * (dr1 + 2.0 * dr2 + 2.0 * dr3 + dr4),
+            wc1,
+            wc2,
+            wc3,
+            wc4,
         ]
-        n = 1.0 / math.sqrt(out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9])
-        out[6] *= n
-        out[7] *= n
-        out[8] *= n
-        out[9] *= n
-        out.extend(wc)
-        return out
 
     def _wrench(self, w: Sequence[float]) -> tuple[float, float, float, float, float]:
         """(U1, U2, U3, U4, Omega_T) of rotor speeds w (eqs 4 and 2)."""

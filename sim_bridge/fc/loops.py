@@ -18,7 +18,7 @@ each at its own rate. Shapes follow PX4:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import quat_conj, quat_mul
@@ -28,9 +28,9 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 
-@dataclass(frozen=True)
-class StateNed:
-    """The vehicle state as the FC sees it (world NED, body FRD, SI)."""
+class StateNed(NamedTuple):
+    """The vehicle state as the FC sees it (world NED, body FRD, SI); built once per
+    physics step (a NamedTuple: a third of a frozen dataclass's construction cost)."""
 
     pos_ned_m: Vec3
     vel_ned_m_s: Vec3
@@ -170,10 +170,18 @@ class AttitudeControl:
 
     def update(self, q_ned_frd: Quat, q_sp_ned_frd: Quat, yaw_rate_ff_rad_s: float = 0.0) -> Vec3:
         qe = quat_mul(quat_conj(q_ned_frd), q_sp_ned_frd)
-        s = 2.0 if qe[0] >= 0.0 else -2.0
-        out = [s * qe[i + 1] * self.k[i] for i in range(3)]
-        out[2] += yaw_rate_ff_rad_s
-        return tuple(_clamp(out[i], -self.max_rate[i], self.max_rate[i]) for i in range(3))
+        s = 2.0 if qe[0] >= 0.0 else -2.0  # the shorter way round
+        kx, ky, kz = self.k
+        mx, my, mz = self.max_rate
+        # per axis (x, y, z written out: this runs every attitude step)
+        rx = s * qe[1] * kx
+        ry = s * qe[2] * ky
+        rz = s * qe[3] * kz + yaw_rate_ff_rad_s
+        return (
+            -mx if rx < -mx else mx if rx > mx else rx,  # rate limits
+            -my if ry < -my else my if ry > my else ry,
+            -mz if rz < -mz else mz if rz > mz else rz,
+        )
 
 
 class RateControl:
@@ -201,14 +209,23 @@ class RateControl:
         kp, ki, kd, J = self.kp, self.ki, self.kd, self.inertia
         inv_dt = 1.0 / dt if dt > 0.0 else 0.0
         lim = self.int_limit
-        out = [0.0, 0.0, 0.0]
-        for i in (0, 1, 2):
-            e = omega_sp_frd[i] - omega_frd[i]
-            if landed:
-                integ[i] = 0.0  # PX4 resets the rate integral on the ground
-            elif not saturated:  # anti-windup: frozen while the mixer saturates
-                v = integ[i] + ki[i] * e * dt
-                integ[i] = lim if v > lim else -lim if v < -lim else v
-            alpha = kp[i] * e + integ[i] - kd[i] * (omega_frd[i] - prev[i]) * inv_dt
-            out[i] = J[i] * alpha
-        return (out[0], out[1], out[2])
+        # per axis x, y, z (written out: this runs every physics step)
+        wx, wy, wz = omega_frd
+        ex = omega_sp_frd[0] - wx
+        ey = omega_sp_frd[1] - wy
+        ez = omega_sp_frd[2] - wz
+        if landed:  # PX4 resets the rate integral on the ground
+            integ[0] = integ[1] = integ[2] = 0.0
+        elif not saturated:  # anti-windup: frozen while the mixer saturates
+            v = integ[0] + ki[0] * ex * dt
+            integ[0] = lim if v > lim else -lim if v < -lim else v
+            v = integ[1] + ki[1] * ey * dt
+            integ[1] = lim if v > lim else -lim if v < -lim else v
+            v = integ[2] + ki[2] * ez * dt
+            integ[2] = lim if v > lim else -lim if v < -lim else v
+        # torque = J alpha, alpha = P e + I - D d(omega)/dt (derivative on the measurement)
+        return (
+            J[0] * (kp[0] * ex + integ[0] - kd[0] * (wx - prev[0]) * inv_dt),
+            J[1] * (kp[1] * ey + integ[1] - kd[1] * (wy - prev[1]) * inv_dt),
+            J[2] * (kp[2] * ez + integ[2] - kd[2] * (wz - prev[2]) * inv_dt),
+        )

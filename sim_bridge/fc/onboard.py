@@ -30,6 +30,9 @@ from sim_bridge.fc.setpoints import (
 )
 
 Vec3 = tuple[float, float, float]
+# the modes as module constants: an Enum member lookup (Mode.X) costs more than
+# the rest of a branch, and update() runs every physics step
+_OFFBOARD, _HOLD, _LAND, _TAKEOFF = Mode.OFFBOARD, Mode.HOLD, Mode.LAND, Mode.TAKEOFF
 
 
 def _divisor(physics_rate_hz: float, loop_rate_hz: float) -> int:
@@ -67,6 +70,7 @@ class OnboardControl:
         self.torque_frd: Vec3 = (0.0, 0.0, 0.0)
         self.saturated = False
         self.w_cmd: tuple[float, ...] = self.w_idle
+        self._motors: tuple[MotorsSetpoint | None, tuple[float, ...]] = (None, self.w_idle)
         self._source: str | None = None
 
     def _chain(self, name: str) -> None:
@@ -89,11 +93,13 @@ class OnboardControl:
             self.reset()
             return self.w_idle
         mode = cmd.mode
-        if mode is Mode.OFFBOARD and setpoint is not None:
+        if mode is _OFFBOARD and setpoint is not None:
             if isinstance(setpoint, MotorsSetpoint):
                 self._chain("motors")
-                lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
-                self.w_cmd = tuple(lo + u * (hi - lo) for u in setpoint.u_norm)
+                if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
+                    lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
+                    self._motors = (setpoint, tuple(lo + u * (hi - lo) for u in setpoint.u_norm))
+                self.w_cmd = self._motors[1]
                 return self.w_cmd
             if isinstance(setpoint, ThrustTorqueSetpoint):
                 self._chain("thrust_torque")
@@ -128,15 +134,15 @@ class OnboardControl:
                         state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos
                     )
         else:
-            if landed and mode in (Mode.HOLD, Mode.LAND):
+            if landed and (mode is _HOLD or mode is _LAND):
                 self.reset()
                 return self.w_idle
             self._chain(mode.name)
             if k % self.div_pos == 0:
                 hx, hy, hz = cmd.hold_pos_ned_m
-                if mode is Mode.LAND:
+                if mode is _LAND:
                     pos_sp, vel_ff = (hx, hy, None), (None, None, cmd.params.land_speed_m_s)
-                elif mode is Mode.TAKEOFF:
+                elif mode is _TAKEOFF:
                     if state.pos_ned_m[2] - cmd.takeoff_z_ned_m > 0.3:
                         pos_sp, vel_ff = (hx, hy, None), (None, None, -cmd.params.takeoff_speed_m_s)
                     else:
@@ -147,11 +153,13 @@ class OnboardControl:
                 self.q_sp, self.thrust_norm = self.pos_ctl.update(
                     state, pos_sp, vel_ff, cmd.hold_yaw_rad, self.dt * self.div_pos
                 )
-        if self.q_sp is not None and k % self.div_att == 0:
-            self.rate_sp = self.att_ctl.update(state.q_ned_frd, self.q_sp, self.yaw_ff)
-        if k % self.div_rate == 0:
+        q_sp = self.q_sp
+        if q_sp is not None and k % self.div_att == 0:
+            self.rate_sp = self.att_ctl.update(state.q_ned_frd, q_sp, self.yaw_ff)
+        div_rate = self.div_rate
+        if k % div_rate == 0:
             self.torque_frd = self.rate_ctl.update(
-                state.omega_frd_rad_s, self.rate_sp, self.dt * self.div_rate, self.saturated, landed
+                state.omega_frd_rad_s, self.rate_sp, self.dt * div_rate, self.saturated, landed
             )
             return self._mix()
         return self.w_cmd
@@ -161,5 +169,6 @@ class OnboardControl:
         then shifts the collective (attitude over thrust), as PX4's mixer does."""
         tx, ty, tz = self.torque_frd
         U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)  # FRD -> FLU moments
-        self.w_cmd, self.saturated = self.mixer.rotor_speeds(U)
-        return self.w_cmd
+        w_cmd, self.saturated = self.mixer.rotor_speeds(U)
+        self.w_cmd = w_cmd
+        return w_cmd
