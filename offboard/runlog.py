@@ -32,10 +32,11 @@ from __future__ import annotations
 import csv
 import json
 import math
-import struct
 from pathlib import Path
 
 import yaml
+
+from quadcore.tlog import TlogWriter
 
 BASE_COLUMNS = (
     "k phase t_ctrl_s t_scenario_s vehicle_time_us lateness_ms state_age_ms e2e_ms compute_us "
@@ -77,22 +78,6 @@ def diag_values(diag: dict, cols: list[str]) -> list:
     return out
 
 
-class TlogWriter:
-    """MAVLink .tlog: each frame prefixed with its unix time [us], big-endian u64."""
-
-    def __init__(self, path: Path) -> None:
-        self.f = path.open("wb")
-
-    def write(self, unix_time_s: float, frame: bytes) -> None:
-        self.f.write(struct.pack(">Q", int(unix_time_s * 1e6)) + frame)
-
-    def flush(self) -> None:
-        self.f.flush()
-
-    def close(self) -> None:
-        self.f.close()
-
-
 class RunLog:
     def __init__(self, run_dir: Path, diag_cols: list[str], tlog: bool) -> None:
         self.dir = run_dir
@@ -117,6 +102,11 @@ class RunLog:
 
     def event(self, t_s: float, text: str) -> None:
         self._events.write(f"{t_s:12.6f} {text}\n")
+
+    def drain(self) -> None:
+        """Write the queued .tlog records (quadcore.tlog): call when idle."""
+        if self.tlog:
+            self.tlog.drain()
 
     def flush(self) -> None:
         self._csv_file.flush()

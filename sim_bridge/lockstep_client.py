@@ -18,6 +18,8 @@ from collections.abc import Callable  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from quadcore.frames import frame_msgid, split_frames  # noqa: E402
+
 M = mavlink
 
 
@@ -57,9 +59,19 @@ class LockstepClient:
             data, addr = self.sock.recvfrom(65535)
             self.peer = addr
             found = None
-            if self.decode_ids is not None:
-                data = b"".join(f for f in _frames(data) if _msgid(f) in self.decode_ids)
-            for m in self.mav.parse_buffer(data) or []:
+            frames = split_frames(data)
+            if frames is None:  # not whole frames: let pymavlink resynchronise
+                msgs = self.mav.parse_buffer(data) or []
+            else:
+                if self.decode_ids is not None:
+                    frames = [f for f in frames if frame_msgid(f) in self.decode_ids]
+                msgs = []
+                for f in frames:
+                    try:
+                        msgs.append(self.mav.decode(bytearray(f)))
+                    except M.MAVError:
+                        continue  # a corrupt frame: skipped, like robust parsing does
+            for m in msgs:
                 if found is None and pred(m):
                     found = m
                 else:
@@ -90,26 +102,3 @@ class LockstepClient:
 
     def close(self) -> None:
         self.sock.close()
-
-
-def _frames(data: bytes) -> list[bytes]:
-    """Split a datagram into whole MAVLink 1/2 frames (without decoding them)."""
-    out, i, n = [], 0, len(data)
-    while i + 2 <= n:
-        magic, plen = data[i], data[i + 1]
-        if magic == 0xFD:
-            size = 12 + plen + (13 if i + 2 < n and data[i + 2] & 1 else 0)
-        elif magic == 0xFE:
-            size = 8 + plen
-        else:
-            i += 1
-            continue
-        out.append(data[i : i + size])
-        i += size
-    return out
-
-
-def _msgid(frame: bytes) -> int:
-    if frame[0] == 0xFD and len(frame) >= 10:
-        return frame[7] | frame[8] << 8 | frame[9] << 16
-    return frame[5] if len(frame) > 5 else -1

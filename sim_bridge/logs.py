@@ -1,10 +1,9 @@
 """Logs: a .tlog of all MAVLink traffic and a truth CSV of the simulated vehicle.
 
-.tlog: each record is an 8-byte big-endian timestamp [us since the Unix
-epoch, as mavutil writes] followed by one raw MAVLink frame, both directions
-(pymavlink's ``mavutil.mavlink_connection('x.tlog')`` and mavlogdump read it).
-The timestamp is passed in by the shell (wall clock in real time; a fixed
-epoch + simulated time in lockstep, so lockstep logs are repeatable).
+.tlog (quadcore.tlog): both directions, readable by pymavlink's
+``mavutil.mavlink_connection('x.tlog')`` and mavlogdump. The timestamp is
+passed in by the shell (wall clock in real time; a fixed epoch + simulated
+time in lockstep, so lockstep logs are repeatable).
 
 truth.csv columns (SI, world ENU / body FLU as the plant integrates):
 t_s, mode, armed, landed, px_enu_m, py_enu_m, pz_enu_m, vx_enu_m_s, vy_enu_m_s,
@@ -13,13 +12,18 @@ q_flu_rad_s, r_flu_rad_s, w1_rad_s..w4_rad_s (actual rotor speeds, airframe
 order), w1_cmd_rad_s..w4_cmd_rad_s (commanded), dist_ax_enu_m_s2,
 dist_ay_enu_m_s2, dist_az_enu_m_s2, dist_tx_flu_N_m, dist_ty_flu_N_m,
 dist_tz_flu_N_m. Floats are written with repr (exact round trip).
+
+Both writers queue their records and format them in ``drain()``, which the
+runner calls off the control path (lockstep: while the client computes its
+answer); ``flush()`` and ``close()`` drain first.
 """
 
 from __future__ import annotations
 
-import struct
 from pathlib import Path
 from typing import IO
+
+from quadcore.tlog import TlogWriter
 
 TRUTH_COLUMNS = (
     ["t_s", "mode", "armed", "landed"]
@@ -33,37 +37,40 @@ TRUTH_COLUMNS = (
 )
 
 
-class TlogWriter:
-    def __init__(self, path: Path) -> None:
-        self.f: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
-
-    def write(self, t_unix_s: float, frame: bytes) -> None:
-        self.f.write(struct.pack(">Q", int(t_unix_s * 1e6)) + frame)
-
-    def flush(self) -> None:
-        self.f.flush()
-
-    def close(self) -> None:
-        self.f.close()
-
-
 class TruthWriter:
     def __init__(self, path: Path) -> None:
         self.f: IO[str] = open(path, "w")  # noqa: SIM115 - closed in close()
         self.f.write(",".join(TRUTH_COLUMNS) + "\n")
+        self._queued: list[tuple] = []
 
     def write(
         self, t_s: float, mode: str, armed: bool, landed: bool, x: list[float],
         w_cmd: tuple[float, ...], dist: tuple[float, ...],
     ) -> None:  # fmt: skip
-        vals = [repr(v) for v in (*x, *w_cmd, *dist)]
-        self.f.write(f"{t_s!r},{mode},{int(armed)},{int(landed)},{','.join(vals)}\n")
+        """Queue one row (``x`` is copied: the caller may reuse its list)."""
+        self._queued.append((t_s, mode, armed, landed, (*x, *w_cmd, *dist)))
+
+    def drain(self) -> None:
+        q = self._queued
+        if q:
+            self.f.write(
+                "".join(
+                    [
+                        f"{t_s!r},{mode},{int(armed)},{int(landed)},{','.join(map(repr, vals))}\n"
+                        for t_s, mode, armed, landed, vals in q
+                    ]
+                )
+            )
+            q.clear()
 
     def flush(self) -> None:
+        self.drain()
         self.f.flush()
 
     def close(self) -> None:
-        self.f.close()
+        if not self.f.closed:
+            self.flush()
+            self.f.close()
 
 
 class Logs:
@@ -74,6 +81,11 @@ class Logs:
         d.mkdir(parents=True, exist_ok=True)
         self.tlog = TlogWriter(d / "sim_bridge.tlog")
         self.truth = TruthWriter(d / "truth.csv")
+
+    def drain(self) -> None:
+        """Format and write what is queued (no OS flush): call when idle."""
+        self.tlog.drain()
+        self.truth.drain()
 
     def flush(self) -> None:
         self.tlog.flush()

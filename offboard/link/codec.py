@@ -22,6 +22,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from offboard.link.signing import DEFAULT_UNSIGNED_IDS, VerifyingMAVLink
+from quadcore.frames import split_frames
 
 mavlink = mavlink2  # constants and message classes (MAV_CMD_*, MAVLink_*_message)
 
@@ -58,11 +59,22 @@ class MavCodec:
 
     def decode(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         out = []
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except Exception:  # robust parsing turns MAVError into BAD_DATA; anything
-            self.bad_frames += 1  # else pymavlink raises on hostile bytes is a bad frame
+        frames = split_frames(data)
+        if frames is not None:  # whole frames: each straight to pymavlink's decode
             msgs = []
+            for frame in frames:
+                try:
+                    msgs.append(self.mav.decode(bytearray(frame)))
+                except mavlink2.MAVError as exc:  # as robust parsing reports it
+                    msgs.append(mavlink2.MAVLink_bad_data(frame, exc.message))
+                except Exception:
+                    self.bad_frames += 1
+        else:  # anything else: pymavlink's byte-wise parser resynchronises
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # robust parsing turns MAVError into BAD_DATA; anything
+                self.bad_frames += 1  # else pymavlink raises on hostile bytes is a bad frame
+                msgs = []
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 if getattr(m, "reason", "") != _SIGNATURE_REJECT:  # counted by kind

@@ -114,33 +114,36 @@ def decode_odometry(msg, rotor_speed_sum_rad_s: float = 0.0) -> StateSample | No
     """ODOMETRY -> StateSample (ENU/FLU); None if a frame or a value is unusable."""
     if msg.frame_id != MAV_FRAME_LOCAL_NED:
         return None
-    q_ned_frd = tuple(float(v) for v in msg.q)
-    n = math.sqrt(sum(v * v for v in q_ned_frd))
+    qw, qx, qy, qz = msg.q
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     if not (0.5 < n < 1.5):  # also catches NaN
         return None
-    vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.rollspeed, msg.pitchspeed)
-    if not all(math.isfinite(v) for v in (*vals, msg.yawspeed)):
+    x, y, z, vx, vy, vz = msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz
+    p, q, r = msg.rollspeed, msg.pitchspeed, msg.yawspeed
+    finite = math.isfinite
+    if not (
+        finite(x) and finite(y) and finite(z) and finite(vx) and finite(vy) and finite(vz)
+        and finite(p) and finite(q) and finite(r)
+    ):  # fmt: skip
         return None
     if (
-        max(abs(msg.x), abs(msg.y), abs(msg.z)) > MAX_POSITION_M
-        or max(abs(msg.vx), abs(msg.vy), abs(msg.vz)) > MAX_SPEED_M_S
-        or max(abs(msg.rollspeed), abs(msg.pitchspeed), abs(msg.yawspeed)) > MAX_RATE_RAD_S
+        max(abs(x), abs(y), abs(z)) > MAX_POSITION_M
+        or max(abs(vx), abs(vy), abs(vz)) > MAX_SPEED_M_S
+        or max(abs(p), abs(q), abs(r)) > MAX_RATE_RAD_S
     ):
         return None
-    q_ned_frd = (q_ned_frd[0] / n, q_ned_frd[1] / n, q_ned_frd[2] / n, q_ned_frd[3] / n)
-    vel = (float(msg.vx), float(msg.vy), float(msg.vz))
+    q_ned_frd = (qw / n, qx / n, qy / n, qz / n)
     if msg.child_frame_id == MAV_FRAME_BODY_FRD:
-        vel_ned = quat_rotate(q_ned_frd, vel)
+        vel_ned = quat_rotate(q_ned_frd, (vx, vy, vz))
     elif msg.child_frame_id == MAV_FRAME_LOCAL_NED:
-        vel_ned = vel
+        vel_ned = (vx, vy, vz)
     else:
         return None
-    q_enu_flu = q_ned_frd_to_enu_flu(q_ned_frd)
     state = VehicleState(
-        ned_to_enu((float(msg.x), float(msg.y), float(msg.z))),
+        ned_to_enu((x, y, z)),
         ned_to_enu(vel_ned),
-        euler_from_quat(q_enu_flu),
-        frd_to_flu((float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))),
+        euler_from_quat(q_ned_frd_to_enu_flu(q_ned_frd)),
+        frd_to_flu((p, q, r)),
         rotor_speed_sum_rad_s,
     )
     return StateSample(int(msg.time_usec), state)
@@ -154,14 +157,19 @@ def decode_rotor_speeds(
     vehicle's convention; a real PX4 sends normalised outputs there) -
     ACTUATOR_OUTPUT_STATUS (375) with actuator[i] = rpm of rotor i."""
     kind = msg.get_type()
-    if kind in ("ESC_STATUS", "ESC_TELEMETRY_1_TO_4"):
+    if kind == "ACTUATOR_OUTPUT_STATUS" and actuator_output_is_rpm:
+        rpm = msg.actuator[:n_rotors]
+        t = int(msg.time_usec)
+    elif kind in ("ESC_STATUS", "ESC_TELEMETRY_1_TO_4"):
         rpm = list(msg.rpm)[:n_rotors]
         t = int(getattr(msg, "time_usec", 0))
-    elif kind == "ACTUATOR_OUTPUT_STATUS" and actuator_output_is_rpm:
-        rpm = list(msg.actuator)[:n_rotors]
-        t = int(msg.time_usec)
     else:
         return None
-    if len(rpm) != n_rotors or not all(math.isfinite(r) and abs(r) <= MAX_ROTOR_RPM for r in rpm):
+    if len(rpm) != n_rotors:
         return None
-    return t, tuple(abs(float(r)) * RPM_TO_RAD_S for r in rpm)
+    out = []
+    for r in rpm:
+        if not (math.isfinite(r) and abs(r) <= MAX_ROTOR_RPM):
+            return None
+        out.append(abs(float(r)) * RPM_TO_RAD_S)
+    return t, tuple(out)

@@ -17,6 +17,7 @@ from dataclasses import dataclass  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from quadcore.frames import split_frames  # noqa: E402
 from sim_bridge.link.signing import ACCEPTED, SigningPolicy  # noqa: E402
 
 SYSID, COMPID = 1, 1
@@ -109,12 +110,21 @@ class Codec:
                         self.fast_dropped = (data, msgid, data[5], data[6])
                         return []
         out = []
-        try:
-            msgs = self.rx.parse_buffer(data) or []
-        except Exception:  # pymavlink raises on some malformed input; never crash
-            self.stats.rx_bad += 1
-            self._reset_parser()
-            return out
+        frames = split_frames(data)
+        if frames is not None:  # whole frames: each straight to pymavlink's decode
+            msgs = []
+            for frame in frames:
+                try:
+                    msgs.append(self.rx.decode(bytearray(frame)))
+                except Exception:  # MAVError: bad CRC, length or payload
+                    self.stats.rx_bad += 1
+        else:  # anything else: pymavlink's byte-wise parser resynchronises
+            try:
+                msgs = self.rx.parse_buffer(data) or []
+            except Exception:  # pymavlink raises on some malformed input; never crash
+                self.stats.rx_bad += 1
+                self._reset_parser()
+                return out
         for m in msgs:
             if isinstance(m, mavlink.MAVLink_bad_data) or m.get_type() in ("BAD_DATA", "UNKNOWN"):
                 self.stats.rx_bad += 1

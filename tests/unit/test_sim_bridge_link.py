@@ -177,7 +177,8 @@ def test_codec_signing_verdict_once_per_frame_on_both_paths():
 
 
 def test_prioritise_owner_first_then_sources_round_robin():
-    from sim_bridge.link.transport import frame_source, prioritise
+    from quadcore.frames import frame_source
+    from sim_bridge.link.transport import prioritise
 
     hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 4)
     a = [(_frame(hb, sysid=66), ("x", i)) for i in range(5)]  # the flooder
@@ -194,7 +195,8 @@ def test_prioritise_owner_first_then_sources_round_robin():
 
 
 def test_answer_rate_limit_per_source_and_total():
-    from sim_bridge.link.transport import AnswerRateLimit, frame_msgid
+    from quadcore.frames import frame_msgid
+    from sim_bridge.link.transport import AnswerRateLimit
 
     lim = AnswerRateLimit(per_source_hz=10, total_hz=15)
     a = sum(lim.allow("a", 0.0) for _ in range(30))
