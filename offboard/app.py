@@ -49,7 +49,12 @@ from offboard.runlog import RunLog, diag_columns, diag_values, read_ticks
 from offboard.timing.clock import Clock, WallClock, set_timer_slack
 from offboard.timing.latency import LatencyCompensator, TimingStats
 from offboard.timing.scheduler import TickScheduler
-from offboard.vehicle_process import VehicleProcess, vehicle_command
+from offboard.vehicle_process import (
+    LOCKSTEP_SPIN_S,
+    VehicleProcess,
+    separate_cpus,
+    vehicle_command,
+)
 from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import ConfigError, load_config, to_dict
 from quadcore.scenario import ScenarioSpec, load_scenario
@@ -151,6 +156,7 @@ class OffboardApp:
         self.last_answered_usec: int | None = None
         self.last_fresh_tick_s: float | None = None
         self.k_lockstep = 0
+        self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
         self._signal: int | None = None
         self._reported_events = 0
         self._last_flush_s = -math.inf
@@ -202,6 +208,11 @@ class OffboardApp:
             cmd, self.run_dir / "vehicle.log", Path(__file__).resolve().parent.parent
         )
         self._event(f"started bundled vehicle: {' '.join(cmd)}")
+        if self.cfg.bundled.separate_cpus:
+            pinned = separate_cpus(self.vehicle_proc.proc.pid)
+            if pinned is not None:
+                self._event(f"offboard on CPU {pinned[0]}, the vehicle on CPU {pinned[1]}")
+                self.lockstep_spin_s = LOCKSTEP_SPIN_S
 
     def install_signal_handlers(self) -> None:
         def handler(signum: int, _frame: object) -> None:
@@ -232,12 +243,12 @@ class OffboardApp:
         if self.log and self.log.tlog:
             self.log.tlog.write(self.unix_time(), frame)
 
-    def _receive(self) -> bool:
-        """Drain the socket; returns True if a new ODOMETRY arrived."""
+    def _receive(self, limit: int | None = None) -> bool:
+        """Drain the socket (at most ``limit`` datagrams); True if a new ODOMETRY arrived."""
         new_state = False
         now = self.clock.now_s()
         target = self.cfg.link.target_sysid
-        for data, addr in self.transport.recv_all():
+        for data, addr in self.transport.recv_all(limit):
             from_target = False
             for msg in self.codec.decode(data):
                 self.rx_count += 1
@@ -363,8 +374,9 @@ class OffboardApp:
             self.rows["err"].append(math.dist(s.pos_enu, plan.reference.pos_enu))
             self.rows["U"].append(out.U)
             self.rows["t"].append(plan.t_scenario_s)
-        if self.log:
+        if self.log:  # after the send: off the control path
             self._log_row(k, plan, sample, out, msg, wake_s - deadline_s, age, e2e, compute, stale)
+            self.log.drain()
 
     def _stall_once(self, t_scenario_s: float) -> None:
         """Fault injection (faults.stall_at_s / stall_s): this tick takes stall_s."""
@@ -540,8 +552,8 @@ class OffboardApp:
         sess = self.session
         self.overruns = 0
         while not sess.done:
-            if self.transport.wait_readable(0.05):
-                self._receive()
+            if self.transport.wait_readable(0.05, self.lockstep_spin_s):
+                self._receive(1)  # one datagram: no empty read after it
             self._check_signals_and_child()
             self._poll_session()
             if sess.done:

@@ -108,6 +108,11 @@ class BundledVehicleSpec:
     jitter_s: float = spec(min=0.0, max=10.0)
     loss_prob: float = spec(min=0.0, max=1.0)
     startup_timeout_s: float = spec(min=0.1, max=120.0, doc="heartbeat wait at least this")
+    separate_cpus: bool = spec(
+        default=True,
+        doc="pin offboard and the vehicle to two different CPUs (Linux, >= 2 allowed), as a "
+        "companion computer and an autopilot are separate processors",
+    )
 
 
 @dataclass(frozen=True)

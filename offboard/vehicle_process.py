@@ -20,6 +20,10 @@ from offboard.config import OffboardConfig, resolve_path
 from quadcore.config import load_yaml
 
 DEFAULT_SIM_CONFIG = "configs/sim_bridge/default.yaml"
+# lockstep with offboard and the vehicle on CPUs of their own: each polls this long for
+# the other's message before sleeping (a wait is usually 0.1-0.3 ms; a sleeping process
+# takes tens of us to wake)
+LOCKSTEP_SPIN_S = 0.0005
 
 
 def vehicle_command(
@@ -42,6 +46,8 @@ def vehicle_command(
         cmd += ["--start", b.start_condition]
     if cfg.lockstep:
         cmd += ["--lockstep", "--lockstep-rate-hz", repr(float(rate_hz))]
+        if b.separate_cpus and can_separate_cpus():
+            cmd += ["--lockstep-spin-s", repr(LOCKSTEP_SPIN_S)]
     if b.latency_s:
         cmd += ["--latency-s", repr(b.latency_s)]
     if b.jitter_s:
@@ -52,6 +58,32 @@ def vehicle_command(
         cmd += ["--signing-key-file", str(resolve_path(cfg.link.signing_key_file))]
     cmd += ["--log", str(run_dir / "vehicle")]
     return cmd
+
+
+def can_separate_cpus() -> bool:
+    """Linux, and this process may use at least two CPUs."""
+    return hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= 2
+
+
+def separate_cpus(vehicle_pid: int) -> tuple[int, int] | None:
+    """Pin this process and the vehicle to two different CPUs of those this
+    process may use; (ours, the vehicle's), or None (not Linux, one CPU, refused).
+
+    Why: a UDP send wakes the receiver with a "sync" hint, so Linux tends to run
+    the woken vehicle on the sender's CPU, preempting offboard in the middle of
+    its tick (its send then returns only after the vehicle has handled the
+    setpoint) while the other CPU idles. On separate CPUs each side runs as it
+    would on its own processor."""
+    if not can_separate_cpus():
+        return None
+    cpus = sorted(os.sched_getaffinity(0))
+    ours, theirs = cpus[0], cpus[-1]
+    try:
+        os.sched_setaffinity(vehicle_pid, {theirs})
+        os.sched_setaffinity(0, {ours})
+    except OSError:
+        return None
+    return ours, theirs
 
 
 class VehicleProcess:

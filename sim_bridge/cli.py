@@ -31,6 +31,9 @@ OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
      "scenario YAML: physics/control rates, start point, disturbances, seed"),
     ("--lockstep-rate-hz", ("lockstep.rate_hz",), float,
      "lockstep control period rate (default: the scenario's control_rate_hz)"),
+    ("--lockstep-spin-s", ("lockstep.spin_s",), float,
+     "lockstep: poll this long for the answer before sleeping; use only when the "
+     "vehicle has a CPU of its own (default 0: sleep at once)"),
     ("--latency-s", ("impairment.uplink.latency_s", "impairment.downlink.latency_s"), float,
      "link latency [s], both directions"),
     ("--jitter-s", ("impairment.uplink.jitter_s", "impairment.downlink.jitter_s"), float,

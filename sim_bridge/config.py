@@ -66,6 +66,12 @@ class NoiseSpec:
 class LockstepSpec:
     enabled: bool = spec()
     rate_hz: float | None = spec(min=1.0, max=2000.0, doc="null: the scenario's control_rate_hz")
+    spin_s: float = spec(
+        default=0.0,
+        min=0.0,
+        max=0.01,
+        doc="poll this long for the answer before sleeping (only on a CPU of its own)",
+    )
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,10 @@
 
 The only place that reads the wall clock (injected, so tests may replace it).
 
-- Real time: physics steps on absolute deadlines t0 + k * dt (sleep to the
-  deadline; timer slack 1 us via prctl), each tick: receive -> handle ->
-  telemetry of the state at t_k -> one physics step.
+- Real time: physics steps on absolute deadlines t0 + k * dt (timer slack 1 us
+  via prctl); until a deadline the loop sleeps on the socket and handles each
+  datagram as it arrives (replies leave at once); at the deadline: telemetry
+  of the state at t_k -> one physics step (with the newest setpoint).
 - Lockstep: the vehicle owns time; see docs/sim_bridge.md for the handshake.
 """
 
@@ -21,33 +22,36 @@ from collections.abc import Callable
 
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config, resolve_path
+from quadcore.frames import frame_msgid, frame_source
 from quadcore.scenario import ScenarioSpec
 from quadcore.signing import load_signing_key
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
 from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
-from sim_bridge.link.transport import AnswerRateLimit, UdpTransport, frame_msgid, frame_source
+from sim_bridge.link.transport import AnswerRateLimit, UdpTransport
 from sim_bridge.logs import Logs
 from sim_bridge.vehicle import Vehicle
 
 M = mavlink
 LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated time
-HANDSHAKE = (M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS)
+# lockstep: the messages of every period, in this order (the rotor speeds first, so a
+# client has them when the state arrives)
+HANDSHAKE = (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, M.MAVLINK_MSG_ID_ODOMETRY)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
 # caused by a request but sent to every peer (the rest of a request's replies go to its
 # sender only, real time)
 BROADCAST_IDS = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_STATUSTEXT})
-# real time, per physics tick: read at most RX_READ_MAX datagrams (cheap) into two
-# queues, the OFFBOARD owner's and everybody else's; process the owner's first, then
-# the others in arrival order, for at most RX_BUDGET_S (RX_BUDGET_LATE_S when the tick
-# is late; at least RX_GUARANTEED datagrams). What is left waits for the next ticks; the
+# real time: datagrams are handled as they arrive between physics steps. Each read
+# takes at most RX_READ_MAX datagrams (cheap) into two queues, the OFFBOARD owner's
+# and everybody else's; the owner's are handled first, then the others in arrival
+# order, for at most RX_BUDGET_S per read and never past the next physics deadline
+# (at least RX_GUARANTEED datagrams). What is left waits for the next reads; the
 # others' queue holds at most RX_BACKLOG_MAX, newer ones beyond are shed and counted.
 # So a burst is delayed, not lost, a flood costs the physics rate little, and it
 # cannot starve the owner (unless it spoofs the owner's ids: signing prevents that)
 RX_READ_MAX = 64
 RX_BUDGET_S = 0.0005
-RX_BUDGET_LATE_S = 0.00025
 RX_GUARANTEED = 4
 RX_BACKLOG_MAX = 4096
 # requests the vehicle answers (commands, PING, TIMESYNC, parameter requests): from
@@ -86,11 +90,10 @@ class Runner:
         self,
         cfg: SimBridgeConfig,
         monotonic: Callable[[], float] = time.monotonic,
-        sleep: Callable[[float], None] = time.sleep,
         unix_time: Callable[[], float] = time.time,
     ) -> None:
         self.cfg = cfg
-        self.monotonic, self.sleep, self.unix_time = monotonic, sleep, unix_time
+        self.monotonic, self.unix_time = monotonic, unix_time
         self.vehicle = build_vehicle(cfg)
         self.server = VehicleServer(self.vehicle, cfg)
         key = None
@@ -118,6 +121,10 @@ class Runner:
         self._rx_owner: deque[tuple[bytes, tuple]] = deque()  # received, not yet handled
         self._rx_other: deque[tuple[bytes, tuple]] = deque()
         self.answer_limit = AnswerRateLimit(ANSWER_RATE_PER_SOURCE_HZ, ANSWER_RATE_TOTAL_HZ)
+        self._t0 = 0.0  # real time: monotonic time of vehicle time 0 (boot)
+        self._rx_now = 0.0  # real time: when the datagrams being handled were read
+        self._setpoint_rx_s: float | None = None  # newest setpoint not yet stepped with
+        self.apply_delay_s: deque[float] = deque(maxlen=120_000)  # setpoint read -> step
         self.steps = 0
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
@@ -150,7 +157,10 @@ class Runner:
             self.codec.signing.advance_clock(self.unix_time())
         if exempt:  # lockstep: the handshake goes out first, alone, so the client
             # computes its answer while the other streams are still being encoded
-            first = [m for m in outbox if m.get_msgId() in exempt]
+            first = sorted(
+                (m for m in outbox if m.get_msgId() in exempt),
+                key=lambda m: exempt.index(m.get_msgId()),
+            )
             if first:
                 frames = [f for f in map(self.codec.encode, first) if f is not None]
                 self.transport.send_frames(frames)
@@ -229,52 +239,86 @@ class Runner:
 
     # --------------------------------------------------------- real time
     def run_realtime(self, max_steps: int | None = None) -> None:
+        """Physics on absolute deadlines t0 + k dt; between deadlines the socket is
+        served as datagrams arrive (as PX4's receiver thread does): replies
+        (COMMAND_ACK, TIMESYNC, PING, parameters) leave at once, and a setpoint is
+        applied from the next physics step on."""
         set_timer_slack_ns(1)
-        v, server, tr = self.vehicle, self.server, self.transport
+        v, server = self.vehicle, self.server
         dt = v.dt
-        t0 = self.monotonic() - v.k * dt
+        self._t0 = self.monotonic() - v.k * dt
         next_flush = 0.0
         n = 0
         while not self.stop and (max_steps is None or n < max_steps):
             if self.fail_at_s is not None and v.t_s >= self.fail_at_s:
                 raise RuntimeError(f"injected fault at vehicle time {v.t_s:.3f} s")
-            deadline = t0 + v.k * dt
-            now = self.monotonic()
-            if now < deadline:
-                self.sleep(deadline - now)
-                now = self.monotonic()
+            deadline = self._t0 + v.k * dt
+            now = self._serve_until(deadline)
             late = now - deadline
             self.lateness_s.append(late)
+            if self._setpoint_rx_s is not None:  # received -> applied from this step on
+                self.apply_delay_s.append(now - self._setpoint_rx_s)
+                self._setpoint_rx_s = None
             if late > dt:
                 self.overruns += 1
             if late > REANCHOR_S:
-                t0 += late
+                self._t0 += late
             t_sim = v.t_s
-            arrived = tr.recv_all(RX_READ_MAX)
-            if arrived and self.uplink.outages and self.uplink.in_outage(t_sim):
-                self.uplink.outage_lost += len(arrived)
-                arrived = []
-            if self.uplink.passthrough:
-                batch = arrived
-            else:
-                for item in arrived:
-                    self.uplink.push(now, item)
-                batch = self.uplink.pop_due(now) if self.uplink.queue else []
-            if batch or self._rx_owner or self._rx_other:
-                self._process(batch, t_sim, late)
-            server.after_change()
+            self._receive(now, t_sim, now)  # what came in just now (RX_GUARANTEED of it)
             server.telemetry(t_sim)
             self._flush_outbox(now, t_sim)
             self._truth_row()
             v.step()
             self.steps += 1
             n += 1
-            if self.logs and now >= next_flush:
-                self.logs.flush()
-                next_flush = now + 0.5
+            if self.logs:
+                self.logs.drain()  # this tick's records, after its physics step
+                if now >= next_flush:
+                    self.logs.flush()
+                    next_flush = now + 0.5
 
-    def _process(self, batch: list[tuple[bytes, tuple]], t_sim: float, late: float) -> None:
-        """Queue this tick's datagrams and deliver within the receive budget (RX_*)."""
+    def _serve_until(self, deadline: float) -> float:
+        """Wait for ``deadline``, handling what arrives meanwhile; returns the time."""
+        tr, uplink = self.transport, self.uplink
+        now = self.monotonic()
+        while now < deadline:
+            if not (self._rx_owner or self._rx_other):  # no backlog: sleep on the socket
+                wake = deadline
+                due = uplink.next_due()
+                if due is not None and due < wake:
+                    wake = due  # an impaired datagram is due before the deadline
+                if not tr.wait_readable(wake - now) and wake == deadline:
+                    return self.monotonic()
+                now = self.monotonic()
+            self._receive(now, self.vehicle.t_s, min(deadline, now + RX_BUDGET_S))
+            now = self.monotonic()
+        return now
+
+    def _receive(self, now: float, t_sim: float, budget_end: float) -> None:
+        """Read, impair and handle datagrams (at most until ``budget_end``); send the
+        replies they cause. ``t_sim`` is the vehicle time the commands act at (the
+        next physics step's); TIMESYNC answers carry the clock at ``now``."""
+        arrived = self.transport.recv_all(RX_READ_MAX)
+        if arrived and self.uplink.outages and self.uplink.in_outage(t_sim):
+            self.uplink.outage_lost += len(arrived)
+            arrived = []
+        if self.uplink.passthrough:
+            batch = arrived
+        else:
+            for item in arrived:
+                self.uplink.push(now, item)
+            batch = self.uplink.pop_due(now) if self.uplink.queue else []
+        if batch or self._rx_owner or self._rx_other:
+            self._rx_now = now
+            self.server.rx_clock_s = now - self._t0
+            self._process(batch, t_sim, budget_end)
+            self.server.rx_clock_s = None
+        self.server.after_change()
+        if self.server.outbox or self._directed or self.downlink.queue:
+            self._flush_outbox(now, t_sim)
+
+    def _process(self, batch: list[tuple[bytes, tuple]], t_sim: float, budget_end: float) -> None:
+        """Queue the datagrams and deliver them until ``budget_end`` (RX_*)."""
         owner, mine, other = self.server.ownership.owner, self._rx_owner, self._rx_other
         for item in batch:
             if owner is not None and frame_source(item[0]) == owner:
@@ -284,10 +328,9 @@ class Runner:
             else:
                 self.rx_shed += 1
         now = self.monotonic()
-        end = now + (RX_BUDGET_LATE_S if late > self.vehicle.dt else RX_BUDGET_S)
         n = 0
         while mine or other:
-            if n >= RX_GUARANTEED and self.monotonic() > end:
+            if n >= RX_GUARANTEED and self.monotonic() > budget_end:
                 break
             if mine:
                 self._deliver(mine.popleft(), t_sim)
@@ -323,11 +366,13 @@ class Runner:
             sp = self.server.handle(msg, t_sim)
             if sp is not None:
                 self.vehicle.submit_setpoint(sp)
+                self._setpoint_rx_s = self._rx_now
 
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:
         v, server, tr = self.vehicle, self.server, self.transport
         n_sub = max(1, round(v.physics_rate_hz / self.lockstep_rate_hz))
+        spin_s = self.cfg.lockstep.spin_s
         pending: deque[M.MAVLink_message] = deque()
         queue: Impairment = self.uplink  # setpoints, in simulated time
         last_hb = self.monotonic()
@@ -343,13 +388,15 @@ class Runner:
             t_wait0 = self.monotonic()
             while not answered and not self.stop:
                 if not pending:
+                    if self.logs:
+                        self.logs.drain()  # while the client computes its answer
                     now = self.monotonic()
                     if now - last_hb >= 1.0:
                         server.heartbeat()
                         self._flush_outbox(t_k, t_k, impair=False)
                         last_hb = now
-                    if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now))):
-                        for data, addr in tr.recv_all():
+                    if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now)), spin_s):
+                        for data, addr in tr.recv_all(1):  # one: no empty read after it
                             pending.extend(self._decode(data, t_k, addr))
                     continue
                 msg = pending.popleft()
@@ -387,6 +434,7 @@ class Runner:
     # -------------------------------------------------------- statistics
     def statistics(self) -> dict:
         late = sorted(self.lateness_s)
+        apply = sorted(self.apply_delay_s)
         v = self.vehicle
         return {
             "sim_time_s": v.t_s,
@@ -397,6 +445,8 @@ class Runner:
             "lateness_p50_ms": _percentile(late, 50) * 1e3 if late else None,
             "lateness_p99_ms": _percentile(late, 99) * 1e3 if late else None,
             "lateness_max_ms": late[-1] * 1e3 if late else None,
+            "setpoint_apply_delay_p50_ms": _percentile(apply, 50) * 1e3 if apply else None,
+            "setpoint_apply_delay_p99_ms": _percentile(apply, 99) * 1e3 if apply else None,
             "overruns": self.overruns,
             "codec": vars(self.codec.stats),
             "signing": self.codec.signing.stats.as_dict() if self.codec.signing else None,

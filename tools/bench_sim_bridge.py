@@ -21,6 +21,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from offboard.vehicle_process import LOCKSTEP_SPIN_S  # noqa: E402
 from sim_bridge.lockstep_client import LockstepClient  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -94,14 +95,22 @@ def bench_realtime(seconds: float) -> dict:
     }
 
 
-def bench_lockstep(steps: int, only_odometry: bool) -> dict:
+def bench_lockstep(steps: int, only_odometry: bool, separate_cpus: bool = True) -> dict:
     """``only_odometry``: the client first turns off the streams it does not use
-    (SET_MESSAGE_INTERVAL -1), as a controller that needs only the state would."""
+    (SET_MESSAGE_INTERVAL -1), as a controller that needs only the state would.
+    ``separate_cpus`` (>= 2 CPUs): the vehicle and the client on CPUs of their own
+    and the vehicle polling for the answer (--lockstep-spin-s), as offboard runs it."""
     port = _free_port()
     client = LockstepClient(
         port, decode_ids=frozenset({M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_COMMAND_ACK})
     )
-    p = _start(port, "--lockstep", "--start", "hover")
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    pin = separate_cpus and len(cpus) >= 2
+    spin = ["--lockstep-spin-s", repr(LOCKSTEP_SPIN_S)] if pin else []
+    p = _start(port, "--lockstep", "--start", "hover", *spin)
+    if pin:
+        os.sched_setaffinity(p.pid, {cpus[-1]})
+        os.sched_setaffinity(0, {cpus[0]})
     q = [1.0, 0.0, 0.0, 0.0]
     odom = client.wait_odometry()
     if only_odometry:
@@ -115,7 +124,10 @@ def bench_lockstep(steps: int, only_odometry: bool) -> dict:
     sim_s = odom.time_usec * 1e-6
     client.close()
     stats = _stop(p)
+    if pin:
+        os.sched_setaffinity(0, set(cpus))
     return {
+        "separate_cpus": pin,
         "vehicle_wait_s": stats["lockstep_wait_s"],
         "vehicle_integrate_s": stats["lockstep_integrate_s"],
         "other_streams": "off" if only_odometry else "default rates",

@@ -14,14 +14,15 @@ from __future__ import annotations
 import collections
 import select
 import socket
+import time
 from typing import Protocol
 
 
 class Transport(Protocol):
     def send(self, data: bytes) -> bool: ...
-    def recv_all(self) -> list[tuple[bytes, object]]: ...
+    def recv_all(self, limit: int | None = None) -> list[tuple[bytes, object]]: ...
     def set_peer(self, addr: object) -> None: ...
-    def wait_readable(self, timeout_s: float) -> bool: ...
+    def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool: ...
     def statistics(self) -> dict[str, int]: ...
     def close(self) -> None: ...
 
@@ -58,26 +59,39 @@ class UdpTransport:
         self.sent += 1
         return True
 
-    def recv_all(self) -> list[tuple[bytes, object]]:
-        """Every datagram waiting, with its sender's address."""
-        out = []
-        while True:
+    def recv_all(self, limit: int | None = None) -> list[tuple[bytes, object]]:
+        """Every datagram waiting (at most ``limit``), with its sender's address."""
+        out: list[tuple[bytes, object]] = []
+        while limit is None or len(out) < limit:
             try:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
-                return out
+                break
             except OSError:  # ICMP port unreachable from a dead peer
                 continue
             out.append((data, addr))
+        return out
 
     def set_peer(self, addr: object) -> None:
         if addr != self.peer:
             self.peer_changes += 1
             self.peer = addr  # type: ignore[assignment]
 
-    def wait_readable(self, timeout_s: float) -> bool:
+    def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
+        """True when a datagram is waiting, False after ``timeout_s``. With
+        ``spin_s`` > 0 it first polls for up to ``spin_s`` without sleeping: an
+        answer that comes within a few hundred us is then seen at once instead of
+        after the tens of us a sleeping process takes to wake. Only for a process
+        with a CPU of its own (lockstep with pinned CPUs): a spinning process
+        delays whatever shares its CPU."""
+        socks = [self.sock]
+        if spin_s > 0.0:
+            end = time.perf_counter() + min(spin_s, timeout_s)
+            while time.perf_counter() < end:
+                if select.select(socks, [], [], 0.0)[0]:
+                    return True
         try:
-            r, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
+            r, _, _ = select.select(socks, [], [], max(timeout_s, 0.0))
         except InterruptedError:
             return False
         return bool(r)
@@ -106,15 +120,14 @@ class MemoryTransport:
         self.other.inbox.append(data)
         return True
 
-    def recv_all(self) -> list[tuple[bytes, object]]:
-        out = [(d, None) for d in self.inbox]
-        self.inbox.clear()
-        return out
+    def recv_all(self, limit: int | None = None) -> list[tuple[bytes, object]]:
+        n = len(self.inbox) if limit is None else min(limit, len(self.inbox))
+        return [(self.inbox.popleft(), None) for _ in range(n)]
 
     def set_peer(self, addr: object) -> None:
         pass
 
-    def wait_readable(self, timeout_s: float) -> bool:
+    def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
         return bool(self.inbox)
 
     def statistics(self) -> dict[str, int]:

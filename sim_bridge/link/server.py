@@ -30,6 +30,7 @@ from sim_bridge.link.params import ParamDef, ParamTable
 from sim_bridge.link.telemetry import (
     REQUESTABLE,
     STATE_MESSAGES,
+    STATUS_MESSAGES,
     Status,
     TelemetryBuilder,
     TelemetryScheduler,
@@ -98,6 +99,9 @@ class VehicleServer:
         self.stats = ServerStats()
         self.ownership = SetpointOwnership()
         self.refused_last = False  # the last setpoint handled was refused (ownership)
+        # real time: the vehicle clock [s] when the datagram being handled arrived
+        # (between physics steps); TIMESYNC answers carry it. None: the step time t
+        self.rx_clock_s: float | None = None
         self._refusal_text_t: dict[tuple[int, int], float] = {}
         self.outbox: list[M.MAVLink_message] = []
         self._last_shown = self._shown()
@@ -144,7 +148,7 @@ class VehicleServer:
                 due.append(m)
         if not due:
             return
-        st = self.status()
+        st = self.status() if any(m in STATUS_MESSAGES for m in due) else None
         snap = self.snapshot() if any(m in STATE_MESSAGES for m in due) else None
         for m in due:
             self.outbox.append(self.builder.stream(m, snap or self.snapshot(), st))
@@ -176,7 +180,8 @@ class VehicleServer:
                 self._command(msg, msg.command, p, t)
         elif mtype == "TIMESYNC":
             if msg.tc1 == 0:
-                self.outbox.append(M.MAVLink_timesync_message(int(round(t * 1e9)), msg.ts1))
+                t_now = t if self.rx_clock_s is None else self.rx_clock_s
+                self.outbox.append(M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1))
         elif mtype == "PING":
             if msg.target_system == 0 and msg.target_component == 0:
                 self.outbox.append(

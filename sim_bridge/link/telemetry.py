@@ -37,6 +37,14 @@ STREAMS: dict[int, str] = {
     M.MAVLINK_MSG_ID_BATTERY_STATUS: "battery_status_hz",
     M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: "actuator_output_status_hz",
 }
+# the streams built from the FC status (arming, mode, landed state)
+STATUS_MESSAGES = frozenset(
+    {
+        M.MAVLINK_MSG_ID_HEARTBEAT,
+        M.MAVLINK_MSG_ID_SYS_STATUS,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+    }
+)
 STATE_MESSAGES = frozenset(
     {
         M.MAVLINK_MSG_ID_ATTITUDE,
@@ -175,7 +183,9 @@ class TelemetryBuilder:
             0.0, 0.0, 0.0, int(t_s * 1e6),
         )  # fmt: skip
 
-    def stream(self, msg_id: int, s: Snapshot, st: Status) -> M.MAVLink_message:
+    def stream(self, msg_id: int, s: Snapshot, st: Status | None) -> M.MAVLink_message:
+        """The message ``msg_id`` of snapshot ``s``; ``st`` is needed (not None) only
+        for STATUS_MESSAGES."""
         t_ms = int(s.t_s * 1000.0)
         t_us = int(round(s.t_s * 1e6))
         n, e, d = s.pos_ned_m

@@ -11,26 +11,11 @@ from __future__ import annotations
 
 import select
 import socket
+import time
+
+from quadcore.frames import frame_source
 
 Address = tuple[str, int]
-
-
-def frame_source(data: bytes) -> tuple[int, int] | None:
-    """(sysid, compid) claimed by the first frame of a datagram (header only)."""
-    if len(data) >= 10 and data[0] == 0xFD:
-        return data[5], data[6]
-    if len(data) >= 6 and data[0] == 0xFE:
-        return data[3], data[4]
-    return None
-
-
-def frame_msgid(data: bytes) -> int | None:
-    """Message id of the first frame of a datagram (header only)."""
-    if len(data) >= 10 and data[0] == 0xFD:
-        return data[7] | data[8] << 8 | data[9] << 16
-    if len(data) >= 6 and data[0] == 0xFE:
-        return data[5]
-    return None
 
 
 class AnswerRateLimit:
@@ -125,8 +110,23 @@ class UdpTransport:
             out.append((data, addr))
         return out
 
-    def wait_readable(self, timeout_s: float) -> bool:
-        r, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
+    def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
+        """True when a datagram is waiting, False after ``timeout_s``. With
+        ``spin_s`` > 0 it first polls for up to ``spin_s`` without sleeping: an
+        answer that comes within a few hundred us is then seen at once instead of
+        after the tens of us a sleeping process takes to wake. Only for a process
+        with a CPU of its own (lockstep with pinned CPUs): a spinning process
+        delays whatever shares its CPU."""
+        socks = [self.sock]
+        if spin_s > 0.0:
+            end = time.perf_counter() + min(spin_s, timeout_s)
+            while time.perf_counter() < end:
+                if select.select(socks, [], [], 0.0)[0]:
+                    return True
+        try:
+            r, _, _ = select.select(socks, [], [], max(timeout_s, 0.0))
+        except InterruptedError:
+            return False
         return bool(r)
 
     def send(self, data: bytes, to: Address | None = None) -> None:

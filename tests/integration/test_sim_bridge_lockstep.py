@@ -5,8 +5,10 @@ noise on, seeded in simulated time)."""
 from __future__ import annotations
 
 import math
+import socket
 import time
 
+from quadcore.frames import frame_msgid, split_frames
 from sim_bridge.lockstep_client import LockstepClient, M
 from tests.helpers import SimBridge, free_udp_port
 
@@ -88,3 +90,35 @@ def test_lockstep_waits_and_resends_heartbeat(tmp_path):
         assert sim.stop() == 0
     truth = (tmp_path / "truth.csv").read_text().splitlines()
     assert len(truth) == 1  # header only: time never advanced
+
+
+def test_lockstep_spin_changes_timing_only(tmp_path):
+    """--lockstep-spin-s polls for the answer before sleeping: same run, bit for bit."""
+    truth_a, stamps_a = _run(tmp_path, "a", 150)
+    truth_b, stamps_b = _run(tmp_path, "b", 150, "--lockstep-spin-s", "0.0005")
+    assert truth_a == truth_b and stamps_a == stamps_b
+
+
+def test_lockstep_handshake_datagram_rotor_speeds_then_state():
+    """Each period starts with one datagram: ACTUATOR_OUTPUT_STATUS, then ODOMETRY, of t_k."""
+    port = free_udp_port()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(5.0)
+    sim = SimBridge("--lockstep", "--start", "hover", api_port=port)
+    mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    try:
+        for _ in range(50):  # the first state datagram (heartbeats may come first)
+            data, peer = sock.recvfrom(65535)
+            frames = split_frames(data)
+            assert frames is not None  # whole frames only
+            if M.MAVLINK_MSG_ID_ODOMETRY in [frame_msgid(f) for f in frames]:
+                break
+        ids = [frame_msgid(f) for f in frames]
+        assert ids[:2] == [M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, M.MAVLINK_MSG_ID_ODOMETRY]
+        aos, odom = (mav.decode(bytearray(f)) for f in frames[:2])
+        assert aos.time_usec == odom.time_usec == 0
+        assert all(r > 0 for r in aos.actuator[:4])  # hovering rotors, rpm
+    finally:
+        sock.close()
+        assert sim.stop() == 0

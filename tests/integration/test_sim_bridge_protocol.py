@@ -8,6 +8,7 @@ rate bounds allow +-25 %.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -206,6 +207,32 @@ def test_timesync_and_ping(vehicle_and_client):
     ping = c.wait_for("PING", 1.0, lambda m: m.seq == 7)
     assert ping is not None and ping.time_usec == 42
     assert (ping.target_system, ping.target_component) == (255, 190)
+
+
+def test_requests_answered_on_arrival_setpoints_applied_at_the_next_step(vehicle_and_client):
+    """The vehicle serves its socket between physics steps: a TIMESYNC answer carries
+    the vehicle clock at arrival (not the 1 ms physics grid), and the statistics
+    report a setpoint's wait for the physics step that applies it."""
+    sim, c = vehicle_and_client()
+    c.drain()
+    tc1 = []
+    for i in range(30):  # at arbitrary phases of the 1 kHz step grid
+        c.mav.timesync_send(0, 1000 + i)
+        ts = c.wait_for("TIMESYNC", 1.0, lambda m, i=i: m.ts1 == 1000 + i)
+        assert ts is not None
+        tc1.append(ts.tc1)
+        time.sleep(0.0037)
+    assert tc1 == sorted(tc1)
+    # answered at the step grid, every tc1 would be a whole number of ms
+    off_grid = [t for t in tc1 if t % 1_000_000 != 0]
+    assert len(off_grid) >= 25, tc1
+    _stream(c, 1.0, rate_hz=50.0)
+    sim.stop()
+    stats = json.loads(sim.stats_line.rsplit("sim_bridge: stats ", 1)[1])
+    # a setpoint waits for the next 1 ms step: p50 within the period (plus 0.5 ms of
+    # scheduling slack on a shared machine), never negative
+    assert 0.0 <= stats["setpoint_apply_delay_p50_ms"] <= 1.5
+    assert stats["setpoint_apply_delay_p99_ms"] >= stats["setpoint_apply_delay_p50_ms"]
 
 
 def test_landed_state_takeoff_land_and_auto_disarm(vehicle_and_client):
