@@ -108,6 +108,7 @@ class OffboardApp:
         self.rate_hz = cfg.scheduler.rate_hz or self.scenario.control_rate_hz
         self.period_s = control_period_s(self.rate_hz, self.scenario)
         self.ctrl = make_controller(self.vehicle, self.controller_params)
+        self.ctrl.prepare(self.period_s)
         self.mixer = Mixer(self.vehicle)
         self.codec = MavCodec(
             cfg.link.sysid,

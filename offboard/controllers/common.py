@@ -328,6 +328,10 @@ class Cascade:
         self.mixer = Mixer(vehicle)
         self.state = None  # set by the subclass's reset()
 
+    def prepare(self, dt: float) -> None:
+        """Precompute what depends on the control period dt [s], so that the first
+        step costs what the others do (called before the loop; optional)."""
+
     def step(self, x: VehicleState, ref: RefSample, dt: float) -> ControlOutput:
         """One control period of length dt [s] (the state is held over it)."""
         t = trig_of(x.euler_rad, self.limits.g0_pitch_max_rad)

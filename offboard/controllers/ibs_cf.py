@@ -61,6 +61,12 @@ class IBSCFController(Cascade):
         self.state = IBSCFState(zero, None, zero, None, zero)
         self.translational.reset()
 
+    def prepare(self, dt: float) -> None:
+        """The filters' transition factors for period dt (scipy's first expm call
+        costs about 15 ms: one skipped tick at 250 Hz if it happened in the loop)."""
+        if dt != self._disc_dt:
+            self._discretise(dt)
+
     def _discretise(self, dt: float) -> None:
         """Cache the exact transition factors for period dt."""
         cf, td = self.params.command_filter, self.params.tracking_differentiator

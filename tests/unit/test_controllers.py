@@ -161,6 +161,20 @@ def test_replay_gives_identical_outputs(kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+def test_prepare_precomputes_the_period_and_changes_no_output(kind, monkeypatch):
+    """prepare(dt) does before the loop what the first step would do (IBS-CF: the
+    filters' exact discretisation), so the first tick in the loop is not slower."""
+    x = state((0.3, -0.2, 1.8), (0.1, 0.0, 0.0), (0.05, -0.02, 0.1))
+    plain = make_controller(VEHICLE, PARAMS[kind])
+    ref_out = [plain.step(x, HOVER_REF, DT).U for _ in range(3)]
+    ready = make_controller(VEHICLE, PARAMS[kind])
+    ready.prepare(DT)
+    if hasattr(ready, "_discretise"):
+        monkeypatch.setattr(ready, "_discretise", lambda dt: pytest.fail("recomputed in step"))
+    assert [ready.step(x, HOVER_REF, DT).U for _ in range(3)] == ref_out
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_domain_limit_negative_thrust_demand_gives_minimum_thrust(kind):
     ctrl = make_controller(VEHICLE, PARAMS[kind])
     out = ctrl.step(state(pos=(0.0, 0.0, 50.0), vel=(0.0, 0.0, 10.0)), HOVER_REF, DT)
