@@ -11,6 +11,7 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
+import select  # noqa: E402
 import socket  # noqa: E402
 import time  # noqa: E402
 from collections import deque  # noqa: E402
@@ -30,9 +31,13 @@ class LockstepClient:
         sysid: int = 255,
         compid: int = 190,
         decode_ids: frozenset[int] | None = None,
+        spin_s: float = 0.0,
     ) -> None:
         """``decode_ids``: decode only these message ids (None: all); skipping the
-        vehicle's other streams without decoding them keeps the handshake fast."""
+        vehicle's other streams without decoding them keeps the handshake fast.
+        ``spin_s``: poll this long for a datagram before sleeping (only for a
+        client with a CPU of its own)."""
+        self.spin_s = spin_s
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(5.0)
@@ -56,6 +61,10 @@ class LockstepClient:
                 return m
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
+            if self.spin_s > 0.0:
+                end = time.perf_counter() + self.spin_s
+                while time.perf_counter() < end and not select.select([self.sock], [], [], 0)[0]:
+                    pass
             data, addr = self.sock.recvfrom(65535)
             self.peer = addr
             found = None

@@ -98,14 +98,17 @@ def bench_realtime(seconds: float) -> dict:
 def bench_lockstep(steps: int, only_odometry: bool, separate_cpus: bool = True) -> dict:
     """``only_odometry``: the client first turns off the streams it does not use
     (SET_MESSAGE_INTERVAL -1), as a controller that needs only the state would.
-    ``separate_cpus`` (>= 2 CPUs): the vehicle and the client on CPUs of their own
-    and the vehicle polling for the answer (--lockstep-spin-s), as offboard runs it."""
+    ``separate_cpus`` (>= 2 CPUs): the vehicle and the client on CPUs of their own,
+    both polling 0.5 ms for the other's message before sleeping (the vehicle:
+    --lockstep-spin-s), as offboard runs its bundled vehicle."""
     port = _free_port()
-    client = LockstepClient(
-        port, decode_ids=frozenset({M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_COMMAND_ACK})
-    )
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     pin = separate_cpus and len(cpus) >= 2
+    client = LockstepClient(
+        port,
+        decode_ids=frozenset({M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_COMMAND_ACK}),
+        spin_s=LOCKSTEP_SPIN_S if pin else 0.0,
+    )
     spin = ["--lockstep-spin-s", repr(LOCKSTEP_SPIN_S)] if pin else []
     p = _start(port, "--lockstep", "--start", "hover", *spin)
     if pin:
