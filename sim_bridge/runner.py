@@ -71,6 +71,15 @@ def set_timer_slack_ns(ns: int = 1) -> bool:
         return False
 
 
+def _sets_handshake_rate(msg: M.MAVLink_message) -> bool:
+    """SET_MESSAGE_INTERVAL (COMMAND_LONG/INT) for a handshake message."""
+    return (
+        msg.get_type() in ("COMMAND_LONG", "COMMAND_INT")
+        and msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL
+        and msg.param1 in HANDSHAKE
+    )
+
+
 def build_vehicle(cfg: SimBridgeConfig) -> Vehicle:
     params = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
     scenario = load_config(resolve_path(cfg.scenario_config), ScenarioSpec)
@@ -414,6 +423,10 @@ class Runner:
                         queue.push(t_k, sp)
                 else:  # replies are not impaired in lockstep (time stands still)
                     server.after_change()
+                    if _sets_handshake_rate(msg):
+                        # a client that came late (it missed this step's state): the
+                        # handshake of t_k again (a client ignores a repeated time)
+                        server.telemetry(t_k, force=HANDSHAKE)
                     self._flush_outbox(t_k, t_k, impair=False)
             if not answered:
                 break

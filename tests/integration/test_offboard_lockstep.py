@@ -4,6 +4,8 @@ in-process loop; the full session (arm, takeoff, settle, fly, land, disarm)."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from offboard.controllers import load_controller_params
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config
 from quadcore.scenario import load_scenario
-from tests.helpers import REPO
+from tests.helpers import REPO, SimBridge
 from tests.integration.offboard_run import run_offboard, short_scenario
 from tools.closed_loop_mavlink_view import run_closed_loop_mavlink
 
@@ -103,3 +105,23 @@ def test_full_session_from_the_ground_in_lockstep(tmp_path):
     assert t["z_m"][-1] < 0.1
     figs = list((r.run_dir / "figures").glob("*.png"))
     assert len(figs) == 4
+
+
+def test_external_lockstep_vehicle_started_first(tmp_path):
+    """`offboard --vehicle external --lockstep` against a lockstep sim_bridge that was
+    already waiting (its first state went out before offboard listened): asking for
+    the ODOMETRY rate makes the vehicle send the waiting step's state again."""
+    sc = short_scenario(tmp_path, 2.0)
+    sim = SimBridge("--lockstep", "--start", "hover", "--scenario", str(sc))
+    try:
+        time.sleep(1.0)  # the vehicle sent step 0 to nobody and now waits
+        r = run_offboard(
+            "--vehicle", "external", "--controller", "ibs_cf", "--scenario", str(sc),
+            "--lockstep", "--end", "hold", "--no-figures", log_dir=tmp_path / "runs",
+            port=sim.api_port,
+        )  # fmt: skip
+    finally:
+        assert sim.stop() == 0
+    assert r.rc == 0, r
+    assert r.summary["flight_ticks"] == 500  # 2 s at 250 Hz, every state answered once
+    assert r.summary["tracking_rmse_m"] < 0.15
