@@ -747,7 +747,7 @@ def performance_doc(results: dict, table: str) -> str:
             "  `bundled.separate_cpus`, the bench's minimal client likewise) both poll",
             "  0.5 ms for the other's message instead of sleeping: a sleeping process",
             "  takes about 20 us to wake on this VM. Without separate CPUs both lockstep",
-            "  figures are 5-10 % slower.",
+            "  figures are about 10 % slower.",
             "- End-to-end latency is estimated by offboard as state age + send time +",
             "  half the best TIMESYNC round trip, i.e. up to the vehicle's link input.",
             "  The vehicle serves its socket as datagrams arrive (TIMESYNC answers do",
