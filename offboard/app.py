@@ -49,12 +49,7 @@ from offboard.runlog import RunLog, diag_columns, diag_values, read_ticks
 from offboard.timing.clock import Clock, WallClock, set_timer_slack
 from offboard.timing.latency import LatencyCompensator, TimingStats
 from offboard.timing.scheduler import TickScheduler
-from offboard.vehicle_process import (
-    LOCKSTEP_SPIN_S,
-    VehicleProcess,
-    separate_cpus,
-    vehicle_command,
-)
+from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, vehicle_command
 from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import ConfigError, load_config, to_dict
 from quadcore.scenario import ScenarioSpec, load_scenario
@@ -158,6 +153,7 @@ class OffboardApp:
         self.last_fresh_tick_s: float | None = None
         self.k_lockstep = 0
         self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
+        self.cpu_pair: CpuPair | None = None
         self._signal: int | None = None
         self._reported_events = 0
         self._last_flush_s = -math.inf
@@ -204,16 +200,20 @@ class OffboardApp:
         if self.cfg.vehicle != "bundled":
             return
         assert self.run_dir is not None
-        cmd = vehicle_command(self.cfg, self.scenario_path, self.rate_hz, self.run_dir)
+        pair = CpuPair.claim() if self.cfg.bundled.separate_cpus else None
+        cmd = vehicle_command(
+            self.cfg, self.scenario_path, self.rate_hz, self.run_dir, spin=pair is not None
+        )
         self.vehicle_proc = VehicleProcess(
             cmd, self.run_dir / "vehicle.log", Path(__file__).resolve().parent.parent
         )
         self._event(f"started bundled vehicle: {' '.join(cmd)}")
-        if self.cfg.bundled.separate_cpus:
-            pinned = separate_cpus(self.vehicle_proc.proc.pid)
-            if pinned is not None:
-                self._event(f"offboard on CPU {pinned[0]}, the vehicle on CPU {pinned[1]}")
-                self.lockstep_spin_s = LOCKSTEP_SPIN_S
+        if pair is not None and pair.pin(self.vehicle_proc.proc.pid):
+            self.cpu_pair = pair
+            self._event(f"offboard on CPU {pair.ours}, the vehicle on CPU {pair.theirs}")
+            self.lockstep_spin_s = LOCKSTEP_SPIN_S
+        elif self.cfg.bundled.separate_cpus:
+            self._event("no free pair of CPUs (or no affinity control): processes not pinned")
 
     def install_signal_handlers(self) -> None:
         def handler(signum: int, _frame: object) -> None:
@@ -609,6 +609,8 @@ class OffboardApp:
             if self.vehicle_proc is not None:
                 rc = self.vehicle_proc.stop()
                 self._event(f"bundled vehicle stopped (exit code {rc})")
+            if self.cpu_pair is not None:
+                self.cpu_pair.release()
             try:
                 summary = self.summary(code, reason)
             except Exception:  # never lose the logs over a statistic

@@ -8,11 +8,14 @@ only, and stops it with SIGINT at the end (SIGKILL after a grace period).
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
+from typing import IO
 
 import yaml
 
@@ -27,8 +30,9 @@ LOCKSTEP_SPIN_S = 0.0005
 
 
 def vehicle_command(
-    cfg: OffboardConfig, scenario_path: Path, rate_hz: float, run_dir: Path
+    cfg: OffboardConfig, scenario_path: Path, rate_hz: float, run_dir: Path, spin: bool = False
 ) -> list[str]:
+    """``spin``: the vehicle will have a CPU of its own (lockstep: it may poll)."""
     b = cfg.bundled
     cmd = [sys.executable, "-m", b.command]
     sim_cfg = resolve_path(b.config or DEFAULT_SIM_CONFIG)
@@ -46,7 +50,7 @@ def vehicle_command(
         cmd += ["--start", b.start_condition]
     if cfg.lockstep:
         cmd += ["--lockstep", "--lockstep-rate-hz", repr(float(rate_hz))]
-        if b.separate_cpus and can_separate_cpus():
+        if spin:
             cmd += ["--lockstep-spin-s", repr(LOCKSTEP_SPIN_S)]
     if b.latency_s:
         cmd += ["--latency-s", repr(b.latency_s)]
@@ -65,25 +69,57 @@ def can_separate_cpus() -> bool:
     return hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= 2
 
 
-def separate_cpus(vehicle_pid: int) -> tuple[int, int] | None:
-    """Pin this process and the vehicle to two different CPUs of those this
-    process may use; (ours, the vehicle's), or None (not Linux, one CPU, refused).
+class CpuPair:
+    """Two CPUs, one for offboard and one for its bundled vehicle, claimed for the
+    life of this process (an flock'ed file per pair in the temp directory), so
+    that offboard runs in parallel never pin two processes to one CPU.
 
-    Why: a UDP send wakes the receiver with a "sync" hint, so Linux tends to run
-    the woken vehicle on the sender's CPU, preempting offboard in the middle of
-    its tick (its send then returns only after the vehicle has handled the
+    Why pin: a UDP send wakes the receiver with a "sync" hint, so Linux tends to
+    run the woken vehicle on the sender's CPU, preempting offboard in the middle
+    of its tick (its send then returns only after the vehicle has handled the
     setpoint) while the other CPU idles. On separate CPUs each side runs as it
-    would on its own processor."""
-    if not can_separate_cpus():
+    would on its own processor, and in lockstep both may poll instead of sleep."""
+
+    def __init__(self, ours: int, theirs: int, lock: IO[bytes], allowed: set[int]) -> None:
+        self.ours, self.theirs, self._lock, self._allowed = ours, theirs, lock, allowed
+
+    @classmethod
+    def claim(cls) -> CpuPair | None:
+        """The first free pair of disjoint CPUs this process may use, or None (not
+        Linux, one CPU, every pair taken by other offboard runs)."""
+        if not can_separate_cpus():
+            return None
+        cpus = sorted(os.sched_getaffinity(0))
+        for ours, theirs in zip(cpus[0::2], cpus[1::2], strict=False):
+            path = Path(tempfile.gettempdir()) / f"offboard-cpus-{ours}-{theirs}.lock"
+            try:
+                lock = path.open("ab")
+            except OSError:
+                continue
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:  # another offboard run holds it
+                lock.close()
+                continue
+            return cls(ours, theirs, lock, set(cpus))
         return None
-    cpus = sorted(os.sched_getaffinity(0))
-    ours, theirs = cpus[0], cpus[-1]
-    try:
-        os.sched_setaffinity(vehicle_pid, {theirs})
-        os.sched_setaffinity(0, {ours})
-    except OSError:
-        return None
-    return ours, theirs
+
+    def pin(self, vehicle_pid: int) -> bool:
+        """Pin the vehicle to its CPU and this process to ours."""
+        try:
+            os.sched_setaffinity(vehicle_pid, {self.theirs})
+            os.sched_setaffinity(0, {self.ours})
+        except OSError:
+            return False
+        return True
+
+    def release(self) -> None:
+        """This process may use all its CPUs again; the pair is free for others."""
+        try:
+            os.sched_setaffinity(0, self._allowed)
+        except OSError:
+            pass
+        self._lock.close()  # closing drops the flock
 
 
 class VehicleProcess:

@@ -1,4 +1,4 @@
-"""How offboard starts the bundled vehicle: its command line and the CPU split."""
+"""How offboard starts the bundled vehicle: its command line and the CPU pair."""
 
 from __future__ import annotations
 
@@ -10,44 +10,45 @@ import sys
 import pytest
 
 from offboard.config import load_offboard_config
-from offboard.vehicle_process import (
-    LOCKSTEP_SPIN_S,
-    can_separate_cpus,
-    separate_cpus,
-    vehicle_command,
-)
+from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, can_separate_cpus, vehicle_command
 from quadcore.config import resolve_path
 
-
-def _cfg(**changes):
-    cfg = load_offboard_config()
-    return dataclasses.replace(cfg, **changes)
+SCENARIO = resolve_path("configs/scenario/paper_helix.yaml")
 
 
-def test_lockstep_command_polls_only_when_cpus_can_be_separated(tmp_path):
-    scenario = resolve_path("configs/scenario/paper_helix.yaml")
-    cmd = vehicle_command(_cfg(lockstep=True), scenario, 250.0, tmp_path)
+def test_lockstep_command_polls_only_with_cpus_of_its_own(tmp_path):
+    cfg = dataclasses.replace(load_offboard_config(), lockstep=True)
+    cmd = vehicle_command(cfg, SCENARIO, 250.0, tmp_path, spin=True)
     assert cmd[cmd.index("--lockstep-rate-hz") + 1] == "250.0"
-    spin = "--lockstep-spin-s" in cmd
-    assert spin == can_separate_cpus()
-    if spin:
-        assert float(cmd[cmd.index("--lockstep-spin-s") + 1]) == LOCKSTEP_SPIN_S
-    cfg = _cfg(lockstep=True)
-    cfg = dataclasses.replace(cfg, bundled=dataclasses.replace(cfg.bundled, separate_cpus=False))
-    assert "--lockstep-spin-s" not in vehicle_command(cfg, scenario, 250.0, tmp_path)
-    assert "--lockstep" not in vehicle_command(_cfg(lockstep=False), scenario, 250.0, tmp_path)
+    assert float(cmd[cmd.index("--lockstep-spin-s") + 1]) == LOCKSTEP_SPIN_S
+    assert "--lockstep-spin-s" not in vehicle_command(cfg, SCENARIO, 250.0, tmp_path)
+    real_time = dataclasses.replace(cfg, lockstep=False)
+    cmd = vehicle_command(real_time, SCENARIO, 250.0, tmp_path, spin=True)
+    assert "--lockstep" not in cmd and "--lockstep-spin-s" not in cmd
 
 
 @pytest.mark.skipif(not can_separate_cpus(), reason="needs Linux and >= 2 usable CPUs")
-def test_separate_cpus_pins_both_processes_to_different_cpus():
+def test_cpu_pair_pins_both_processes_and_is_never_shared():
     before = os.sched_getaffinity(0)
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    pair = CpuPair.claim()
     try:
-        ours, theirs = separate_cpus(child.pid)
-        assert ours != theirs and {ours, theirs} <= before
-        assert os.sched_getaffinity(0) == {ours}
-        assert os.sched_getaffinity(child.pid) == {theirs}
+        assert pair is not None and pair.ours != pair.theirs
+        assert {pair.ours, pair.theirs} <= before
+        # a second claim (another offboard run) gets a disjoint pair or none at all
+        other = CpuPair.claim()
+        if other is not None:
+            assert {other.ours, other.theirs}.isdisjoint({pair.ours, pair.theirs})
+            other.release()
+        assert pair.pin(child.pid)
+        assert os.sched_getaffinity(0) == {pair.ours}
+        assert os.sched_getaffinity(child.pid) == {pair.theirs}
     finally:
         child.kill()
         child.wait()
-        os.sched_setaffinity(0, before)  # the rest of the test session keeps its CPUs
+        if pair is not None:
+            pair.release()
+    assert os.sched_getaffinity(0) == before  # released: all CPUs again
+    again = CpuPair.claim()  # and the pair is free again
+    assert again is not None
+    again.release()
