@@ -133,7 +133,8 @@ class Runner:
         self._t0 = 0.0  # real time: monotonic time of vehicle time 0 (boot)
         self._rx_now = 0.0  # real time: when the datagrams being handled were read
         self._setpoint_rx_s: float | None = None  # newest setpoint not yet stepped with
-        self.apply_delay_s: deque[float] = deque(maxlen=120_000)  # setpoint read -> step
+        # setpoint read -> in effect (0: applied within the step, a direct level)
+        self.apply_delay_s: deque[float] = deque(maxlen=120_000)
         self.steps = 0
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
@@ -265,9 +266,6 @@ class Runner:
             now = self._serve_until(deadline)
             late = now - deadline
             self.lateness_s.append(late)
-            if self._setpoint_rx_s is not None:  # received -> applied from this step on
-                self.apply_delay_s.append(now - self._setpoint_rx_s)
-                self._setpoint_rx_s = None
             if late > dt:
                 self.overruns += 1
             if late > REANCHOR_S:
@@ -277,6 +275,9 @@ class Runner:
             server.telemetry(t_sim)
             self._flush_outbox(now, t_sim)
             self._truth_row()
+            if self._setpoint_rx_s is not None:  # received -> driving this step
+                self.apply_delay_s.append(self.monotonic() - self._setpoint_rx_s)
+                self._setpoint_rx_s = None
             v.step()
             self.steps += 1
             n += 1
@@ -374,8 +375,15 @@ class Runner:
         for msg in self._decode(data, t_sim, addr):
             sp = self.server.handle(msg, t_sim)
             if sp is not None:
-                self.vehicle.submit_setpoint(sp)
-                self._setpoint_rx_s = self._rx_now
+                v = self.vehicle
+                v.submit_setpoint(sp)
+                # into the step last integrated (it began at deadline k - 1)
+                elapsed = self._rx_now - (self._t0 + (v.k - 1) * v.dt)
+                if v.apply_within_last_step(sp, elapsed):
+                    self.apply_delay_s.append(0.0)  # a direct level: in effect on arrival
+                    self._setpoint_rx_s = None
+                else:
+                    self._setpoint_rx_s = self._rx_now  # drives the next step
 
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:

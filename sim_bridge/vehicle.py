@@ -103,6 +103,9 @@ class Vehicle:
         self.w_cmd: tuple[float, ...] = tuple(self.x[13:17])
         self.dist: tuple[float, ...] = (0.0,) * 6
         self._vel_prev = tuple(self.x[3:6])  # velocity one physics step ago (for accel)
+        # the inputs of the step last integrated: (state at its start, [(time into the
+        # step, rotor command)], disturbance), for apply_within_last_step
+        self._last_step: tuple | None = None
         self._has_disturbances = bool(scenario.disturbances)
         self.max_rate_rad_s = self.onboard.max_rate_rad_s
 
@@ -165,6 +168,34 @@ class Vehicle:
         self.setpoint = sp
         self.commander.on_setpoint(self.t_s)
 
+    def apply_within_last_step(self, sp: Setpoint, elapsed_s: float) -> bool:
+        """Real time: ``sp`` (already submitted) arrived ``elapsed_s`` into the
+        physics step last integrated, whose end - the current state - the wall
+        clock has not reached yet. A setpoint of a direct level (motors,
+        thrust_torque) in OFFBOARD then takes effect at its arrival, as PX4's output
+        drivers act on each new actuator setpoint: that step is integrated again,
+        the earlier commands until the arrival and this one after it. False (the
+        setpoint drives the next step) for the loop levels, outside OFFBOARD, or
+        if the arrival is not inside the step."""
+        cmd = self.commander
+        if self._last_step is None or not (0.0 < elapsed_s < self.dt):
+            return False
+        if not (cmd.armed and cmd.mode is Mode.OFFBOARD):
+            return False
+        w_new = self.onboard.direct_rotor_speeds(sp)
+        if w_new is None:
+            return False
+        x0, pieces, dist = self._last_step
+        pieces = [p for p in pieces if p[0] < elapsed_s] + [(elapsed_s, w_new)]
+        ends = [p[0] for p in pieces[1:]] + [self.dt]
+        x, on_ground = x0, self.on_ground
+        for (t_a, w), t_b in zip(pieces, ends, strict=True):
+            x, on_ground = self.ground.step(x, w, t_b - t_a, dist)
+        self._last_step = (x0, pieces, dist)
+        self.x, self.on_ground, self.w_cmd = x, on_ground, w_new
+        self._state_k = -1  # the cached NED state was of the replaced end state
+        return True
+
     # --------------------------------------------------------------- step
     def step(self) -> None:
         """Integrate [t_k, t_k+1) and advance the FC rules to t_k+1."""
@@ -174,6 +205,7 @@ class Vehicle:
         self.w_cmd = self.onboard.update(self.k, st, cmd, self.setpoint, self.on_ground)
         if self._has_disturbances:
             self.dist = self.disturbances.sample(self.k * self.dt)
+        self._last_step = (x, [(0.0, self.w_cmd)], self.dist)
         x_next, self.on_ground = self.ground.step(x, self.w_cmd, self.dt, self.dist)
         if not math.isfinite(sum(x_next)):  # never happens with validated inputs
             raise FloatingPointError(f"non-finite plant state at t={self.t_s}")

@@ -164,6 +164,24 @@ class OnboardControl:
             return self._mix()
         return self.w_cmd
 
+    def direct_rotor_speeds(self, setpoint: Setpoint) -> tuple[float, ...] | None:
+        """The rotor speeds [rad/s] a setpoint of a direct level (motors,
+        thrust_torque) commands in OFFBOARD, as :meth:`update` computes them (pure);
+        None for the levels that go through the loops (rates, attitude, position)."""
+        if isinstance(setpoint, MotorsSetpoint):
+            lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
+            return tuple(lo + u * (hi - lo) for u in setpoint.u_norm)
+        if isinstance(setpoint, ThrustTorqueSetpoint):
+            c = setpoint.torque_norm_frd
+            U = (
+                setpoint.thrust_norm * self.thrust_max_N,
+                c[0] * self.tq_rp_N_m,
+                -(c[1] * self.tq_rp_N_m),
+                -(c[2] * self.tq_y_N_m),
+            )  # FRD -> FLU moments, as _mix
+            return self.mixer.rotor_speeds(U)[0]
+        return None
+
     def _mix(self) -> tuple[float, ...]:
         """quadcore.airframe.Mixer: saturation gives up yaw first, then roll/pitch,
         then shifts the collective (attitude over thrust), as PX4's mixer does."""

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
+import time
 
 import numpy as np
 
@@ -40,6 +42,12 @@ def test_short_real_time_flight(tmp_path):
     assert np.all(np.diff(tc) > 0)
     assert "land: ACCEPTED" in r.events and "disarm: ACCEPTED" in r.events
     assert (r.run_dir / "offboard.tlog").stat().st_size > 10_000
+    # motors output (a direct level): in OFFBOARD the vehicle applies each setpoint
+    # on arrival, within the physics step under way (delay 0); only the setpoints
+    # streamed before the switch (~1.2 s of the run) wait for a step
+    stats_line = (r.run_dir / "vehicle.log").read_text().rsplit("sim_bridge: stats ", 1)[1]
+    vstats = json.loads(stats_line.splitlines()[0])
+    assert vstats["setpoint_apply_delay_p50_ms"] == 0.0, vstats
 
 
 def test_sigterm_in_flight_ends_in_hold_with_complete_logs(tmp_path):
@@ -50,6 +58,9 @@ def test_sigterm_in_flight_ends_in_hold_with_complete_logs(tmp_path):
     )
     try:
         run_dir = wait_for_phase(log_dir, "fly", timeout=40)
+        # the events log can show "-> fly" before the first flight tick (it is
+        # flushed every 0.5 s): let ~75 ticks at 250 Hz run, then stop
+        time.sleep(0.3)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)
     finally:

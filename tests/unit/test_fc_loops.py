@@ -130,3 +130,44 @@ def test_vehicle_state_ned_matches_the_rotation_helpers():
         assert s.pos_ned_m == enu_to_ned(tuple(v.x[0:3]))
         assert s.vel_ned_m_s == enu_to_ned(tuple(v.x[3:6]))
         assert s.omega_frd_rad_s == flu_to_frd(tuple(v.x[10:13]))
+
+
+def test_direct_setpoint_takes_effect_within_the_step_at_its_arrival():
+    """apply_within_last_step: a motors/thrust_torque setpoint arriving e seconds into
+    the step just integrated replaces it by the old command over [0, e) and the new
+    one over [e, dt); a loop-level setpoint, or one outside OFFBOARD, waits."""
+    v = _offboard_vehicle()
+    hover_u = (v.onboard.hover_thrust_norm**0.5,) * 4  # roughly hover (thrust ~ w^2)
+    _run(v, sp.MotorsSetpoint(hover_u), 0.05)
+    x0, w_old = list(v.x), v.w_cmd
+    v.step()
+    end_old = list(v.x)
+    up = sp.MotorsSetpoint((0.9, 0.9, 0.9, 0.9))
+    v.submit_setpoint(up)
+    e1 = 0.3 * v.dt
+    assert v.apply_within_last_step(up, e1)
+    w_up = v.onboard.direct_rotor_speeds(up)
+    xa, _ = v.ground.step(x0, w_old, e1, v.dist)
+    want, _ = v.ground.step(xa, w_up, v.dt - e1, v.dist)
+    assert v.x == want and v.w_cmd == w_up
+    assert v.x[13] > end_old[13]  # the rotors spin up before the step's end
+    # a second arrival in the same step splits it again, keeping the first
+    down = sp.ThrustTorqueSetpoint((0.0, 0.0, 0.0), 0.2)
+    e2 = 0.7 * v.dt
+    assert v.apply_within_last_step(down, e2)
+    w_down = v.onboard.direct_rotor_speeds(down)
+    xb, _ = v.ground.step(xa, w_up, e2 - e1, v.dist)
+    want, _ = v.ground.step(xb, w_down, v.dt - e2, v.dist)
+    assert v.x == want
+    # the next regular step commands what update() computes for the same setpoint
+    v.submit_setpoint(down)
+    v.step()
+    assert v.w_cmd == w_down
+    # loop levels, arrivals outside the step, and other modes: not applied here
+    before = list(v.x)
+    rates = sp.RatesSetpoint((0.0, 0.0, 0.0), 0.5)
+    assert not v.apply_within_last_step(rates, 0.5 * v.dt)
+    assert not v.apply_within_last_step(up, 0.0) and not v.apply_within_last_step(up, v.dt)
+    v.commander.set_mode(v.t_s, Mode.HOLD, v.state_ned().pos_ned_m, 0.0)
+    assert not v.apply_within_last_step(up, 0.5 * v.dt)
+    assert v.x == before
