@@ -11,7 +11,6 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
-import select  # noqa: E402
 import socket  # noqa: E402
 import time  # noqa: E402
 from collections import deque  # noqa: E402
@@ -20,6 +19,7 @@ from collections.abc import Callable  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from quadcore.frames import frame_msgid, split_frames  # noqa: E402
+from quadcore.sockets import wait_readable  # noqa: E402
 
 M = mavlink
 
@@ -62,9 +62,7 @@ class LockstepClient:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.spin_s > 0.0:
-                end = time.perf_counter() + self.spin_s
-                while time.perf_counter() < end and not select.select([self.sock], [], [], 0)[0]:
-                    pass
+                wait_readable(self.sock, self.spin_s, self.spin_s)  # poll, then recvfrom
             data, addr = self.sock.recvfrom(65535)
             self.peer = addr
             found = None

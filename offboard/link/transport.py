@@ -12,10 +12,10 @@ so a stranger's datagram cannot redirect the setpoint stream (a MAVSDK
 from __future__ import annotations
 
 import collections
-import select
 import socket
-import time
 from typing import Protocol
+
+from quadcore.sockets import wait_readable
 
 
 class Transport(Protocol):
@@ -78,23 +78,8 @@ class UdpTransport:
             self.peer = addr  # type: ignore[assignment]
 
     def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
-        """True when a datagram is waiting, False after ``timeout_s``. With
-        ``spin_s`` > 0 it first polls for up to ``spin_s`` without sleeping: an
-        answer that comes within a few hundred us is then seen at once instead of
-        after the tens of us a sleeping process takes to wake. Only for a process
-        with a CPU of its own (lockstep with pinned CPUs): a spinning process
-        delays whatever shares its CPU."""
-        socks = [self.sock]
-        if spin_s > 0.0:
-            end = time.perf_counter() + min(spin_s, timeout_s)
-            while time.perf_counter() < end:
-                if select.select(socks, [], [], 0.0)[0]:
-                    return True
-        try:
-            r, _, _ = select.select(socks, [], [], max(timeout_s, 0.0))
-        except InterruptedError:
-            return False
-        return bool(r)
+        """quadcore.sockets.wait_readable on this socket."""
+        return wait_readable(self.sock, timeout_s, spin_s)
 
     def statistics(self) -> dict[str, int]:
         return {

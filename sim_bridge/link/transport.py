@@ -9,11 +9,10 @@ talks"; garbage and frames rejected by signing do not count), at most
 
 from __future__ import annotations
 
-import select
 import socket
-import time
 
 from quadcore.frames import frame_source
+from quadcore.sockets import wait_readable
 
 Address = tuple[str, int]
 
@@ -111,23 +110,8 @@ class UdpTransport:
         return out
 
     def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
-        """True when a datagram is waiting, False after ``timeout_s``. With
-        ``spin_s`` > 0 it first polls for up to ``spin_s`` without sleeping: an
-        answer that comes within a few hundred us is then seen at once instead of
-        after the tens of us a sleeping process takes to wake. Only for a process
-        with a CPU of its own (lockstep with pinned CPUs): a spinning process
-        delays whatever shares its CPU."""
-        socks = [self.sock]
-        if spin_s > 0.0:
-            end = time.perf_counter() + min(spin_s, timeout_s)
-            while time.perf_counter() < end:
-                if select.select(socks, [], [], 0.0)[0]:
-                    return True
-        try:
-            r, _, _ = select.select(socks, [], [], max(timeout_s, 0.0))
-        except InterruptedError:
-            return False
-        return bool(r)
+        """quadcore.sockets.wait_readable on this socket."""
+        return wait_readable(self.sock, timeout_s, spin_s)
 
     def send(self, data: bytes, to: Address | None = None) -> None:
         """To every peer, or only to ``to``."""
