@@ -213,6 +213,8 @@ class OffboardApp:
             self._event(f"offboard on CPU {pair.ours}, the vehicle on CPU {pair.theirs}")
             self.lockstep_spin_s = LOCKSTEP_SPIN_S
         elif self.cfg.bundled.separate_cpus:
+            if pair is not None:  # claimed but the kernel refused the affinity
+                pair.release()
             self._event("no free pair of CPUs (or no affinity control): processes not pinned")
 
     def install_signal_handlers(self) -> None:

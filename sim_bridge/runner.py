@@ -251,8 +251,9 @@ class Runner:
     def run_realtime(self, max_steps: int | None = None) -> None:
         """Physics on absolute deadlines t0 + k dt; between deadlines the socket is
         served as datagrams arrive (as PX4's receiver thread does): replies
-        (COMMAND_ACK, TIMESYNC, PING, parameters) leave at once, and a setpoint is
-        applied from the next physics step on."""
+        (COMMAND_ACK, TIMESYNC, PING, parameters) leave at once; a motors or
+        thrust_torque setpoint takes effect at its arrival (the step under way is
+        split there), the others from the next physics step on."""
         set_timer_slack_ns(1)
         v, server = self.vehicle, self.server
         dt = v.dt
