@@ -76,7 +76,9 @@ class LockstepSpec:
 
 @dataclass(frozen=True)
 class TelemetryRatesSpec:
-    """Default stream rates [Hz]; 0 = off. SET_MESSAGE_INTERVAL changes them at run time."""
+    """Default stream rates [Hz] of the API (onboard) link; 0 = off. The GCS link starts
+    from PX4's normal-mode rates (link/telemetry.py). SET_MESSAGE_INTERVAL changes a
+    link's rates at run time."""
 
     heartbeat_hz: float = spec(min=0.0, max=2000.0)
     attitude_hz: float = spec(min=0.0, max=2000.0)
@@ -95,6 +97,7 @@ class TelemetryRatesSpec:
     actuator_output_status_hz: float = spec(
         min=0.0, max=2000.0, doc="rotor speeds [rpm] in ACTUATOR_OUTPUT_STATUS (375)"
     )
+    vfr_hud_hz: float = spec(default=10.0, min=0.0, max=2000.0, doc="VFR_HUD (PX4 onboard: 10)")
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ RX_BACKLOG_MAX = 4096
 # requests the vehicle answers (commands, PING, TIMESYNC, parameter requests): from
 # sources other than the OFFBOARD owner at most this many per second per source and in
 # total (real time); the excess is dropped unparsed and counted (link.rx_rate_limited)
-ANSWERED_IDS = frozenset({75, 76, 4, 111, 20, 21, 23})
+ANSWERED_IDS = frozenset({75, 76, 4, 111, 20, 21, 23, 110})
 ANSWER_RATE_PER_SOURCE_HZ = 500.0
 ANSWER_RATE_TOTAL_HZ = 1500.0
 
@@ -161,32 +161,41 @@ class Runner:
     def _flush_outbox(
         self, t_link: float, t_sim: float, exempt: tuple[int, ...] = (), impair: bool = True
     ) -> None:
-        """Encode, log and send the server's outbox; frames due together share datagrams."""
+        """Encode, log and send the server's outbox and per-link streams; frames due
+        together on a link share datagrams. Every frame is encoded for the one link it
+        goes to (each link has its own sequence numbers); what the outbox holds goes to
+        every link."""
         outbox, self.server.outbox = self.server.outbox, []
-        if self.codec.signing is not None and outbox:
+        streams = self.server.take_streams()
+        if self.codec.signing is not None and (outbox or streams):
             self.codec.signing.advance_clock(self.unix_time())
+        # replies first (an ACK precedes the HEARTBEAT it causes), then the streams;
+        # a link None stands for every link
+        items = self._directed + streams + [(m, None) for m in outbox]
+        self._directed = []
+        peers = self.transport.peers
+        items = [(m, p) for m, d in items for p in (peers if d is None else (d,))]
         if exempt:  # lockstep: the handshake goes out first, alone, so the client
             # computes its answer while the other streams are still being encoded
             first = sorted(
-                (m for m in outbox if m.get_msgId() in exempt),
-                key=lambda m: exempt.index(m.get_msgId()),
+                (it for it in items if it[0].get_msgId() in exempt),
+                key=lambda it: exempt.index(it[0].get_msgId()),
             )
             if first:
-                frames = [f for f in map(self.codec.encode, first) if f is not None]
-                self.transport.send_frames(frames)
-                if self.logs:
-                    for f in frames:
-                        self.logs.tlog.write(self._link_time_unix(t_sim), f)
-                outbox = [m for m in outbox if m.get_msgId() not in exempt]
-        items = [(m, None) for m in outbox]
-        if self._directed:  # replies first: an ACK precedes the HEARTBEAT it causes
-            items = self._directed + items
-            self._directed = []
-        now_frames: list[bytes] = []
+                by_link: dict[tuple, list[bytes]] = {}
+                for msg, dest in first:
+                    frame = self.codec.encode(msg, dest)
+                    if frame is not None:
+                        by_link.setdefault(dest, []).append(frame)
+                        if self.logs:
+                            self.logs.tlog.write(self._link_time_unix(t_sim), frame)
+                for dest, frames in by_link.items():
+                    self.transport.send_frames(frames, to=dest)
+                items = [it for it in items if it[0].get_msgId() not in exempt]
         directed: dict[tuple, list[bytes]] = {}
         cut = bool(self.downlink.outages) and self.downlink.in_outage(t_sim)
         for msg, dest in items:
-            frame = self.codec.encode(msg)
+            frame = self.codec.encode(msg, dest)
             if frame is None:
                 continue
             if self.logs:
@@ -195,16 +204,14 @@ class Runner:
                 self.downlink.outage_lost += 1
                 continue  # a downlink outage (lockstep handshake frames excepted)
             if not impair or self.downlink.passthrough or msg.get_msgId() in exempt:
-                (now_frames if dest is None else directed.setdefault(dest, [])).append(frame)
+                directed.setdefault(dest, []).append(frame)
             else:
                 self.downlink.push(t_link, (frame, dest))
         if self.downlink.queue:
             for frame, dest in self.downlink.pop_due(t_link):
-                (now_frames if dest is None else directed.setdefault(dest, [])).append(frame)
+                directed.setdefault(dest, []).append(frame)
         for dest, frames in directed.items():
             self.transport.send_frames(frames, to=dest)
-        if now_frames:
-            self.transport.send_frames(now_frames)
 
     def _decode(self, data: bytes, t_sim: float, addr=None) -> list[M.MAVLink_message]:  # noqa: ANN001
         """Decode one datagram; its sender becomes a peer only if it held an
@@ -273,7 +280,7 @@ class Runner:
                 self._t0 += late
             t_sim = v.t_s
             self._receive(now, t_sim, now)  # what came in just now (RX_GUARANTEED of it)
-            server.telemetry(t_sim)
+            server.telemetry(t_sim, self.transport.peers)
             self._flush_outbox(now, t_sim)
             self._truth_row()
             if self._setpoint_rx_s is not None:  # received -> driving this step
@@ -374,7 +381,7 @@ class Runner:
 
     def _handle_datagram(self, data: bytes, addr, t_sim: float) -> None:  # noqa: ANN001
         for msg in self._decode(data, t_sim, addr):
-            sp = self.server.handle(msg, t_sim)
+            sp = self.server.handle(msg, t_sim, addr)
             if sp is not None:
                 v = self.vehicle
                 v.submit_setpoint(sp)
@@ -391,7 +398,7 @@ class Runner:
         v, server, tr = self.vehicle, self.server, self.transport
         n_sub = max(1, round(v.physics_rate_hz / self.lockstep_rate_hz))
         spin_s = self.cfg.lockstep.spin_s
-        pending: deque[M.MAVLink_message] = deque()
+        pending: deque[tuple[M.MAVLink_message, tuple]] = deque()  # (message, its link)
         queue: Impairment = self.uplink  # setpoints, in simulated time
         last_hb = self.monotonic()
         n = 0
@@ -400,7 +407,7 @@ class Runner:
             if self.fail_at_s is not None and t_k >= self.fail_at_s:
                 raise RuntimeError(f"injected fault at vehicle time {t_k:.3f} s")
             server.after_change()
-            server.telemetry(t_k, force=HANDSHAKE)
+            server.telemetry(t_k, tr.peers, force=HANDSHAKE)
             self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
             answered = False
             t_wait0 = self.monotonic()
@@ -415,16 +422,16 @@ class Runner:
                         last_hb = now
                     if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now)), spin_s):
                         for data, addr in tr.recv_all(1):  # one: no empty read after it
-                            pending.extend(self._decode(data, t_k, addr))
+                            pending.extend((m, addr) for m in self._decode(data, t_k, addr))
                     continue
-                msg = pending.popleft()
+                msg, addr = pending.popleft()
                 if self.uplink.outages and self.uplink.in_outage(t_k):
                     self.uplink.outage_lost += 1  # lost; a setpoint still answers the step
                     if msg.get_type() in SETPOINT_TYPES:
                         answered = True
                         last_hb = self.monotonic()
                     continue
-                sp = server.handle(msg, t_k)
+                sp = server.handle(msg, t_k, addr)
                 if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
                     answered = True
                     last_hb = self.monotonic()
@@ -435,7 +442,7 @@ class Runner:
                     if _sets_handshake_rate(msg):
                         # a client that came late (it missed this step's state): the
                         # handshake of t_k again (a client ignores a repeated time)
-                        server.telemetry(t_k, force=HANDSHAKE)
+                        server.telemetry(t_k, (addr,), force=HANDSHAKE)
                     self._flush_outbox(t_k, t_k, impair=False)
             if not answered:
                 break

@@ -25,7 +25,7 @@ noise:
   velocity_std_m_s: 0.01
   attitude_std_rad: 0.002
   rate_std_rad_s: 0.005
-telemetry:                       # PX4 onboard-link defaults (MAVLINK_PROFILE.md)
+telemetry:                       # API link: PX4 onboard-mode defaults (the GCS link: normal mode)
   heartbeat_hz: 1.0
   attitude_hz: 100.0
   attitude_quaternion_hz: 50.0
@@ -41,6 +41,7 @@ telemetry:                       # PX4 onboard-link defaults (MAVLINK_PROFILE.md
   home_position_hz: 0.5
   battery_status_hz: 0.5
   actuator_output_status_hz: 10.0   # rotor speeds in rpm (pymavlink 2.4.50 lacks ESC_STATUS)
+  vfr_hud_hz: 10.0
 fc:
   offboard_loss_timeout_s: 1.0   # COM_OF_LOSS_T
   offboard_loss_action: hold     # COM_OBL_RC_ACT: 5 hold, 4 land

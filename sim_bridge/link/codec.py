@@ -1,6 +1,9 @@
 """Sans-I/O MAVLink 2 codec through pymavlink (bytes <-> pymavlink messages).
 
-The vehicle speaks as sysid 1 / compid 1 (PX4 autopilot). Decoding is robust:
+The vehicle speaks as sysid 1 / compid 1 (PX4 autopilot). Every peer link has its
+own sequence number, advanced per frame sent on it and wrapping at 256, as PX4 keeps
+one per MAVLink channel: receivers (MAVProxy, QGroundControl, pymavlink's mavutil)
+count a gap in it as lost frames. Decoding is robust:
 garbage, bad CRCs, truncated frames and MAVLink 1 frames never raise; they
 are counted in :class:`CodecStats`. With a signing key, every frame sent is
 signed and received frames go through the signing policy (link/signing.py).
@@ -59,19 +62,27 @@ class Codec:
         self.rx.robust_parsing = True  # keyless: decodes signed frames, the policy judges
         self.stats = CodecStats()
         self.signing: SigningPolicy | None = None
+        self._tx_seq: dict[object, int] = {}  # link -> sequence number of its next frame
         # (frame, msgid, sysid, compid) the last decode() fast-dropped, else None
         self.fast_dropped: tuple[bytes, int, int, int] | None = None
         if signing_key is not None:
             self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s)
 
-    def encode(self, msg: mavlink.MAVLink_message) -> bytes | None:
-        """One MAVLink 2 frame (sequence numbers advance); None (counted) if the
-        message cannot be packed, so that one bad field never stops the vehicle."""
+    def encode(self, msg: mavlink.MAVLink_message, link: object = None) -> bytes | None:
+        """One MAVLink 2 frame of ``msg`` for ``link`` (any hashable naming the peer
+        link, e.g. its address; None: one default link). The link's sequence number is
+        written into the frame and then advanced modulo 256: pymavlink's ``pack()``
+        uses ``mav.seq`` but never advances it (only ``MAVLink.send`` does). None
+        (counted, no sequence number used) if the message cannot be packed, so that
+        one bad field never stops the vehicle."""
+        seq = self._tx_seq.get(link, 0)
+        self.mav.seq = seq
         try:
             frame = msg.pack(self.mav)
         except Exception:  # struct.error / OverflowError on an out-of-range field
             self.stats.tx_encode_errors += 1
             return None
+        self._tx_seq[link] = (seq + 1) & 0xFF
         self.stats.tx_messages += 1
         return frame
 

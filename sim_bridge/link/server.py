@@ -1,9 +1,13 @@
 """The PX4 persona: MAVLink protocol handling around the vehicle core (sans-I/O).
 
-``handle(msg, t)`` processes one decoded message at vehicle time t and
-returns a validated setpoint if the message was one (the shell applies it,
-possibly after simulated latency); replies go to ``outbox``. ``telemetry(t)``
-queues the streams due at t. No socket or clock here.
+``handle(msg, t, addr)`` processes one decoded message at vehicle time t from the
+peer link ``addr`` and returns a validated setpoint if the message was one (the shell
+applies it, possibly after simulated latency); replies go to ``outbox`` (the shell
+sends a request's replies to its sender, and HEARTBEAT/STATUSTEXT to every link).
+``telemetry(t, peers)`` queues, per peer link, the streams due at t on that link in
+``streams`` as (message, link) pairs: each link has its own stream table, as each PX4
+MAVLink instance has (the API link in PX4's onboard mode, the GCS link in normal
+mode; see link/telemetry.py). No socket or clock here.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from sim_bridge.fc.commander import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
     MAV_RESULT_UNSUPPORTED,
+    SEVERITY_CRITICAL,
+    SEVERITY_INFO,
     SEVERITY_WARNING,
     Outcome,
 )
@@ -26,8 +32,10 @@ from sim_bridge.fc.loops import yaw_of
 from sim_bridge.fc.modes import Mode, mode_from_px4
 from sim_bridge.fc.ownership import SetpointOwnership
 from sim_bridge.link.codec import COMPID, SYSID, mavlink
+from sim_bridge.link.ftp import FtpServer
 from sim_bridge.link.params import ParamDef, ParamTable
 from sim_bridge.link.telemetry import (
+    NORMAL_MODE_HZ,
     REQUESTABLE,
     STATE_MESSAGES,
     STATUS_MESSAGES,
@@ -48,9 +56,11 @@ SETPOINT_TYPES = frozenset(
 )
 SETPOINT_IDS = frozenset({93, 139, 82, 84})
 # ids _handle acts on; any other valid message is ignored (so it may be fast-dropped)
-HANDLED_IDS = SETPOINT_IDS | {76, 75, 111, 4, 21, 20, 23}
+HANDLED_IDS = SETPOINT_IDS | {76, 75, 111, 4, 21, 20, 23, 110}
 FORCE_MAGIC = 21196
 SYS_STANDBY, SYS_ACTIVE, SYS_CRITICAL = 3, 4, 5
+STATUSTEXT_CHUNK = 50  # bytes of text per STATUSTEXT (MAVLink 2 chunks longer ones)
+Address = tuple[str, int]
 
 
 @dataclass
@@ -86,7 +96,14 @@ class VehicleServer:
     def __init__(self, vehicle: Vehicle, cfg: SimBridgeConfig) -> None:
         self.vehicle = vehicle
         self.cfg = cfg
-        self.scheduler = TelemetryScheduler(cfg.telemetry)
+        link = cfg.link
+        # the GCS link's address (normal-mode streams); every other link (the API
+        # link, learned peers, and None = a link without address) is an onboard link
+        self.gcs_addr: Address | None = (
+            (link.peer_address, link.gcs_port) if link.gcs_port else None
+        )
+        self.links: dict[Address | None, TelemetryScheduler] = {}
+        self.scheduler = self.link((link.peer_address, link.api_port))  # the API link
         self.builder = TelemetryBuilder(
             M.MAVLink(None, SYSID, COMPID),
             cfg.fc.home_lat_deg,
@@ -104,10 +121,24 @@ class VehicleServer:
         self.rx_clock_s: float | None = None
         self._refusal_text_t: dict[tuple[int, int], float] = {}
         self.outbox: list[M.MAVLink_message] = []
+        self.streams: list[tuple[M.MAVLink_message, Address | None]] = []  # per link
+        self.ftp = FtpServer()
+        self._owner_addr: Address | None = None  # the link OFFBOARD was claimed on
+        self._rx_addr: Address | None = None  # the link of the message being handled
+        self._statustext_id = 0  # the id of the last multi-chunk STATUSTEXT
         self._last_shown = self._shown()
         self._snap: Snapshot | None = None
 
     # ------------------------------------------------------------ status
+    def link(self, addr: Address | None) -> TelemetryScheduler:
+        """The stream table of the peer link ``addr`` (created at first use)."""
+        sched = self.links.get(addr)
+        if sched is None:
+            gcs = addr is not None and addr == self.gcs_addr
+            sched = TelemetryScheduler(NORMAL_MODE_HZ if gcs else self.cfg.telemetry)
+            self.links[addr] = sched
+        return sched
+
     def status(self) -> Status:
         v, c = self.vehicle, self.vehicle.commander
         if c.failsafe:
@@ -115,14 +146,31 @@ class VehicleServer:
         else:
             sys_status = SYS_ACTIVE if c.armed else SYS_STANDBY
         prearm = c.armed or c.arming_denial(v.t_s, v.landed) is None
-        return Status(c.armed, c.mode.custom_mode, sys_status, v.landed_state(), prearm)
+        thrust = v.onboard.mixer.forward(v.w_cmd)[0] / v.onboard.thrust_max_N if c.armed else 0.0
+        return Status(c.armed, c.mode.custom_mode, sys_status, v.landed_state(), prearm, thrust)
 
     def _shown(self) -> tuple:
         c = self.vehicle.commander
         return (c.armed, c.mode, c.failsafe)
 
     def _text(self, severity: int, text: str) -> None:
-        self.outbox.append(M.MAVLink_statustext_message(severity, text.encode()[:50]))
+        """STATUSTEXT; a text longer than 50 bytes goes in 50-byte chunks sharing one
+        nonzero ``id``, ``chunk_seq`` 0, 1, ... (MAVLink 2, as PX4's STATUSTEXT stream
+        sends it), the last one NUL-padded: an empty last chunk follows a text whose
+        length is a multiple of 50, so that a receiver knows it is complete. A text
+        that fits in one chunk has id 0 ("the only chunk", the spec's meaning)."""
+        raw = text.encode()
+        if len(raw) <= STATUSTEXT_CHUNK:
+            self.outbox.append(M.MAVLink_statustext_message(severity, raw, 0, 0))
+            return
+        self._statustext_id = self._statustext_id % 0xFFFF + 1  # 1..65535
+        chunks = [raw[i : i + STATUSTEXT_CHUNK] for i in range(0, len(raw), STATUSTEXT_CHUNK)]
+        if len(chunks[-1]) == STATUSTEXT_CHUNK:
+            chunks.append(b"")
+        for seq, chunk in enumerate(chunks[:256]):
+            self.outbox.append(
+                M.MAVLink_statustext_message(severity, chunk, self._statustext_id, seq)
+            )
 
     def after_change(self) -> None:
         """STATUSTEXTs of FC events, and a HEARTBEAT at once when mode/arming changed."""
@@ -140,24 +188,48 @@ class VehicleServer:
             self._snap = self.noise.apply(self.vehicle.snapshot())
         return self._snap
 
-    def telemetry(self, t: float, force: tuple[int, ...] = ()) -> None:
-        """Queue the streams due at t (plus ``force``d ones, each at most once)."""
-        due = self.scheduler.due(t)
-        for m in force:
-            if m not in due:
-                due.append(m)
-        if not due:
-            return
-        st = self.status() if any(m in STATUS_MESSAGES for m in due) else None
-        snap = self.snapshot() if any(m in STATE_MESSAGES for m in due) else None
-        for m in due:
-            self.outbox.append(self.builder.stream(m, snap or self.snapshot(), st))
+    def telemetry(
+        self, t: float, peers: list[Address] | tuple = (None,), force: tuple[int, ...] = ()
+    ) -> None:
+        """Queue, for each peer link, the streams due at t on it in ``streams``, plus
+        the ``force``d ones on the onboard links (not the GCS link), each at most once.
+        A message due on several links is built once."""
+        built: dict[int, M.MAVLink_message] = {}
+        st = snap = None
+        for addr in peers:
+            due = self.link(addr).due(t)
+            if force and (addr is None or addr != self.gcs_addr):
+                due += [m for m in force if m not in due]
+            for m in due:
+                msg = built.get(m)
+                if msg is None:
+                    if st is None and m in STATUS_MESSAGES:
+                        st = self.status()
+                    if snap is None and m in STATE_MESSAGES:
+                        snap = self.snapshot()
+                    msg = built[m] = self.builder.stream(m, snap or self.snapshot(), st)
+                self.streams.append((msg, addr))
+
+    def take_streams(self) -> list[tuple[M.MAVLink_message, Address | None]]:
+        """The (message, link) pairs queued by :meth:`telemetry`, emptied."""
+        out, self.streams = self.streams, []
+        return out
+
+    @property
+    def last_snapshot(self) -> Snapshot | None:
+        """The newest published (noisy) state built for telemetry, if any (no new
+        noise drawn: logging it does not change what the links get)."""
+        return self._snap
 
     def heartbeat(self) -> None:
         self.outbox.append(self.builder.heartbeat(self.status()))
 
     # ----------------------------------------------------------- inbound
-    def handle(self, msg: M.MAVLink_message, t: float) -> sp.Setpoint | None:
+    def handle(
+        self, msg: M.MAVLink_message, t: float, addr: Address | None = None
+    ) -> sp.Setpoint | None:
+        """``addr``: the peer link it came from (None: the default link)."""
+        self._rx_addr = addr
         try:
             return self._handle(msg, t)
         except Exception:  # defined behaviour for anything unforeseen: count, go on
@@ -198,6 +270,14 @@ class VehicleServer:
                 d = self.params.lookup(_param_id(msg.param_id), msg.param_index)
                 if d is not None:
                     self._param_value(d, self.params.index_of(d.name))
+        elif mtype == "FILE_TRANSFER_PROTOCOL":
+            if msg.target_system in (0, SYSID) and msg.target_component in (0, COMPID):
+                src = (msg.get_srcSystem(), msg.get_srcComponent())
+                reply = self.ftp.reply(msg.payload, src)
+                if reply is not None:
+                    self.outbox.append(
+                        M.MAVLink_file_transfer_protocol_message(0, src[0], src[1], list(reply))
+                    )
         elif mtype == "PARAM_SET":
             if self._for_us(msg):
                 name = _param_id(msg.param_id)
@@ -262,6 +342,8 @@ class VehicleServer:
         if self.refused_last:
             self._refused(src, "Setpoint", self.vehicle.t_s)
             return None
+        if self.ownership.owner == src:
+            self._owner_addr = self._rx_addr
         self.stats.setpoints_received += 1
         if mtype == "HIL_ACTUATOR_CONTROLS":
             out = sp.motors_from_hil_actuator_controls(list(msg.controls), stats)
@@ -337,6 +419,7 @@ class VehicleServer:
                 o = c.set_mode(t, mode, st.pos_ned_m, yaw)
                 if o.accepted and mode is Mode.OFFBOARD:
                     own.claim(src)
+                    self._owner_addr = self._rx_addr
                 own.sync(c.mode)
                 self._outcome(msg, command, o)
         elif command == M.MAV_CMD_NAV_TAKEOFF:
@@ -344,14 +427,28 @@ class VehicleServer:
                 self._ack(msg, command, MAV_RESULT_DENIED)
                 self._refused(src, "Takeoff")
                 return
-            alt = None
+            # p7 = target altitude AMSL (PX4); as PX4's Navigator (takeoff.cpp, commit
+            # 3e1c9d75): at least MIS_TAKEOFF_ALT above the current altitude, a lower
+            # target is raised to that with a critical "Using minimum takeoff altitude"
+            # (unless within 0.1 m), NaN uses it with an info one
+            home_alt, min_climb = self.cfg.fc.home_alt_m, v.fc_params.takeoff_altitude_m
+            alt_amsl = home_alt - st.pos_ned_m[2]
+            note = None
             if _finite(p[6]):
-                alt = p[6] - self.cfg.fc.home_alt_m  # p7 is AMSL (PX4)
-                if not 0.5 <= alt <= 100.0:
-                    self._text(SEVERITY_WARNING, "Takeoff denied: altitude out of range")
+                if p[6] - home_alt > 100.0:
+                    self._text(SEVERITY_WARNING, "Takeoff denied: above 100 m over home")
                     self._ack(msg, command, MAV_RESULT_DENIED)
                     return
-            self._outcome(msg, command, c.takeoff(t, alt, st.pos_ned_m, yaw))
+                climb = p[6] - alt_amsl
+                if climb < min_climb - 0.1:
+                    note = SEVERITY_CRITICAL
+                climb = max(climb, min_climb)
+            else:
+                climb, note = min_climb, SEVERITY_INFO
+            o = c.takeoff(t, climb, st.pos_ned_m, yaw)
+            self._outcome(msg, command, o)
+            if note is not None and o.accepted:
+                self._text(note, f"Using minimum takeoff altitude: {min_climb:.2f} m")
         elif command == M.MAV_CMD_NAV_LAND:
             self._outcome(msg, command, c.set_mode(t, Mode.LAND, st.pos_ned_m, yaw))
         elif command == M.MAV_CMD_REQUEST_MESSAGE:
@@ -369,20 +466,26 @@ class VehicleServer:
             self._send_once(M.MAVLINK_MSG_ID_HOME_POSITION)
             self._ack(msg, command, MAV_RESULT_ACCEPTED)
         elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            if not own.allows_command(src, c.mode):
+            # acts on the requester's link only; refused to others than the OFFBOARD
+            # owner only on the owner's own link
+            addr = self._rx_addr
+            if addr == self._owner_addr and not own.allows_command(src, c.mode):
                 self._ack(msg, command, MAV_RESULT_DENIED)
                 self._refused(src, "Interval change")
                 return
             mid = int(p[0]) if _finite(p[0]) else -1
-            ok = _finite(p[1]) and self.scheduler.set_interval_us(mid, p[1], t)
+            sched = self.link(addr)
+            others = sum(s.total_rate_hz() for a, s in self.links.items() if a != addr)
+            ok = _finite(p[1]) and sched.set_interval_us(mid, p[1], t, others)
             self._ack(msg, command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
             if not ok:
                 self._text(SEVERITY_WARNING, f"Interval denied: message {mid} not streamed")
         elif command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = int(p[0]) if _finite(p[0]) else -1
-            if mid in self.scheduler.interval_s:
+            sched = self.link(self._rx_addr)
+            if mid in sched.interval_s:
                 self.outbox.append(M.MAVLink_message_interval_message(
-                    mid, self.scheduler.interval_us(mid)))  # fmt: skip
+                    mid, sched.interval_us(mid)))  # fmt: skip
                 self._ack(msg, command, MAV_RESULT_ACCEPTED)
             else:
                 self._ack(msg, command, MAV_RESULT_DENIED)

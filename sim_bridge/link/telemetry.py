@@ -1,5 +1,10 @@
 """Telemetry: per-message schedules in vehicle time and the message builders.
 
+Each peer link has its own schedule (a stream table), as each PX4 MAVLink instance
+has its own mode and rates: the API link starts from the config's rates (PX4's
+"onboard" mode defaults), the GCS link from PX4's "normal" mode defaults
+(:data:`NORMAL_MODE_HZ`).
+
 Every state message is stamped with the sample time of the state it carries
 (vehicle boot time: ``time_boot_ms`` / ``time_usec``). Frames: world NED,
 body FRD (the plant's ENU/FLU is converted in vehicle.py).
@@ -36,6 +41,31 @@ STREAMS: dict[int, str] = {
     M.MAVLINK_MSG_ID_HOME_POSITION: "home_position_hz",
     M.MAVLINK_MSG_ID_BATTERY_STATUS: "battery_status_hz",
     M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: "actuator_output_status_hz",
+    M.MAVLINK_MSG_ID_VFR_HUD: "vfr_hud_hz",
+}
+# PX4's "normal" mode (the GCS link) defaults of these streams [Hz]: PX4-Autopilot
+# src/modules/mavlink/mavlink_main.cpp (commit 51c6bbd5), Mavlink::task_main
+# (HEARTBEAT 1 Hz on every link) and configure_streams_to_default, case
+# MAVLINK_MODE_NORMAL. ACTUATOR_OUTPUT_STATUS stands in for ESC_STATUS (1 Hz there);
+# streams the normal mode does not list are off (ATTITUDE_QUATERNION, ODOMETRY,
+# HIGHRES_IMU, TIMESYNC).
+NORMAL_MODE_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 15.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+    M.MAVLINK_MSG_ID_ODOMETRY: 0.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0,
+    M.MAVLINK_MSG_ID_TIMESYNC: 0.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_ALTITUDE: 1.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
 }
 # the streams built from the FC status (arming, mode, landed state)
 STATUS_MESSAGES = frozenset(
@@ -43,6 +73,7 @@ STATUS_MESSAGES = frozenset(
         M.MAVLINK_MSG_ID_HEARTBEAT,
         M.MAVLINK_MSG_ID_SYS_STATUS,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        M.MAVLINK_MSG_ID_VFR_HUD,  # throttle
     }
 )
 STATE_MESSAGES = frozenset(
@@ -56,13 +87,32 @@ STATE_MESSAGES = frozenset(
         M.MAVLINK_MSG_ID_HIGHRES_IMU,
         M.MAVLINK_MSG_ID_ALTITUDE,
         M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+        M.MAVLINK_MSG_ID_VFR_HUD,
     }
 )
 MAX_INTERVAL_US = 2**31 - 1
-# SET_MESSAGE_INTERVAL may not raise the sum of all stream rates above this (the
-# defaults send ~360 msg/s; ODOMETRY at 1 kHz on top stays well inside)
+# SET_MESSAGE_INTERVAL may not raise the sum of all stream rates of all links above
+# this (the API link's defaults send ~370 msg/s, the GCS link's ~35; ODOMETRY at 1 kHz
+# on top stays well inside)
 MAX_TOTAL_RATE_HZ = 3000.0
 REQUESTABLE = frozenset(STREAMS) | {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
+
+# AUTOPILOT_VERSION.capabilities: what this vehicle supports, named as PX4 names it
+# (src/modules/mavlink/mavlink_main.cpp send_autopilot_capabilities). PARAM_ENCODE_BYTEWISE:
+# INT32 parameters travel as their bytes in the float (link/params.py), as in PX4,
+# which sets this bit since PX4-Autopilot PR #19447 (2022, "mavlink: set correct param
+# capability"). FTP: FILE_TRANSFER_PROTOCOL is answered (link/ftp.py). PX4's mission,
+# fence, rally and flight-termination bits are left out (not supported here), and its
+# SET_ACTUATOR_TARGET (1024) is RESERVED3 in the MAVLink of pymavlink 2.4.50.
+AUTOPILOT_CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_FTP
+    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
 
 SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
 CONTROL = 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x8000 | 0x200000
@@ -70,19 +120,25 @@ PREARM_CHECK = 0x10000000
 
 
 class TelemetryScheduler:
-    """Per-message intervals; ``due(t)`` says which streams to send at time t."""
+    """One link's per-message intervals; ``due(t)`` says which streams to send at t.
 
-    def __init__(self, rates: TelemetryRatesSpec) -> None:
+    ``rates``: the config's rates (the API link) or a rate per stream id (the GCS
+    link: :data:`NORMAL_MODE_HZ`); they are also what an interval of 0 restores."""
+
+    def __init__(self, rates: TelemetryRatesSpec | dict[int, float]) -> None:
         self.default_interval_s: dict[int, float | None] = {}
         for msg_id, field_name in STREAMS.items():
-            hz = getattr(rates, field_name)
+            hz = rates[msg_id] if isinstance(rates, dict) else getattr(rates, field_name)
             self.default_interval_s[msg_id] = 1.0 / hz if hz > 0 else None
         self.interval_s = dict(self.default_interval_s)
         self.next_due = {m: 0.0 for m in STREAMS}
         self._active = [m for m, i in self.interval_s.items() if i is not None]
 
-    def set_interval_us(self, msg_id: int, interval_us: float, t: float) -> bool:
-        """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval [us]."""
+    def set_interval_us(
+        self, msg_id: int, interval_us: float, t: float, other_links_hz: float = 0.0
+    ) -> bool:
+        """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval [us].
+        ``other_links_hz``: what the other links send [msg/s], for the budget."""
         if msg_id not in STREAMS or not math.isfinite(interval_us):
             return False
         if interval_us > MAX_INTERVAL_US:  # MESSAGE_INTERVAL.interval_us is an int32
@@ -95,10 +151,10 @@ class TelemetryScheduler:
             new = self.default_interval_s[msg_id]
         else:
             new = max(interval_us * 1e-6, 1e-4)
-        old_total = self.total_rate_hz()
+        old_total = self.total_rate_hz() + other_links_hz
         proposed = dict(self.interval_s)
         proposed[msg_id] = new
-        if self.total_rate_hz(proposed) > max(MAX_TOTAL_RATE_HZ, old_total):
+        if self.total_rate_hz(proposed) + other_links_hz > max(MAX_TOTAL_RATE_HZ, old_total):
             return False  # telemetry budget: a client cannot make the vehicle flood
         self.interval_s[msg_id] = new
         self.next_due[msg_id] = t
@@ -135,6 +191,7 @@ class Status:
     system_status: int
     landed_state: int
     prearm_ok: bool
+    thrust_norm: float = 0.0  # collective thrust command / maximum thrust (VFR_HUD)
 
 
 class TelemetryBuilder:
@@ -163,13 +220,7 @@ class TelemetryBuilder:
         )
 
     def autopilot_version(self) -> M.MAVLink_message:
-        caps = (
-            M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-            | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-            | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-            | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-        )
+        caps = AUTOPILOT_CAPABILITIES
         version = (1 << 24) | (15 << 16) | (0 << 8) | 255  # "1.15.0 release"
         return M.MAVLink_autopilot_version_message(
             caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1, [0] * 18
@@ -253,6 +304,16 @@ class TelemetryBuilder:
             rpm = [w * 60.0 / (2.0 * math.pi) for w in s.rotor_rad_s]
             return M.MAVLink_actuator_output_status_message(
                 t_us, (1 << len(rpm)) - 1, rpm + [0.0] * (32 - len(rpm))
+            )
+        if msg_id == M.MAVLINK_MSG_ID_VFR_HUD:
+            # as PX4's VFR_HUD stream (streams/VFR_HUD.hpp, commit 6e654789): airspeed 0
+            # (no airspeed sensor), ground speed, heading [deg] in [0, 360), throttle =
+            # 100 |thrust setpoint| when armed, AMSL altitude, climb rate = -vz
+            yaw = euler_from_quat(s.q_ned_frd)[2]
+            hdg = int(math.degrees(yaw % (2.0 * math.pi))) % 360
+            throttle = int(100.0 * st.thrust_norm) if st.armed else 0
+            return M.MAVLink_vfr_hud_message(
+                0.0, math.hypot(vn, ve), hdg, max(0, min(throttle, 100)), self.alt0 - d, -vd
             )
         raise KeyError(msg_id)
 

@@ -244,9 +244,9 @@ def test_landed_state_takeoff_land_and_auto_disarm(vehicle_and_client):
     t0 = time.monotonic()
     hb = c.recv("HEARTBEAT", 4.0, lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
     assert hb is not None and 1.3 <= time.monotonic() - t0 <= 2.2
-    # fly: takeoff to 1 m AMSL-relative (p7 is AMSL: home 488 m)
+    # fly: takeoff to 490.5 m AMSL (p7 is AMSL: home 488 m; MIS_TAKEOFF_ALT 2.5 m minimum)
     assert c.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-    ack = c.command_long(M.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, 489.0)
+    ack = c.command_long(M.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, 490.5)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     ess = c.recv("EXTENDED_SYS_STATE", 2.0, lambda m: m.landed_state != 1)
     assert ess.landed_state in (M.MAV_LANDED_STATE_TAKEOFF, M.MAV_LANDED_STATE_IN_AIR)
@@ -254,7 +254,7 @@ def test_landed_state_takeoff_land_and_auto_disarm(vehicle_and_client):
     assert hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     c.drain()
     lp = c.recv("LOCAL_POSITION_NED", 1.0)
-    assert -1.15 <= lp.z <= -0.85
+    assert -2.65 <= lp.z <= -2.35
     assert c.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == (
         M.MAV_RESULT_TEMPORARILY_REJECTED  # not landed
     )

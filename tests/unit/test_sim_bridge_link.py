@@ -107,7 +107,7 @@ def test_fast_drop_ids_match_the_handled_message_types():
     ids = {getattr(mavlink, f"MAVLINK_MSG_ID_{t}") for t in SETPOINT_TYPES}
     assert ids == SETPOINT_IDS
     names = ("COMMAND_LONG", "COMMAND_INT", "TIMESYNC", "PING", "PARAM_REQUEST_LIST",
-             "PARAM_REQUEST_READ", "PARAM_SET")  # fmt: skip
+             "PARAM_REQUEST_READ", "PARAM_SET", "FILE_TRANSFER_PROTOCOL")  # fmt: skip
     assert HANDLED_IDS == ids | {getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names}
 
 
