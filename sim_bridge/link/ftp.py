@@ -12,17 +12,19 @@ request's opcode, opcode ACK (128) or NAK (129), size 1 and data[0] = the error 
 (size 2 with errno in data[1] for FailErrno). A request repeated with the same
 sequence number (its reply was lost) is answered with the same reply, as PX4 does.
 
-| request | reply (PX4 with no such file) |
-| --- | --- |
-| None (0), ResetSessions (2) | ACK |
-| TerminateSession (1), ReadFile (5), BurstReadFile (15), WriteFile (7) | NAK InvalidSession (4): no session is ever open |
-| ListDirectory (3), OpenFileRO (4), RemoveFile (8), RemoveDirectory (10), TruncateFile (12), Rename (13), CalcFileCRC32 (14) | NAK FileNotFound (10) (PX4: stat/open ENOENT) |
-| CreateFile (6), OpenFileWO (11), CreateDirectory (9) | NAK FailErrno (2), errno EROFS (30): nothing can be written |
-| size > 239 | NAK InvalidDataSize (3) |
-| any other opcode | NAK UnknownCommand (7) |
+- None (0), ResetSessions (2): ACK;
+- TerminateSession (1), ReadFile (5), BurstReadFile (15), WriteFile (7): NAK
+  InvalidSession (4): no session is ever open;
+- ListDirectory (3), OpenFileRO (4), RemoveFile (8), RemoveDirectory (10),
+  TruncateFile (12), Rename (13), CalcFileCRC32 (14): NAK FileNotFound (10) (PX4:
+  stat/open fails with ENOENT);
+- CreateFile (6), OpenFileWO (11), CreateDirectory (9): NAK FailErrno (2) with errno
+  EROFS (30): nothing can be written;
+- size > 239: NAK InvalidDataSize (3); any other opcode: NAK UnknownCommand (7).
 
-PX4 since 2026 also serves ``@PARAM/param.pck`` (mavlink_ftp_param.cpp); PX4 releases
-up to 1.16 answer it FileNotFound, as here.
+PX4's main branch serves ``@PARAM/param.pck`` since 2026 (mavlink_ftp_param.cpp,
+commit 2c182b74); the file server read here (commit 85e60904) answers it
+FileNotFound, as this one does (not checked against a PX4 release tag).
 """
 
 from __future__ import annotations
