@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import IO
 
 from quadcore.tlog import TlogWriter
+from sim_bridge.ulog_topics import VehicleULog
 
 TRUTH_COLUMNS = (
     ["t_s", "mode", "armed", "landed"]
@@ -74,24 +75,29 @@ class TruthWriter:
 
 
 class Logs:
-    """Both logs in one directory: ``sim_bridge.tlog`` and ``truth.csv``."""
+    """The logs in one directory: ``sim_bridge.tlog``, ``truth.csv`` and the ULog
+    ``sim_bridge.ulg`` (sim_bridge/ulog_topics.py)."""
 
     def __init__(self, directory: str | Path) -> None:
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         self.tlog = TlogWriter(d / "sim_bridge.tlog")
         self.truth = TruthWriter(d / "truth.csv")
+        self.ulog = VehicleULog(d / "sim_bridge.ulg")
 
     def drain(self) -> None:
         """Format and write what is queued (no OS flush): call when idle."""
         self.tlog.drain()
         self.truth.drain()
+        self.ulog.drain()
 
     def flush(self) -> None:
         self.tlog.flush()
         self.truth.flush()
+        self.ulog.flush()
 
     def close(self) -> None:
         self.flush()
         self.tlog.close()
         self.truth.close()
+        self.ulog.close()

@@ -236,6 +236,7 @@ class Runner:
             self.logs.truth.write(
                 v.t_s, c.mode.label, c.armed, v.landed, v.x, tuple(v.w_cmd), tuple(v.dist)
             )
+            self.logs.ulog.sample(v, self.server)
 
     def run(self) -> None:
         gc.collect()

@@ -126,6 +126,7 @@ class VehicleServer:
         self._owner_addr: Address | None = None  # the link OFFBOARD was claimed on
         self._rx_addr: Address | None = None  # the link of the message being handled
         self._statustext_id = 0  # the id of the last multi-chunk STATUSTEXT
+        self.log_texts: list[tuple[int, str]] | None = None  # [] once a log wants them
         self._last_shown = self._shown()
         self._snap: Snapshot | None = None
 
@@ -159,6 +160,8 @@ class VehicleServer:
         sends it), the last one NUL-padded: an empty last chunk follows a text whose
         length is a multiple of 50, so that a receiver knows it is complete. A text
         that fits in one chunk has id 0 ("the only chunk", the spec's meaning)."""
+        if self.log_texts is not None and len(self.log_texts) < 1000:
+            self.log_texts.append((severity, text))
         raw = text.encode()
         if len(raw) <= STATUSTEXT_CHUNK:
             self.outbox.append(M.MAVLink_statustext_message(severity, raw, 0, 0))
@@ -209,6 +212,13 @@ class VehicleServer:
                         snap = self.snapshot()
                     msg = built[m] = self.builder.stream(m, snap or self.snapshot(), st)
                 self.streams.append((msg, addr))
+
+    def drain_log_texts(self) -> list[tuple[int, str]]:
+        """The (severity, text) of the STATUSTEXTs since the last call (for a log)."""
+        out = self.log_texts or []
+        if out:
+            self.log_texts = []
+        return out
 
     def take_streams(self) -> list[tuple[M.MAVLink_message, Address | None]]:
         """The (message, link) pairs queued by :meth:`telemetry`, emptied."""
