@@ -40,9 +40,10 @@ def test_main_command_ulog_opens_with_pyulog_and_equals_truth(tmp_path):
     path = r.run_dir / "vehicle" / "sim_bridge.ulg"
     info = subprocess.run([_ulog_info(), str(path)], capture_output=True, text=True, timeout=60)
     assert info.returncode == 0, info.stderr
-    for name in ("sys_name: sim_bridge", "sim_truth", "vehicle_local_position ",
-                 "vehicle_attitude ", "vehicle_angular_velocity ", "actuator_motors",
-                 "vehicle_rates_setpoint", "vehicle_attitude_setpoint", "vehicle_status"):  # fmt: skip
+    names = ("sys_name: sim_bridge", "sim_truth", "vehicle_local_position ",
+             "vehicle_attitude ", "vehicle_angular_velocity ", "actuator_motors",
+             "vehicle_rates_setpoint", "vehicle_attitude_setpoint", "vehicle_status")  # fmt: skip
+    for name in names:
         assert name in info.stdout, (name, info.stdout)
     log = pyulog.ULog(str(path))
     topics = {d.name: d.data for d in log.data_list}
