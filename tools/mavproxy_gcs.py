@@ -295,15 +295,52 @@ def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
     return {"rc": proc.returncode, "gcs_interval_ack": result, "stderr_tail": stderr[-1500:]}
 
 
+def markdown(res: dict, label: str) -> str:
+    """The figures as one Markdown line between ``mavproxy-gcs-LABEL`` markers."""
+    p, lb = res["params"], res["link_before"]
+    line = (
+        f"{res['date_utc']}, {label}: MAVProxy 1.8.75 received {p['count']} parameters "
+        f"{p['fetch_s']:.1f} s after it saw the vehicle ({res['ftp_timeouts']} FTP timeouts "
+        f"printed); `link` after ~2 s: {lb['packets']} packets, {lb['lost']} lost, "
+        f"{lb['loss_pct']:.1f} % loss"
+    )
+    if "link_after" in res:
+        la = res["link_after"]
+        line += f"; after the whole session: {la['packets']} packets, {la['lost']} lost"
+    if "gcs_rates_in_offboard_hz" in res:
+        g = res["gcs_rates_in_offboard_hz"]
+        line += (
+            f"; received by the GCS while offboard flew ({g['seconds']:.1f} s): ATTITUDE "
+            f"{g['ATTITUDE']:.1f} Hz, GLOBAL_POSITION_INT {g['GLOBAL_POSITION_INT']:.1f} Hz, "
+            f"LOCAL_POSITION_NED {g['LOCAL_POSITION_NED']:.1f} Hz (10 Hz requested), "
+            f"VFR_HUD {g['VFR_HUD']:.1f} Hz"
+        )
+    return f"<!-- mavproxy-gcs-{label}: begin (tools/mavproxy_gcs.py) -->\n{line}.\n" + (
+        f"<!-- mavproxy-gcs-{label}: end -->"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="runs/mavproxy_gcs", help="work folder")
     ap.add_argument("--offboard", action="store_true", help="also fly offboard on the API port")
     ap.add_argument("--connect-only", action="store_true", help="connect, parameters, loss")
+    ap.add_argument("--doc", metavar="FILE", help="write the figures into this Markdown file")
+    ap.add_argument("--label", default="after", help="which block of --doc (before/after)")
     args = ap.parse_args(argv)
     res = run_session(Path(args.out), offboard=args.offboard, connect_only=args.connect_only)
     res["date_utc"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     print(json.dumps(res, indent=2, default=str))
+    if args.doc:
+        begin = f"<!-- mavproxy-gcs-{args.label}: begin (tools/mavproxy_gcs.py) -->"
+        end = f"<!-- mavproxy-gcs-{args.label}: end -->"
+        doc = Path(args.doc)
+        text = doc.read_text()
+        if begin not in text or end not in text:
+            print(f"mavproxy_gcs: {doc} has no {begin} ... {end} block", file=sys.stderr)
+            return 2
+        head, rest = text.split(begin, 1)
+        doc.write_text(head + markdown(res, args.label) + rest.split(end, 1)[1])
     return 0
 
 

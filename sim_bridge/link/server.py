@@ -103,7 +103,7 @@ class VehicleServer:
             (link.peer_address, link.gcs_port) if link.gcs_port else None
         )
         self.links: dict[Address | None, TelemetryScheduler] = {}
-        self.scheduler = self.link((link.peer_address, link.api_port))  # the API link
+        self.link((link.peer_address, link.api_port))  # the API link's, from the start
         self.builder = TelemetryBuilder(
             M.MAVLink(None, SYSID, COMPID),
             cfg.fc.home_lat_deg,
