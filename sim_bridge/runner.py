@@ -167,6 +167,8 @@ class Runner:
         every link."""
         outbox, self.server.outbox = self.server.outbox, []
         streams = self.server.take_streams()
+        if not (outbox or streams or self._directed or self.downlink.queue):
+            return  # most physics ticks: nothing due
         if self.codec.signing is not None and (outbox or streams):
             self.codec.signing.advance_clock(self.unix_time())
         # replies first (an ACK precedes the HEARTBEAT it causes), then the streams;

@@ -133,6 +133,7 @@ class TelemetryScheduler:
         self.interval_s = dict(self.default_interval_s)
         self.next_due = {m: 0.0 for m in STREAMS}
         self._active = [m for m, i in self.interval_s.items() if i is not None]
+        self._earliest = 0.0  # no stream is due before this time
 
     def set_interval_us(
         self, msg_id: int, interval_us: float, t: float, other_links_hz: float = 0.0
@@ -159,7 +160,13 @@ class TelemetryScheduler:
         self.interval_s[msg_id] = new
         self.next_due[msg_id] = t
         self._active = [m for m, i in self.interval_s.items() if i is not None]
+        self._earliest = min(t, self._earliest)
         return True
+
+    def restart(self, t: float) -> None:
+        """Every stream due at t (as at start)."""
+        self.next_due = dict.fromkeys(self.next_due, t)
+        self._earliest = t
 
     def total_rate_hz(self, intervals: dict[int, float | None] | None = None) -> float:
         """Messages per second of all streams (each at most once per 1 ms tick)."""
@@ -171,8 +178,10 @@ class TelemetryScheduler:
         return -1 if i is None else round(i * 1e6)
 
     def due(self, t: float) -> list[int]:
-        out = []
         eps = 1e-9
+        if t + eps < self._earliest:  # most ticks: nothing due (one comparison)
+            return []
+        out = []
         for m in self._active:
             nd = self.next_due[m]
             if t + eps >= nd:
@@ -181,6 +190,8 @@ class TelemetryScheduler:
                 if nd <= t + eps:  # fell behind (or the rate exceeds the tick rate)
                     nd = t + self.interval_s[m]
                 self.next_due[m] = nd
+        nd = self.next_due
+        self._earliest = min((nd[m] for m in self._active), default=math.inf)
         return out
 
 

@@ -164,7 +164,7 @@ def test_offboard_process_killed_mid_flight_vehicle_fails_safe(tmp_path):
         assert hb.system_status == M.MAV_STATE_CRITICAL
         assert 0.9 <= t_fs <= 1.5, t_fs  # test-side view, with scheduling slack
         mon.collect(0.5)
-        lp = mon.recv("LOCAL_POSITION_NED", 1.0)
+        lp = mon.recv("LOCAL_POSITION_NED", 2.5)  # the GCS link: 1 Hz (PX4 normal mode)
         assert lp.z < -1.0  # still flying, holding
         assert sim.stop() == 0
     finally:

@@ -77,7 +77,7 @@ def test_offboard_codec_sequence_advances_and_wraps():
 
 def _rates(srv: VehicleServer, addr, seconds: float = 2.0) -> dict[int, float]:  # noqa: ANN001
     sched = copy.deepcopy(srv.link(addr))  # the link's intervals, counted from t = 0
-    sched.next_due = dict.fromkeys(sched.next_due, 0.0)
+    sched.restart(0.0)
     n: dict[int, int] = {}
     for k in range(round(seconds * 1000)):
         for m in sched.due(k / 1000):
