@@ -257,8 +257,8 @@ def run_session(workdir: Path, offboard: bool = True, connect_only: bool = False
             _o, err = sim.communicate()
         out["sim_rc"] = sim.returncode
         out["sim_stderr_tail"] = err[-2000:]
-    out["ftp_timeouts"] = console.count("FTP: request timed out")
-    out["mode_name_errors"] = console.count("required argument is not a float")
+        out["ftp_timeouts"] = console.count("FTP: request timed out")
+        out["mode_name_errors"] = console.count("required argument is not a float")
     tlog = state / "mav.tlog"
     if offboard and tlog.exists():
         names = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD")
@@ -276,8 +276,16 @@ def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
     scen["duration_s"] = 6.0
     scen_path = workdir / "scenario_6s.yaml"
     scen_path.write_text(yaml.safe_dump(scen))
+    # offboard's own staleness bounds relaxed for a shared 2-core machine (what is
+    # tested here is the GCS's link, not offboard's timing: tests/integration/
+    # test_offboard_realtime.py holds that)
+    ocfg = yaml.safe_load((REPO / "configs/offboard/default.yaml").read_text())
+    ocfg["session"]["link_timeout_s"], ocfg["session"]["stale_abort_s"] = 2.0, 1.5
+    cfg_path = workdir / "offboard.yaml"
+    cfg_path.write_text(yaml.safe_dump(ocfg))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "offboard", "--vehicle", "external", "--udp", str(api),
+        [sys.executable, "-m", "offboard", "--config", str(cfg_path), "--vehicle", "external",
+         "--udp", str(api),
          "--output", "attitude", "--rate-hz", "100", "--scenario", str(scen_path),
          "--log-dir", str(workdir / "offboard"), "--no-figures"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -310,6 +318,8 @@ def markdown(res: dict, label: str) -> str:
     if "gcs_rates_in_offboard_hz" in res:
         g = res["gcs_rates_in_offboard_hz"]
         line += (
+            f"; offboard exit code {res['offboard']['rc']}, GCS stream request "
+            f"{res['offboard']['gcs_interval_ack']}"
             f"; received by the GCS while offboard flew ({g['seconds']:.1f} s): ATTITUDE "
             f"{g['ATTITUDE']:.1f} Hz, GLOBAL_POSITION_INT {g['GLOBAL_POSITION_INT']:.1f} Hz, "
             f"LOCAL_POSITION_NED {g['LOCAL_POSITION_NED']:.1f} Hz (10 Hz requested), "
