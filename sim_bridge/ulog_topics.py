@@ -15,7 +15,8 @@ plus the truth.
   loops' setpoints (NaN when a direct level, motors or thrust_torque, bypasses them);
 - vehicle_status (on change, and every 1 s): arming_state, nav_state (PX4's numbers),
   failsafe;
-- sim_truth (every truth row): every numeric truth.csv column under its name, float64
+- sim_truth (every truth row): truth.csv's state, rotor command and disturbance
+  columns under their names (TRUTH_STATE, TRUTH_DISTURBANCE), float64
   (world ENU / body FLU).
 
 A published-state topic is logged at the first truth row at or after its due time
