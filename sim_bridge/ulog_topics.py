@@ -111,6 +111,16 @@ _DIRECT = (MotorsSetpoint, ThrustTorqueSetpoint)  # levels with no rate/attitude
 _NAN3, _NAN4, _NAN8, _NAN12 = (NAN,) * 3, (NAN,) * 4, (NAN,) * 8, (NAN,) * 12
 
 
+def _take(due: list[int], i: int, t_us: int) -> bool:
+    """Is topic i due at t_us? If so its next time, on its interval's grid (so that
+    the 4 ms truth rows give the topic its rate on average) unless it fell behind."""
+    if t_us < due[i]:
+        return False
+    d = due[i] + INTERVAL_US[i]
+    due[i] = d if d > t_us else t_us + INTERVAL_US[i]
+    return True
+
+
 def _yaw(q: tuple[float, float, float, float]) -> float:
     """Z-Y-X yaw of q_ned_frd [rad], as vehicle_local_position.heading."""
     return math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
@@ -159,49 +169,48 @@ class VehicleULog:
             )
         due = self._due
         w(TRUTH, (t_us, *v.x[:17], *v.w_cmd, *v.dist))
-        if t_us >= due[ATT_GT]:  # the groundtruth topics
-            due[ATT_GT] = t_us + INTERVAL_US[ATT_GT]
-            st = v.state_ned()
-            w(ATT_GT, (t_us, t_us, *st.q_ned_frd))
-            if t_us >= due[RATES_GT]:
-                due[RATES_GT] = t_us + INTERVAL_US[RATES_GT]
+        if t_us >= due[ATT_GT] or t_us >= due[RATES_GT] or t_us >= due[LPOS_GT]:
+            st = v.state_ned()  # the groundtruth topics
+            if _take(due, ATT_GT, t_us):
+                w(ATT_GT, (t_us, t_us, *st.q_ned_frd))
+            if _take(due, RATES_GT, t_us):
                 w(RATES_GT, (t_us, t_us, *st.omega_frd_rad_s))
-            if t_us >= due[LPOS_GT]:
-                due[LPOS_GT] = t_us + INTERVAL_US[LPOS_GT]
+            if _take(due, LPOS_GT, t_us):
                 w(LPOS_GT, (t_us, t_us, True, True, True, True, *st.pos_ned_m, *st.vel_ned_m_s,
                             _yaw(st.q_ned_frd), *self._ref))  # fmt: skip
         snap = server.last_snapshot  # the newest published state, if one was built
-        if snap is not None and snap.t_s != self._snap_t and t_us >= due[RATES]:
+        if (
+            snap is not None
+            and snap.t_s != self._snap_t
+            and (t_us >= due[RATES] or t_us >= due[ATT] or t_us >= due[LPOS])
+        ):
             self._snap_t = snap.t_s
             s_us = round(snap.t_s * 1e6)
-            due[RATES] = t_us + INTERVAL_US[RATES]
-            w(RATES, (s_us, s_us, *snap.omega_frd_rad_s))
-            if t_us >= due[ATT]:
-                due[ATT] = t_us + INTERVAL_US[ATT]
+            if _take(due, RATES, t_us):
+                w(RATES, (s_us, s_us, *snap.omega_frd_rad_s))
+            if _take(due, ATT, t_us):
                 w(ATT, (s_us, s_us, *snap.q_ned_frd))
-            if t_us >= due[LPOS]:
-                due[LPOS] = t_us + INTERVAL_US[LPOS]
+            if _take(due, LPOS, t_us):
                 w(LPOS, (s_us, s_us, True, True, True, True, *snap.pos_ned_m, *snap.vel_ned_m_s,
                          _yaw(snap.q_ned_frd), *self._ref))  # fmt: skip
         c = v.commander
-        if t_us >= due[MOTORS]:  # actuator_motors and the setpoints (same or longer intervals)
-            due[MOTORS] = t_us + INTERVAL_US[MOTORS]
-            if c.armed:
-                lo, span = self._w_min, self._w_span
-                w(MOTORS, (t_us, t_us, 0, *[(wi - lo) / span for wi in v.w_cmd], *_NAN8))
-            else:
-                w(MOTORS, (t_us, t_us, 0, *_NAN12))
+        if t_us >= due[MOTORS] or t_us >= due[ATT_SP]:  # actuator_motors and the setpoints
             ob = v.onboard
             loops = c.armed and not (c.mode is Mode.OFFBOARD and isinstance(v.setpoint, _DIRECT))
             thrust = (0.0, 0.0, -ob.thrust_norm) if loops else _NAN3
-            w(RATES_SP, (t_us, *(ob.rate_sp if loops else _NAN3), *thrust, False))
-            if t_us >= due[ATT_SP]:
-                due[ATT_SP] = t_us + INTERVAL_US[ATT_SP]
+            if _take(due, MOTORS, t_us):  # and vehicle_rates_setpoint (the same interval)
+                if c.armed:
+                    lo, span = self._w_min, self._w_span
+                    w(MOTORS, (t_us, t_us, 0, *[(wi - lo) / span for wi in v.w_cmd], *_NAN8))
+                else:
+                    w(MOTORS, (t_us, t_us, 0, *_NAN12))
+                w(RATES_SP, (t_us, *(ob.rate_sp if loops else _NAN3), *thrust, False))
+            if _take(due, ATT_SP, t_us):
                 qsp = ob.q_sp if loops and ob.q_sp is not None else _NAN4
                 w(ATT_SP, (t_us, ob.yaw_ff if loops else NAN, *qsp, *thrust, False))
         status = (c.armed, c.mode, c.failsafe)
         if status != self._status or t_us >= due[STATUS]:
-            due[STATUS] = t_us + INTERVAL_US[STATUS]
+            due[STATUS] = t_us + INTERVAL_US[STATUS]  # on change, else once a second
             if c.armed and not v.landed and self._takeoff_us == 0:
                 self._takeoff_us = t_us
             self._status = status
