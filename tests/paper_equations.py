@@ -56,9 +56,7 @@ def torque_for(
     return J @ np.asarray(alpha, dtype=float) + np.cross(w, J @ w) + np.cross(w, h)
 
 
-def rk4(
-    f: Callable[[np.ndarray], np.ndarray], y0, duration: float, n: int = 400
-) -> np.ndarray:
+def rk4(f: Callable[[np.ndarray], np.ndarray], y0, duration: float, n: int = 100) -> np.ndarray:
     """Classic RK4 of y' = f(y) over ``duration`` in n steps (autonomous: every
     input is held, as the controllers hold theirs over a period)."""
     y = np.asarray(y0, dtype=float)

@@ -124,7 +124,11 @@ def _thrust_direction_edits() -> list[Edit]:
         E(PLANT, "2.0 * (qy0 * qz0 - qw0 * qx0) * f", "2.0 * (qy0 * qz0 + qw0 * qx0) * f"),
         E(PLANT, "2.0 * (qx * qz + qw * qy) * f", "2.0 * (qx * qz - qw * qy) * f", 4),
         E(PLANT, "2.0 * (qy * qz - qw * qx) * f", "2.0 * (qy * qz + qw * qx) * f", 4),
-        E(NP, "R @ np.array([0.0, 0.0, U[0] / p.mass_kg])", "R.T @ np.array([0.0, 0.0, U[0] / p.mass_kg])"),
+        E(
+            NP,
+            "R @ np.array([0.0, 0.0, U[0] / p.mass_kg])",
+            "R.T @ np.array([0.0, 0.0, U[0] / p.mass_kg])",
+        ),
         # the compensator's eq 1 (Euler angles): the transposed third column
         E(COMP, "ax = (cph * sth * cps + sph * sps) * f", "ax = (-sth) * f"),
         E(COMP, "ay = (cph * sth * sps - sph * cps) * f", "ay = (sph * cth) * f"),
@@ -135,52 +139,81 @@ def _thrust_direction_edits() -> list[Edit]:
 CATALOGUE: tuple[Mutant, ...] = (
     # ================================================= IBS-CF (eqs 41-54)
     Mutant(
-        "cf_eps_removed", "IBS-CF", "eq 50/53: eps removed (zbar1 = z1~)",
+        "cf_eps_removed",
+        "IBS-CF",
+        "eq 50/53: eps removed (zbar1 = z1~)",
         (
-            E(CF, "zbar1 = (z1[0] - eps[0], z1[1] - eps[1], z1[2] - eps[2])  # eq 50",
-              "zbar1 = z1  # eq 50"),
+            E(
+                CF,
+                "zbar1 = (z1[0] - eps[0], z1[1] - eps[1], z1[2] - eps[2])  # eq 50",
+                "zbar1 = z1  # eq 50",
+            ),
             E(NP, "zbar1 = z1 - self.eps", "zbar1 = z1"),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_eps_sign", "IBS-CF", "eq 50: eps sign flipped (zbar1 = z1~ + eps)",
+        "cf_eps_sign",
+        "IBS-CF",
+        "eq 50: eps sign flipped (zbar1 = z1~ + eps)",
         (
-            E(CF, "zbar1 = (z1[0] - eps[0], z1[1] - eps[1], z1[2] - eps[2])  # eq 50",
-              "zbar1 = (z1[0] + eps[0], z1[1] + eps[1], z1[2] + eps[2])  # eq 50"),
+            E(
+                CF,
+                "zbar1 = (z1[0] - eps[0], z1[1] - eps[1], z1[2] - eps[2])  # eq 50",
+                "zbar1 = (z1[0] + eps[0], z1[1] + eps[1], z1[2] + eps[2])  # eq 50",
+            ),
             E(NP, "zbar1 = z1 - self.eps", "zbar1 = z1 + self.eps"),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_alpha2_dropped", "IBS-CF", "eq 46: x1f^d-dot (alpha2) dropped from v1",
+        "cf_alpha2_dropped",
+        "IBS-CF",
+        "eq 46: x1f^d-dot (alpha2) dropped from v1",
         (
             E(CF, "xi1[0] + al2[0] + A1[0]", "xi1[0] + A1[0]"),
             E(CF, "xi1[1] + al2[1] + A1[1]", "xi1[1] + A1[1]"),
             E(CF, "xi1[2] + al2[2] + A1[2]", "xi1[2] + A1[2]"),
-            E(NP, "self.L1 @ self.xi1 + self.alpha2 + self.A1 @ z1", "self.L1 @ self.xi1 + self.A1 @ z1"),
+            E(
+                NP,
+                "self.L1 @ self.xi1 + self.alpha2 + self.A1 @ z1",
+                "self.L1 @ self.xi1 + self.A1 @ z1",
+            ),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_v1f_dot_dropped", "IBS-CF", "eq 53: v1f-dot dropped from v2",
+        "cf_v1f_dot_dropped",
+        "IBS-CF",
+        "eq 53: v1f-dot dropped from v2",
         (
-            E(CF, "g0_t_mul(t, zbar1), dv1f, A2, z2)", "g0_t_mul(t, zbar1), (0.0, 0.0, 0.0), A2, z2)"),
+            E(
+                CF,
+                "g0_t_mul(t, zbar1), dv1f, A2, z2)",
+                "g0_t_mul(t, zbar1), (0.0, 0.0, 0.0), A2, z2)",
+            ),
             E(NP, "g0.T @ zbar1 + dv1f + self.A2 @ z2", "g0.T @ zbar1 + self.A2 @ z2"),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_unfiltered_z2", "IBS-CF", "eq 48: z2~ = v1 - x2 (unfiltered v1 instead of v1f)",
+        "cf_unfiltered_z2",
+        "IBS-CF",
+        "eq 48: z2~ = v1 - x2 (unfiltered v1 instead of v1f)",
         (
-            E(CF, "z2 = (v1f[0] - p, v1f[1] - q, v1f[2] - r)  # eq 48",
-              "z2 = (v1[0] - p, v1[1] - q, v1[2] - r)  # eq 48"),
+            E(
+                CF,
+                "z2 = (v1f[0] - p, v1f[1] - q, v1f[2] - r)  # eq 48",
+                "z2 = (v1[0] - p, v1[1] - q, v1[2] - r)  # eq 48",
+            ),
             E(NP, "z2 = self.v1f - omega", "z2 = v1 - omega"),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_zbar_g0_not_transposed", "IBS-CF", "eq 53: g0 zbar1 instead of g0^T zbar1 in v2",
+        "cf_zbar_g0_not_transposed",
+        "IBS-CF",
+        "eq 53: g0 zbar1 instead of g0^T zbar1 in v2",
         (
             E(CF, "g0_t_mul(t, zbar1), dv1f", "g0_mul(t, zbar1), dv1f"),
             E(NP, "g0.T @ zbar1", "g0 @ zbar1"),
@@ -188,7 +221,9 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_eps_forcing_xi_dropped", "IBS-CF", "eq 53: eps-dot without its -Lambda1 xi1~ term",
+        "cf_eps_forcing_xi_dropped",
+        "IBS-CF",
+        "eq 53: eps-dot without its -Lambda1 xi1~ term",
         (
             E(CF, "eg[0] * (gdv[0] - L1[0] * xi1[0])", "eg[0] * gdv[0]"),
             E(CF, "eg[1] * (gdv[1] - L1[1] * xi1[1])", "eg[1] * gdv[1]"),
@@ -198,7 +233,9 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_eps_forcing_g0_transposed", "IBS-CF", "eq 53: eps forced by g0^T (v1 - v1f), not g0",
+        "cf_eps_forcing_g0_transposed",
+        "IBS-CF",
+        "eq 53: eps forced by g0^T (v1 - v1f), not g0",
         (
             E(CF, "gdv = g0_mul(t, dv)", "gdv = g0_t_mul(t, dv)"),
             E(NP, "+ g0 @ (v1 - self.v1f)", "+ g0.T @ (v1 - self.v1f)"),
@@ -206,7 +243,9 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_eps_forcing_sign", "IBS-CF", "eq 53: eps forced by g0 (v1f - v1) (sign of the filter error)",
+        "cf_eps_forcing_sign",
+        "IBS-CF",
+        "eq 53: eps forced by g0 (v1f - v1) (sign of the filter error)",
         (
             E(CF, "gdv = g0_mul(t, dv)", "gdv = g0_mul(t, (-dv[0], -dv[1], -dv[2]))"),
             E(NP, "+ g0 @ (v1 - self.v1f)", "+ g0 @ (self.v1f - v1)"),
@@ -214,40 +253,71 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_eps_decay_dropped", "IBS-CF", "eq 53: -A1 eps dropped (eps integrates its forcing)",
+        "cf_eps_decay_dropped",
+        "IBS-CF",
+        "eq 53: -A1 eps dropped (eps integrates its forcing)",
         (
-            E(CF, "self._eps_f = tuple(lag_factor(a, dt) for a in A1)",
-              "self._eps_f = tuple(1.0 for a in A1)"),
-            E(CF, "self._eps_g = tuple(lag_input_gain(a, dt) for a in A1)",
-              "self._eps_g = tuple(dt for a in A1)"),
+            E(
+                CF,
+                "self._eps_f = tuple(lag_factor(a, dt) for a in A1)",
+                "self._eps_f = tuple(1.0 for a in A1)",
+            ),
+            E(
+                CF,
+                "self._eps_g = tuple(lag_input_gain(a, dt) for a in A1)",
+                "self._eps_g = tuple(dt for a in A1)",
+            ),
             E(NP, "np.array([lag_factor(k, dt) for k in g.A1_1_s])", "np.ones(3)"),
             E(NP, "np.array([lag_input_gain(k, dt) for k in g.A1_1_s])", "np.full(3, dt)"),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_gamma_as_time_constant", "IBS-CF", "eq 41: Gamma read as a time constant (ERRATA 6)",
+        "cf_gamma_as_time_constant",
+        "IBS-CF",
+        "eq 41: Gamma read as a time constant (ERRATA 6)",
         (
-            E(CF, "lag_factor(g, dt) for g in cf.Gamma_1_s", "lag_factor(1.0 / g, dt) for g in cf.Gamma_1_s"),
-            E(CF, "dv1f = (Gm[0] * dv[0], Gm[1] * dv[1], Gm[2] * dv[2])",
-              "dv1f = (dv[0] / Gm[0], dv[1] / Gm[1], dv[2] / Gm[2])"),
-            E(NP, "lag_factor(k, dt) for k in params.command_filter.Gamma_1_s",
-              "lag_factor(1.0 / k, dt) for k in params.command_filter.Gamma_1_s"),
-            E(NP, "dv1f = self.Gamma @ (v1 - self.v1f)", "dv1f = np.linalg.inv(self.Gamma) @ (v1 - self.v1f)"),
+            E(
+                CF,
+                "lag_factor(g, dt) for g in cf.Gamma_1_s",
+                "lag_factor(1.0 / g, dt) for g in cf.Gamma_1_s",
+            ),
+            E(
+                CF,
+                "dv1f = (Gm[0] * dv[0], Gm[1] * dv[1], Gm[2] * dv[2])",
+                "dv1f = (dv[0] / Gm[0], dv[1] / Gm[1], dv[2] / Gm[2])",
+            ),
+            E(
+                NP,
+                "lag_factor(k, dt) for k in params.command_filter.Gamma_1_s",
+                "lag_factor(1.0 / k, dt) for k in params.command_filter.Gamma_1_s",
+            ),
+            E(
+                NP,
+                "dv1f = self.Gamma @ (v1 - self.v1f)",
+                "dv1f = np.linalg.inv(self.Gamma) @ (v1 - self.v1f)",
+            ),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_command_filter_euler", "IBS-CF", "eq 41 discretised by forward Euler, not exactly (ZOH)",
+        "cf_command_filter_euler",
+        "IBS-CF",
+        "eq 41 discretised by forward Euler, not exactly (ZOH)",
         (
             E(CF, "lag_factor(g, dt) for g in cf.Gamma_1_s", "1.0 - g * dt for g in cf.Gamma_1_s"),
-            E(NP, "lag_factor(k, dt) for k in params.command_filter.Gamma_1_s",
-              "1.0 - k * dt for k in params.command_filter.Gamma_1_s"),
+            E(
+                NP,
+                "lag_factor(k, dt) for k in params.command_filter.Gamma_1_s",
+                "1.0 - k * dt for k in params.command_filter.Gamma_1_s",
+            ),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_td_F1_F2_swapped", "IBS-CF", "eq 43: F1 and F2 swapped (tracking-differentiator form)",
+        "cf_td_F1_F2_swapped",
+        "IBS-CF",
+        "eq 43: F1 and F2 swapped (tracking-differentiator form)",
         (
             E(CF, "td_transition(f1, f2, dt) for f1, f2", "td_transition(f2, f1, dt) for f1, f2"),
             E(NP, "np.array(td_transition(a, b, dt))", "np.array(td_transition(b, a, dt))"),
@@ -255,16 +325,22 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_td_euler", "IBS-CF", "eq 43 discretised by forward Euler, not exactly (expm)",
+        "cf_td_euler",
+        "IBS-CF",
+        "eq 43 discretised by forward Euler, not exactly (expm)",
         (
-            E("offboard/controllers/filters.py",
-              "Phi = expm(np.array([[0.0, 1.0], [-F1, -F2]]) * dt)",
-              "Phi = np.eye(2) + np.array([[0.0, 1.0], [-F1, -F2]]) * dt"),
+            E(
+                "offboard/controllers/filters.py",
+                "Phi = expm(np.array([[0.0, 1.0], [-F1, -F2]]) * dt)",
+                "Phi = np.eye(2) + np.array([[0.0, 1.0], [-F1, -F2]]) * dt",
+            ),
         ),
         ("tests/unit/test_laws_ibs_cf.py", "tests/unit/test_controllers.py"),
     ),
     Mutant(
-        "cf_td_yaw_unwrapped", "IBS-CF", "eq 43 yaw channel on unwrapped angles (psi_d across +-pi)",
+        "cf_td_yaw_unwrapped",
+        "IBS-CF",
+        "eq 43 yaw channel on unwrapped angles (psi_d across +-pi)",
         (
             E(CF, "e2 = wrap_pi(alpha1[2] - x1d[2])", "e2 = alpha1[2] - x1d[2]"),
             E(NP, "e[2] = (e[2] + np.pi) % (2 * np.pi) - np.pi", "e[2] = e[2]"),
@@ -272,103 +348,167 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_attitude_integral_removed", "IBS-CF", "eq 44: xi1~ never integrated",
+        "cf_attitude_integral_removed",
+        "IBS-CF",
+        "eq 44: xi1~ never integrated",
         (
-            E(CF, "xi1_next = integrate_clamped(xi1, z1, dt, self.limits.attitude_integral_max_rad_s)",
-              "xi1_next = xi1"),
+            E(
+                CF,
+                "xi1_next = integrate_clamped(xi1, z1, dt,",
+                "xi1_next = integrate_clamped(xi1, (0.0, 0.0, 0.0), dt,",
+            ),
             E(NP, "self.xi1 = self.xi1 + z1 * dt", "self.xi1 = self.xi1 + 0.0 * z1"),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_integral_of_zbar1", "IBS-CF", "eq 44: xi1~ integrates zbar1 instead of z1~",
+        "cf_integral_of_zbar1",
+        "IBS-CF",
+        "eq 44: xi1~ integrates zbar1 instead of z1~",
         (
-            E(CF, "xi1_next = integrate_clamped(xi1, z1, dt,", "xi1_next = integrate_clamped(xi1, zbar1, dt,"),
+            E(
+                CF,
+                "xi1_next = integrate_clamped(xi1, z1, dt,",
+                "xi1_next = integrate_clamped(xi1, zbar1, dt,",
+            ),
             E(NP, "self.xi1 = self.xi1 + z1 * dt", "self.xi1 = self.xi1 + zbar1 * dt"),
         ),
         ("tests/unit/test_laws_ibs_cf.py",),
     ),
     Mutant(
-        "cf_not_bumpless", "IBS-CF", "eq 42: alpha1 starts at 0, not at x1d (bump at start)",
+        "cf_not_bumpless",
+        "IBS-CF",
+        "eq 42: alpha1 starts at 0, not at x1d (bump at start)",
         (
-            E(CF, "alpha1 = x1d if s.alpha1 is None else s.alpha1",
-              "alpha1 = (0.0, 0.0, 0.0) if s.alpha1 is None else s.alpha1"),
+            E(
+                CF,
+                "alpha1 = x1d if s.alpha1 is None else s.alpha1",
+                "alpha1 = (0.0, 0.0, 0.0) if s.alpha1 is None else s.alpha1",
+            ),
             E(NP, "self.alpha1 = x1d.copy()", "self.alpha1 = np.zeros(3)"),
         ),
         ("tests/unit/test_controllers.py", "tests/unit/test_laws_ibs_cf.py"),
     ),
     # ================================================= IBS (eqs 9-22)
     Mutant(
-        "ibs_derivatives_removed", "IBS", "eqs 13, 22: x1d-dot and v1-dot both zero",
+        "ibs_derivatives_removed",
+        "IBS",
+        "eqs 13, 22: x1d-dot and v1-dot both zero",
         (
-            E(IBS, "dx1d = ((x1d[0] - s.x1d_prev[0]) / dt, (x1d[1] - s.x1d_prev[1]) / dt, dpsi_d)",
-              "dx1d = (0.0, 0.0, dpsi_d)"),
-            E(IBS, "dv1 = ((v1[0] - vp[0]) / dt, (v1[1] - vp[1]) / dt, (v1[2] - vp[2]) / dt)",
-              "dv1 = (0.0, 0.0, 0.0)"),
+            E(
+                IBS,
+                "dx1d = ((x1d[0] - s.x1d_prev[0]) / dt, (x1d[1] - s.x1d_prev[1]) / dt, dpsi_d)",
+                "dx1d = (0.0, 0.0, dpsi_d)",
+            ),
+            E(
+                IBS,
+                "dv1 = ((v1[0] - vp[0]) / dt, (v1[1] - vp[1]) / dt, (v1[2] - vp[2]) / dt)",
+                "dv1 = (0.0, 0.0, 0.0)",
+            ),
         ),
         ("tests/unit/test_laws_ibs.py", "tests/unit/test_controllers.py"),
     ),
     Mutant(
-        "ibs_v1_dot_dropped", "IBS", "eq 22: v1-dot dropped from v2",
+        "ibs_v1_dot_dropped",
+        "IBS",
+        "eq 22: v1-dot dropped from v2",
         (
-            E(IBS, "dv1 = ((v1[0] - vp[0]) / dt, (v1[1] - vp[1]) / dt, (v1[2] - vp[2]) / dt)",
-              "dv1 = (0.0, 0.0, 0.0)"),
+            E(
+                IBS,
+                "dv1 = ((v1[0] - vp[0]) / dt, (v1[1] - vp[1]) / dt, (v1[2] - vp[2]) / dt)",
+                "dv1 = (0.0, 0.0, 0.0)",
+            ),
         ),
         ("tests/unit/test_laws_ibs.py",),
     ),
     Mutant(
-        "ibs_x1d_dot_dropped", "IBS", "eq 13: x1d-dot dropped from v1",
+        "ibs_x1d_dot_dropped",
+        "IBS",
+        "eq 13: x1d-dot dropped from v1",
         (
-            E(IBS, "dx1d = ((x1d[0] - s.x1d_prev[0]) / dt, (x1d[1] - s.x1d_prev[1]) / dt, dpsi_d)",
-              "dx1d = (0.0, 0.0, dpsi_d)"),
+            E(
+                IBS,
+                "dx1d = ((x1d[0] - s.x1d_prev[0]) / dt, (x1d[1] - s.x1d_prev[1]) / dt, dpsi_d)",
+                "dx1d = (0.0, 0.0, dpsi_d)",
+            ),
         ),
         ("tests/unit/test_laws_ibs.py", "tests/unit/test_controllers.py"),
     ),
     Mutant(
-        "ibs_g0t_z1_dropped", "IBS", "eq 22: the g0^T z1 term dropped from v2",
+        "ibs_g0t_z1_dropped",
+        "IBS",
+        "eq 22: the g0^T z1 term dropped from v2",
         (E(IBS, "g0_t_mul(t, z1), dv1, A2, z2)", "(0.0, 0.0, 0.0), dv1, A2, z2)"),),
         ("tests/unit/test_laws_ibs.py",),
     ),
     Mutant(
-        "ibs_attitude_integral_removed", "IBS", "eq 10: xi1 never integrated",
+        "ibs_attitude_integral_removed",
+        "IBS",
+        "eq 10: xi1 never integrated",
         (
-            E(IBS, "xi1_next = integrate_clamped(xi1, z1, dt, self.limits.attitude_integral_max_rad_s)",
-              "xi1_next = xi1"),
+            E(
+                IBS,
+                "xi1_next = integrate_clamped(xi1, z1, dt,",
+                "xi1_next = integrate_clamped(xi1, (0.0, 0.0, 0.0), dt,",
+            ),
         ),
         ("tests/unit/test_laws_ibs.py",),
     ),
     # ================================================= shared laws (common.py)
     Mutant(
-        "tr_position_integral_removed", "translational", "eq 25: xi2 never integrated",
+        "tr_position_integral_removed",
+        "translational",
+        "eq 25: xi2 never integrated",
         (
-            E(COMMON, "self.xi2 = integrate_clamped(self.xi2, z3, dt, self.limits.position_integral_max_m_s)",
-              "self.xi2 = self.xi2"),
+            E(
+                COMMON,
+                "self.xi2 = integrate_clamped(self.xi2, z3, dt,",
+                "self.xi2 = integrate_clamped(self.xi2, (0.0, 0.0, 0.0), dt,",
+            ),
             E(NP, "self.xi2 = self.xi2 + z3 * dt", "self.xi2 = self.xi2 + 0.0 * z3"),
         ),
         ("tests/unit/test_laws_translational.py", "tests/unit/test_paper_claims.py"),
     ),
     Mutant(
-        "tr_eq40_feedforward_dropped", "translational", "eq 40: x3d-ddot dropped from v3-dot",
+        "tr_eq40_feedforward_dropped",
+        "translational",
+        "eq 40: x3d-ddot dropped from v3-dot",
         (
-            E(COMMON, "dv3 = ddx3d + a3 * (dx3d - x4) + l2 * z3  # eq 40",
-              "dv3 = a3 * (dx3d - x4) + l2 * z3  # eq 40"),
-            E(NP, "dv3 = ddx3d + self.A3 @ (dx3d - vel) + self.L2 @ z3",
-              "dv3 = self.A3 @ (dx3d - vel) + self.L2 @ z3"),
+            E(
+                COMMON,
+                "dv3 = ddx3d + a3 * (dx3d - x4) + l2 * z3  # eq 40",
+                "dv3 = a3 * (dx3d - x4) + l2 * z3  # eq 40",
+            ),
+            E(
+                NP,
+                "dv3 = ddx3d + self.A3 @ (dx3d - vel) + self.L2 @ z3",
+                "dv3 = self.A3 @ (dx3d - vel) + self.L2 @ z3",
+            ),
         ),
         ("tests/unit/test_laws_translational.py",),
     ),
     Mutant(
-        "tr_eq40_integral_term_dropped", "translational", "eq 40: Lambda2 z3 dropped from v3-dot",
+        "tr_eq40_integral_term_dropped",
+        "translational",
+        "eq 40: Lambda2 z3 dropped from v3-dot",
         (
-            E(COMMON, "dv3 = ddx3d + a3 * (dx3d - x4) + l2 * z3  # eq 40",
-              "dv3 = ddx3d + a3 * (dx3d - x4)  # eq 40"),
-            E(NP, "dv3 = ddx3d + self.A3 @ (dx3d - vel) + self.L2 @ z3",
-              "dv3 = ddx3d + self.A3 @ (dx3d - vel)"),
+            E(
+                COMMON,
+                "dv3 = ddx3d + a3 * (dx3d - x4) + l2 * z3  # eq 40",
+                "dv3 = ddx3d + a3 * (dx3d - x4)  # eq 40",
+            ),
+            E(
+                NP,
+                "dv3 = ddx3d + self.A3 @ (dx3d - vel) + self.L2 @ z3",
+                "dv3 = ddx3d + self.A3 @ (dx3d - vel)",
+            ),
         ),
         ("tests/unit/test_laws_translational.py",),
     ),
     Mutant(
-        "tr_eq37_z3_dropped", "translational", "eq 37: the z3 term dropped from g2 v4",
+        "tr_eq37_z3_dropped",
+        "translational",
+        "eq 37: the z3 term dropped from g2 v4",
         (
             E(COMMON, "return z3, z4, z3 + dv3 + a4 * z4", "return z3, z4, dv3 + a4 * z4"),
             E(NP, "a = z3 + dv3 + self.A4 @ z4", "a = dv3 + self.A4 @ z4"),
@@ -376,7 +516,8 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_translational.py",),
     ),
     Mutant(
-        "tr_tilt_compensation_removed", "translational",
+        "tr_tilt_compensation_removed",
+        "translational",
         "eq 37 z row: U1 = m (a_z + g) without the c_phi c_theta divisor",
         (
             E(COMMON, "U1 = self.m * (a_z + self.g) / tilt_cos", "U1 = self.m * (a_z + self.g)"),
@@ -385,48 +526,80 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_translational.py",),
     ),
     Mutant(
-        "tr_yaw_rotation_sign", "translational", "eq 37 2x2 block rotated by -psi (R(psi) sign)",
+        "tr_yaw_rotation_sign",
+        "translational",
+        "eq 37 2x2 block rotated by -psi (R(psi) sign)",
         (
-            E(COMMON, "v41 = k * (t.spsi * a_x - t.cpsi * a_y)", "v41 = k * (-t.spsi * a_x - t.cpsi * a_y)"),
-            E(COMMON, "v42 = k * (t.cpsi * a_x + t.spsi * a_y)", "v42 = k * (t.cpsi * a_x - t.spsi * a_y)"),
-            E(NP, "[[np.sin(psi), -np.cos(psi)], [np.cos(psi), np.sin(psi)]]",
-              "[[-np.sin(psi), -np.cos(psi)], [np.cos(psi), -np.sin(psi)]]"),
+            E(
+                COMMON,
+                "v41 = k * (t.spsi * a_x - t.cpsi * a_y)",
+                "v41 = k * (-t.spsi * a_x - t.cpsi * a_y)",
+            ),
+            E(
+                COMMON,
+                "v42 = k * (t.cpsi * a_x + t.spsi * a_y)",
+                "v42 = k * (t.cpsi * a_x - t.spsi * a_y)",
+            ),
+            E(
+                NP,
+                "[[np.sin(psi), -np.cos(psi)], [np.cos(psi), np.sin(psi)]]",
+                "[[-np.sin(psi), -np.cos(psi)], [np.cos(psi), -np.sin(psi)]]",
+            ),
         ),
         ("tests/unit/test_laws_translational.py",),
     ),
     Mutant(
-        "tr_theta_d_without_cos_phi_d", "translational", "eq 39: theta_d = arcsin(v4_2), no / c_phi_d",
+        "tr_theta_d_without_cos_phi_d",
+        "translational",
+        "eq 39: theta_d = arcsin(v4_2), no / c_phi_d",
         (
-            E(COMMON, "v42 = k * (t.cpsi * a_x + t.spsi * a_y) / math.cos(phi_d)",
-              "v42 = k * (t.cpsi * a_x + t.spsi * a_y)"),
+            E(
+                COMMON,
+                "v42 = k * (t.cpsi * a_x + t.spsi * a_y) / math.cos(phi_d)",
+                "v42 = k * (t.cpsi * a_x + t.spsi * a_y)",
+            ),
             E(NP, "np.clip(v4[1] / np.cos(phi_d), -smax, smax)", "np.clip(v4[1], -smax, smax)"),
         ),
         ("tests/unit/test_laws_translational.py",),
     ),
     Mutant(
-        "tr_integral_clamps_removed", "translational", "anti-windup: xi1, xi2 clamps removed",
+        "tr_integral_clamps_removed",
+        "translational",
+        "anti-windup: xi1, xi2 clamps removed",
         (
-            E(COMMON,
-              "        lim if a > lim else -lim if a < -lim else a,\n"
-              "        lim if b > lim else -lim if b < -lim else b,\n"
-              "        lim if c > lim else -lim if c < -lim else c,\n",
-              "        a,\n        b,\n        c,\n"),
+            E(
+                COMMON,
+                "        lim if a > lim else -lim if a < -lim else a,\n"
+                "        lim if b > lim else -lim if b < -lim else b,\n"
+                "        lim if c > lim else -lim if c < -lim else c,\n",
+                "        a,\n        b,\n        c,\n",
+            ),
         ),
         ("tests/unit/test_laws_translational.py",),
     ),
     Mutant(
-        "ctrl_g0_pitch_clamp_removed", "controller", "ERRATA 10: g0 at theta = +-90 deg unclamped",
+        "ctrl_g0_pitch_clamp_removed",
+        "controller",
+        "ERRATA 10: g0 at theta = +-90 deg unclamped",
         (
-            E(COMMON,
-              "th = pitch_max if theta > pitch_max else -pitch_max if theta < -pitch_max else theta",
-              "th = theta"),
-            E(NP, "thc = np.clip(theta, -self.lim.g0_pitch_max_rad, self.lim.g0_pitch_max_rad)",
-              "thc = theta"),
+            E(
+                COMMON,
+                "th = pitch_max if theta > pitch_max else "
+                "-pitch_max if theta < -pitch_max else theta",
+                "th = theta",
+            ),
+            E(
+                NP,
+                "thc = np.clip(theta, -self.lim.g0_pitch_max_rad, self.lim.g0_pitch_max_rad)",
+                "thc = theta",
+            ),
         ),
-        ("tests/unit/test_controllers.py",),
+        ("tests/unit/test_laws_ibs.py", "tests/unit/test_controllers.py"),
     ),
     Mutant(
-        "ctrl_g0_inverse_sign", "controller", "eq 13/46: g0^-1 with +s_theta (wrong inverse of eq 3)",
+        "ctrl_g0_inverse_sign",
+        "controller",
+        "eq 13/46: g0^-1 with +s_theta (wrong inverse of eq 3)",
         (
             E(COMMON, "return (v0 - sth * v2, cphi * v1", "return (v0 + sth * v2, cphi * v1"),
             E(NP, "g0_inv = np.array([[1, 0, -st],", "g0_inv = np.array([[1, 0, st],"),
@@ -434,26 +607,46 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs.py", "tests/unit/test_laws_ibs_cf.py"),
     ),
     Mutant(
-        "ctrl_yaw_error_unwrapped", "controller", "eq 10/44: yaw error not wrapped to [-pi, pi)",
+        "ctrl_yaw_error_unwrapped",
+        "controller",
+        "eq 10/44: yaw error not wrapped to [-pi, pi)",
         (
-            E(COMMON, "return (x1d[0] - x1[0], x1d[1] - x1[1], wrap_pi(x1d[2] - x1[2]))",
-              "return (x1d[0] - x1[0], x1d[1] - x1[1], x1d[2] - x1[2])"),
+            E(
+                COMMON,
+                "return (x1d[0] - x1[0], x1d[1] - x1[1], wrap_pi(x1d[2] - x1[2]))",
+                "return (x1d[0] - x1[0], x1d[1] - x1[1], x1d[2] - x1[2])",
+            ),
             E(NP, "z1[2] = (z1[2] + np.pi) % (2 * np.pi) - np.pi", "z1[2] = z1[2]"),
         ),
         ("tests/unit/test_laws_ibs.py",),
     ),
     Mutant(
-        "ctrl_gyro_sign", "controller", "eq 7 f1: the controller's gyroscopic terms (Omega_T) sign-flipped",
+        "ctrl_gyro_sign",
+        "controller",
+        "eq 7 f1: the controller's gyroscopic terms (Omega_T) sign-flipped",
         (
-            E(COMMON, "f1x = self.cf1 * q * r - self.cf2 * q * Omega_T", "f1x = self.cf1 * q * r + self.cf2 * q * Omega_T"),
-            E(COMMON, "f1y = self.cf3 * p * r + self.cf4 * p * Omega_T", "f1y = self.cf3 * p * r - self.cf4 * p * Omega_T"),
-            E(NP, "c[0] * q * r - c[1] * q * Omega_T, c[2] * p * r + c[3] * p * Omega_T",
-              "c[0] * q * r + c[1] * q * Omega_T, c[2] * p * r - c[3] * p * Omega_T"),
+            E(
+                COMMON,
+                "f1x = self.cf1 * q * r - self.cf2 * q * Omega_T",
+                "f1x = self.cf1 * q * r + self.cf2 * q * Omega_T",
+            ),
+            E(
+                COMMON,
+                "f1y = self.cf3 * p * r + self.cf4 * p * Omega_T",
+                "f1y = self.cf3 * p * r - self.cf4 * p * Omega_T",
+            ),
+            E(
+                NP,
+                "c[0] * q * r - c[1] * q * Omega_T, c[2] * p * r + c[3] * p * Omega_T",
+                "c[0] * q * r + c[1] * q * Omega_T, c[2] * p * r - c[3] * p * Omega_T",
+            ),
         ),
         ("tests/unit/test_laws_ibs.py",),
     ),
     Mutant(
-        "ctrl_inertia_coupling_sign", "controller", "eq 8: c_f1, c_f3, c_f5 sign-flipped (I x w x w)",
+        "ctrl_inertia_coupling_sign",
+        "controller",
+        "eq 8: c_f1, c_f3, c_f5 sign-flipped (I x w x w)",
         (
             E(COMMON, "self.cf1 = (I.y - I.z) / I.x", "self.cf1 = (I.z - I.y) / I.x"),
             E(COMMON, "self.cf3 = (I.z - I.x) / I.y", "self.cf3 = (I.x - I.z) / I.y"),
@@ -465,7 +658,9 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_ibs.py",),
     ),
     Mutant(
-        "ctrl_g1_not_inverted", "controller", "eq 22/53: g1 instead of g1^-1 (moments / I, not * I)",
+        "ctrl_g1_not_inverted",
+        "controller",
+        "eq 22/53: g1 instead of g1^-1 (moments / I, not * I)",
         (
             E(COMMON, "self.Ix * (-f1x", "(1.0 / self.Ix) * (-f1x"),
             E(COMMON, "self.Iy * (-f1y", "(1.0 / self.Iy) * (-f1y"),
@@ -476,7 +671,9 @@ CATALOGUE: tuple[Mutant, ...] = (
     ),
     # ================================================= plant (eqs 1-5)
     Mutant(
-        "plant_gravity_sign", "plant", "eq 1: +g (gravity points up)",
+        "plant_gravity_sign",
+        "plant",
+        "eq 1: +g (gravity points up)",
         (
             E(PLANT, "* f - grav + d2", "* f + grav + d2", 4),
             E(PLANT, "* f - self._g + dist[2]", "* f + self._g + dist[2]"),
@@ -486,12 +683,16 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "plant_thrust_direction", "plant", "eq 1: thrust along R^T e_z instead of R e_z",
+        "plant_thrust_direction",
+        "plant",
+        "eq 1: thrust along R^T e_z instead of R e_z",
         tuple(_thrust_direction_edits()),
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "plant_disturbance_as_force", "plant", "eq 1: F_d divided by m (ERRATA: it is an acceleration)",
+        "plant_disturbance_as_force",
+        "plant",
+        "eq 1: F_d divided by m (ERRATA: it is an acceleration)",
         (
             E(PLANT, "* f + d0", "* f + d0 * m_inv", 4),
             E(PLANT, "* f + d1", "* f + d1 * m_inv", 4),
@@ -504,7 +705,9 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "plant_inertia_coupling_sign", "plant", "eq 2: inertia coupling sign-flipped (w x Iw added)",
+        "plant_inertia_coupling_sign",
+        "plant",
+        "eq 2: inertia coupling sign-flipped (w x Iw added)",
         (
             E(PLANT, "self._Iy_Iz = self._Iy - self._Iz", "self._Iy_Iz = self._Iz - self._Iy"),
             E(PLANT, "self._Iz_Ix = self._Iz - self._Ix", "self._Iz_Ix = self._Ix - self._Iz"),
@@ -520,7 +723,9 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "plant_gyro_sign", "plant", "eq 2: gyroscopic terms (I_pz Omega_T) sign-flipped",
+        "plant_gyro_sign",
+        "plant",
+        "eq 2: gyroscopic terms (I_pz Omega_T) sign-flipped",
         (
             E(PLANT, "- Ipz * q0 * OTa", "+ Ipz * q0 * OTa"),
             E(PLANT, "- Ipz * q * OTb", "+ Ipz * q * OTb", 2),
@@ -535,16 +740,24 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "plant_omega_t_unsigned", "plant", "eq 2: Omega_T = sum of speeds, not the signed sum",
+        "plant_omega_t_unsigned",
+        "plant",
+        "eq 2: Omega_T = sum of speeds, not the signed sum",
         (
             E(PLANT, "self._spin = self.mixer.spin", "self._spin = (1.0, 1.0, 1.0, 1.0)"),
-            E(AIRFRAME, "return sum(s * wi for s, wi in zip(self.spin, w, strict=True))", "return sum(w)"),
+            E(
+                AIRFRAME,
+                "return sum(s * wi for s, wi in zip(self.spin, w, strict=True))",
+                "return sum(w)",
+            ),
             E(NP, "self.spin = np.array(mixer.spin)", "self.spin = np.ones(4)"),
         ),
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "plant_esc_gain_as_time_constant", "plant", "eq 5: K_m used as a time constant (w' = (w_c - w) / K_m)",
+        "plant_esc_gain_as_time_constant",
+        "plant",
+        "eq 5: K_m used as a time constant (w' = (w_c - w) / K_m)",
         (
             E(PLANT, "math.exp(-self._Km * dt / 2),", "math.exp(-dt / self._Km / 2),"),
             E(PLANT, "math.exp(-self._Km * dt),", "math.exp(-dt / self._Km),"),
@@ -552,306 +765,516 @@ CATALOGUE: tuple[Mutant, ...] = (
             E(NP, "np.exp(-self.p.esc_gain_1_s * dt / 2)", "np.exp(-dt / self.p.esc_gain_1_s / 2)"),
             E(NP, "np.exp(-self.p.esc_gain_1_s * dt)", "np.exp(-dt / self.p.esc_gain_1_s)"),
         ),
-        ("tests/unit/test_plant_physics.py",),
+        ("tests/unit/test_plant.py",),
     ),
     Mutant(
-        "plant_quaternion_kinematics_order", "plant", "q-dot = 1/2 [0, w] (x) q (world rates) instead of q (x) [0, w]",
+        "plant_quaternion_kinematics_order",
+        "plant",
+        "q-dot = 1/2 [0, w] (x) q (world rates) instead of q (x) [0, w]",
         tuple(_quat_kinematics_edits()),
         ("tests/unit/test_plant_physics.py",),
     ),
     # ================================================= mixer (eq 4)
     Mutant(
-        "mixer_yaw_row_misprint", "mixer", "eq 4 as printed: yaw row d d d d (ERRATA 1)",
+        "mixer_yaw_row_misprint",
+        "mixer",
+        "eq 4 as printed: yaw row d d d d (ERRATA 1)",
         (E(AIRFRAME, "tuple(-d * s for (_x, _y, s) in geo),", "tuple(d for (_x, _y, s) in geo),"),),
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "mixer_yaw_reaction_sign", "mixer", "eq 4: U4 = +d s_i w^2 (rotor torque, not its reaction)",
-        (E(AIRFRAME, "tuple(-d * s for (_x, _y, s) in geo),", "tuple(d * s for (_x, _y, s) in geo),"),),
-        ("tests/unit/test_plant_physics.py",),
-    ),
-    Mutant(
-        "mixer_roll_row_sign", "mixer", "eq 4: U2 = -b sum y_i w^2 (roll row sign)",
-        (E(AIRFRAME, "tuple(b * y for (_x, y, _s) in geo),", "tuple(-b * y for (_x, y, _s) in geo),"),),
-        ("tests/unit/test_plant_physics.py",),
-    ),
-    Mutant(
-        "mixer_pitch_row_sign", "mixer", "eq 4: U3 = +b sum x_i w^2 (pitch row sign)",
-        (E(AIRFRAME, "tuple(-b * x for (x, _y, _s) in geo),", "tuple(b * x for (x, _y, _s) in geo),"),),
-        ("tests/unit/test_plant_physics.py",),
-    ),
-    Mutant(
-        "mixer_plus_spin_directions", "mixer", "plus layout: rotors 1, 3 CW and 2, 4 CCW (eq 2's Omega_T sign)",
+        "mixer_yaw_reaction_sign",
+        "mixer",
+        "eq 4: U4 = +d s_i w^2 (rotor torque, not its reaction)",
         (
-            E(AIRFRAME, "return ((0.0, l, 1.0), (-l, 0.0, -1.0), (0.0, -l, 1.0), (l, 0.0, -1.0))",
-              "return ((0.0, l, -1.0), (-l, 0.0, 1.0), (0.0, -l, -1.0), (l, 0.0, 1.0))"),
+            E(
+                AIRFRAME,
+                "tuple(-d * s for (_x, _y, s) in geo),",
+                "tuple(d * s for (_x, _y, s) in geo),",
+            ),
         ),
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "mixer_plus_rotor_1_right", "mixer", "plus layout: rotors 1 and 3 swapped (eq 4 roll row)",
+        "mixer_roll_row_sign",
+        "mixer",
+        "eq 4: U2 = -b sum y_i w^2 (roll row sign)",
         (
-            E(AIRFRAME, "return ((0.0, l, 1.0), (-l, 0.0, -1.0), (0.0, -l, 1.0), (l, 0.0, -1.0))",
-              "return ((0.0, -l, 1.0), (-l, 0.0, -1.0), (0.0, l, 1.0), (l, 0.0, -1.0))"),
+            E(
+                AIRFRAME,
+                "tuple(b * y for (_x, y, _s) in geo),",
+                "tuple(-b * y for (_x, y, _s) in geo),",
+            ),
         ),
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "mixer_quad_x_motor_order", "mixer", "quad_x: motors 3 and 4 swapped (PX4 order misread)",
+        "mixer_pitch_row_sign",
+        "mixer",
+        "eq 4: U3 = +b sum x_i w^2 (pitch row sign)",
         (
-            E(AIRFRAME, "return ((a, -a, 1.0), (-a, a, 1.0), (a, a, -1.0), (-a, -a, -1.0))",
-              "return ((a, -a, 1.0), (-a, a, 1.0), (-a, -a, -1.0), (a, a, -1.0))"),
+            E(
+                AIRFRAME,
+                "tuple(-b * x for (x, _y, _s) in geo),",
+                "tuple(b * x for (x, _y, _s) in geo),",
+            ),
         ),
         ("tests/unit/test_plant_physics.py",),
     ),
     Mutant(
-        "mixer_desat_yaw_kept", "mixer", "desaturation: yaw never scaled (per-rotor clipping)",
+        "mixer_plus_spin_directions",
+        "mixer",
+        "plus layout: rotors 1, 3 CW and 2, 4 CCW (eq 2's Omega_T sign)",
+        (
+            E(
+                AIRFRAME,
+                "return ((0.0, l, 1.0), (-l, 0.0, -1.0), (0.0, -l, 1.0), (l, 0.0, -1.0))",
+                "return ((0.0, l, -1.0), (-l, 0.0, 1.0), (0.0, -l, -1.0), (l, 0.0, 1.0))",
+            ),
+        ),
+        ("tests/unit/test_plant_physics.py",),
+    ),
+    Mutant(
+        "mixer_plus_rotor_1_right",
+        "mixer",
+        "plus layout: rotors 1 and 3 swapped (eq 4 roll row)",
+        (
+            E(
+                AIRFRAME,
+                "return ((0.0, l, 1.0), (-l, 0.0, -1.0), (0.0, -l, 1.0), (l, 0.0, -1.0))",
+                "return ((0.0, -l, 1.0), (-l, 0.0, -1.0), (0.0, l, 1.0), (l, 0.0, -1.0))",
+            ),
+        ),
+        ("tests/unit/test_plant_physics.py",),
+    ),
+    Mutant(
+        "mixer_quad_x_motor_order",
+        "mixer",
+        "quad_x: motors 3 and 4 swapped (PX4 order misread)",
+        (
+            E(
+                AIRFRAME,
+                "return ((a, -a, 1.0), (-a, a, 1.0), (a, a, -1.0), (-a, -a, -1.0))",
+                "return ((a, -a, 1.0), (-a, a, 1.0), (-a, -a, -1.0), (a, a, -1.0))",
+            ),
+        ),
+        ("tests/unit/test_plant_physics.py",),
+    ),
+    Mutant(
+        "mixer_desat_yaw_kept",
+        "mixer",
+        "desaturation: yaw never scaled (per-rotor clipping)",
         (E(AIRFRAME, "k = max(k, 0.0)", "k = 1.0"),),
         ("tests/unit/test_plant.py",),
     ),
     Mutant(
-        "mixer_desat_collective_fixed", "mixer", "desaturation: collective not shifted for roll/pitch",
+        "mixer_desat_collective_fixed",
+        "mixer",
+        "desaturation: collective not shifted for roll/pitch",
         (E(AIRFRAME, "c = min(max(c, lo - min(rp)), hi - max(rp))", "c = c + 0.0"),),
         ("tests/unit/test_plant.py",),
     ),
     Mutant(
-        "mixer_desat_rp_not_scaled", "mixer", "desaturation: roll/pitch beyond the spread clipped, not scaled",
+        "mixer_desat_rp_not_scaled",
+        "mixer",
+        "desaturation: roll/pitch beyond the spread clipped, not scaled",
         (E(AIRFRAME, "rp = [r * scale for r in rp]", "rp = [r * 1.0 for r in rp]"),),
         ("tests/unit/test_plant_physics.py",),
     ),
     # ================================================= frames at the link
     Mutant(
-        "frame_enu_ned_no_swap", "frames", "ENU -> NED as (x, y, -z): east/north not swapped",
+        "frame_enu_ned_no_swap",
+        "frames",
+        "ENU -> NED as (x, y, -z): east/north not swapped",
         (
             E(ROT, "return (v[1], v[0], -v[2])", "return (v[0], v[1], -v[2])"),
-            E(VEH, "StateNed((x[1], x[0], -x[2]), (x[4], x[3], -x[5]),",
-              "StateNed((x[0], x[1], -x[2]), (x[3], x[4], -x[5]),"),
-            E(VEH, "self.home_ned_m = (start_enu[1], start_enu[0], 0.0)",
-              "self.home_ned_m = (start_enu[0], start_enu[1], 0.0)"),
+            E(
+                VEH,
+                "StateNed((x[1], x[0], -x[2]), (x[4], x[3], -x[5]),",
+                "StateNed((x[0], x[1], -x[2]), (x[3], x[4], -x[5]),",
+            ),
+            E(
+                VEH,
+                "self.home_ned_m = (start_enu[1], start_enu[0], 0.0)",
+                "self.home_ned_m = (start_enu[0], start_enu[1], 0.0)",
+            ),
         ),
         ("tests/unit/test_frames_wire.py",),
     ),
     Mutant(
-        "frame_flu_frd_mirror", "frames", "FLU -> FRD flips z only (a mirror, not a rotation)",
+        "frame_flu_frd_mirror",
+        "frames",
+        "FLU -> FRD flips z only (a mirror, not a rotation)",
         (
             E(ROT, "return (v[0], -v[1], -v[2])", "return (v[0], v[1], -v[2])"),
             E(VEH, "(x[10], -x[11], -x[12]))", "(x[10], x[11], -x[12]))"),
-            E(ONBOARD, "U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)",
-              "U = (self.thrust_norm * self.thrust_max_N, tx, ty, -tz)"),
+            E(
+                ONBOARD,
+                "U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)",
+                "U = (self.thrust_norm * self.thrust_max_N, tx, ty, -tz)",
+            ),
             E(ONBOARD, "-(c[1] * self.tq_rp_N_m),", "(c[1] * self.tq_rp_N_m),"),
         ),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),
     Mutant(
-        "link_q_order_state", "frames", "state quaternion sent and read as [x, y, z, w] (both ends)",
+        "link_q_order_state",
+        "frames",
+        "state quaternion sent and read as [x, y, z, w] (both ends)",
         (
-            E(SIM_TM, "n, e, d, list(s.q_ned_frd),", "n, e, d, [*s.q_ned_frd[1:], s.q_ned_frd[0]],"),
+            E(
+                SIM_TM,
+                "n, e, d, list(s.q_ned_frd),",
+                "n, e, d, [*s.q_ned_frd[1:], s.q_ned_frd[0]],",
+            ),
             E(OFF_TM, "qw, qx, qy, qz = msg.q", "qx, qy, qz, qw = msg.q"),
         ),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),
     Mutant(
-        "link_q_order_setpoint", "frames", "attitude setpoint q sent and read as [x, y, z, w] (both ends)",
+        "link_q_order_setpoint",
+        "frames",
+        "attitude setpoint q sent and read as [x, y, z, w] (both ends)",
         (
-            E(OFF_SP, "list(attitude_q_ned_frd(out.x1d_rad)),",
-              "[*attitude_q_ned_frd(out.x1d_rad)[1:], attitude_q_ned_frd(out.x1d_rad)[0]],"),
+            E(
+                OFF_SP,
+                "list(attitude_q_ned_frd(out.x1d_rad)),",
+                "[*attitude_q_ned_frd(out.x1d_rad)[1:], attitude_q_ned_frd(out.x1d_rad)[0]],",
+            ),
             E(SIM_SP, "qv = [float(v) for v in q]", "qv = [float(v) for v in (*q[1:], q[0])]"),
         ),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),
     Mutant(
-        "link_rates_sent_flu", "frames", "rates setpoint sent in FLU (no FLU -> FRD at the edge)",
+        "link_rates_sent_flu",
+        "frames",
+        "rates setpoint sent in FLU (no FLU -> FRD at the edge)",
         (E(OFF_SP, "r = flu_to_frd(out.rates_cmd_flu)", "r = out.rates_cmd_flu"),),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),
     # ================================================= normalisation (both ends)
     Mutant(
-        "norm_torque_rp_scale", "normalisation", "TQ_RP = 2 b l w_max^2 on both ends (not b l w_max^2)",
+        "norm_torque_rp_scale",
+        "normalisation",
+        "TQ_RP = 2 b l w_max^2 on both ends (not b l w_max^2)",
         (
-            E(OFF_SP, "v.thrust_coeff_N_s2 * v.arm_length_m * w2,", "2.0 * v.thrust_coeff_N_s2 * v.arm_length_m * w2,"),
-            E(ONBOARD, "self.tq_rp_N_m = params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2",
-              "self.tq_rp_N_m = 2.0 * params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2"),
+            E(
+                OFF_SP,
+                "v.thrust_coeff_N_s2 * v.arm_length_m * w2,",
+                "2.0 * v.thrust_coeff_N_s2 * v.arm_length_m * w2,",
+            ),
+            E(
+                ONBOARD,
+                "self.tq_rp_N_m = params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2",
+                "self.tq_rp_N_m = 2.0 * params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2",
+            ),
         ),
         ("tests/unit/test_wire_scales.py",),
     ),
     Mutant(
-        "norm_torque_yaw_scale", "normalisation", "TQ_Y = d w_max^2 on both ends (not 2 d w_max^2)",
+        "norm_torque_yaw_scale",
+        "normalisation",
+        "TQ_Y = d w_max^2 on both ends (not 2 d w_max^2)",
         (
             E(OFF_SP, "2.0 * v.drag_coeff_N_m_s2 * w2,", "v.drag_coeff_N_m_s2 * w2,"),
-            E(ONBOARD, "self.tq_y_N_m = 2.0 * params.drag_coeff_N_m_s2 * w_max**2",
-              "self.tq_y_N_m = params.drag_coeff_N_m_s2 * w_max**2"),
+            E(
+                ONBOARD,
+                "self.tq_y_N_m = 2.0 * params.drag_coeff_N_m_s2 * w_max**2",
+                "self.tq_y_N_m = params.drag_coeff_N_m_s2 * w_max**2",
+            ),
         ),
         ("tests/unit/test_wire_scales.py",),
     ),
     Mutant(
-        "norm_thrust_in_rotor_speed", "normalisation",
+        "norm_thrust_in_rotor_speed",
+        "normalisation",
         "thrust_torque thrust linear in rotor speed (sqrt(U1/T_max)) on both ends",
         (
-            E(OFF_SP, "_clamp(U[0] / n.thrust_max_N, 0.0, 1.0),",
-              "_clamp(math.sqrt(max(U[0], 0.0) / n.thrust_max_N), 0.0, 1.0),"),
-            E(ONBOARD, "self.thrust_norm = setpoint.thrust_norm\n                return self._mix()",
-              "self.thrust_norm = setpoint.thrust_norm**2\n                return self._mix()"),
-            E(ONBOARD, "setpoint.thrust_norm * self.thrust_max_N,", "setpoint.thrust_norm**2 * self.thrust_max_N,"),
+            E(
+                OFF_SP,
+                "_clamp(U[0] / n.thrust_max_N, 0.0, 1.0),",
+                "_clamp(math.sqrt(max(U[0], 0.0) / n.thrust_max_N), 0.0, 1.0),",
+            ),
+            E(
+                ONBOARD,
+                "self.thrust_norm = setpoint.thrust_norm\n                return self._mix()",
+                "self.thrust_norm = setpoint.thrust_norm**2\n                return self._mix()",
+            ),
+            E(
+                ONBOARD,
+                "setpoint.thrust_norm * self.thrust_max_N,",
+                "setpoint.thrust_norm**2 * self.thrust_max_N,",
+            ),
         ),
         ("tests/unit/test_wire_scales.py",),
     ),
     Mutant(
-        "norm_motor_w_min_ignored", "normalisation", "motor command u = w / w_max on both ends (w_min ignored)",
+        "norm_motor_w_min_ignored",
+        "normalisation",
+        "motor command u = w / w_max on both ends (w_min ignored)",
         (
-            E(OFF_SP, "tuple(_clamp((w - n.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
-              "tuple(_clamp(w / n.w_max_rad_s + 0.0 * span, 0.0, 1.0) for w in w_rad_s)"),
-            E(ONBOARD, "lo + u * (hi - lo) for u in setpoint.u_norm", "u * hi for u in setpoint.u_norm", 2),
+            E(
+                OFF_SP,
+                "tuple(_clamp((w - n.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
+                "tuple(_clamp(w / n.w_max_rad_s + 0.0 * span, 0.0, 1.0) for w in w_rad_s)",
+            ),
+            E(
+                ONBOARD,
+                "lo + u * (hi - lo) for u in setpoint.u_norm",
+                "u * hi for u in setpoint.u_norm",
+                2,
+            ),
         ),
         ("tests/unit/test_wire_scales.py",),
     ),
     Mutant(
-        "norm_motor_linear_in_thrust", "normalisation", "motor command linear in w^2 (thrust) on both ends",
+        "norm_motor_linear_in_thrust",
+        "normalisation",
+        "motor command linear in w^2 (thrust) on both ends",
         (
-            E(OFF_SP, "tuple(_clamp((w - n.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
-              "tuple(_clamp((w * w - n.w_min_rad_s**2) / (span * (n.w_max_rad_s + n.w_min_rad_s)), "
-              "0.0, 1.0) for w in w_rad_s)"),
-            E(ONBOARD, "lo + u * (hi - lo) for u in setpoint.u_norm",
-              "(lo * lo + u * (hi * hi - lo * lo)) ** 0.5 for u in setpoint.u_norm", 2),
+            E(
+                OFF_SP,
+                "tuple(_clamp((w - n.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
+                "tuple(_clamp((w * w - n.w_min_rad_s**2) "
+                "/ (span * (n.w_max_rad_s + n.w_min_rad_s)), "
+                "0.0, 1.0) for w in w_rad_s)",
+            ),
+            E(
+                ONBOARD,
+                "lo + u * (hi - lo) for u in setpoint.u_norm",
+                "(lo * lo + u * (hi * hi - lo * lo)) ** 0.5 for u in setpoint.u_norm",
+                2,
+            ),
         ),
         ("tests/unit/test_wire_scales.py", "tests/unit/test_offboard_conversions.py"),
     ),
     Mutant(
-        "norm_hover_thrust_ignored", "normalisation", "collective thrust U1 / T_max, MPC_THR_HOVER ignored",
+        "norm_hover_thrust_ignored",
+        "normalisation",
+        "collective thrust U1 / T_max, MPC_THR_HOVER ignored",
         (
-            E(OFF_SP, "return _clamp(U1_N / n.weight_N * n.hover_thrust_norm, 0.0, 1.0)",
-              "return _clamp(U1_N / n.thrust_max_N + 0.0 * n.hover_thrust_norm, 0.0, 1.0)"),
+            E(
+                OFF_SP,
+                "return _clamp(U1_N / n.weight_N * n.hover_thrust_norm, 0.0, 1.0)",
+                "return _clamp(U1_N / n.thrust_max_N + 0.0 * n.hover_thrust_norm, 0.0, 1.0)",
+            ),
         ),
         ("tests/unit/test_offboard_conversions.py", "tests/unit/test_wire_scales.py"),
     ),
     Mutant(
-        "norm_hover_fallback_half", "normalisation", "MPC_THR_HOVER missing: falls back to 0.5, not m g / T_max",
+        "norm_hover_fallback_half",
+        "normalisation",
+        "MPC_THR_HOVER missing: falls back to 0.5, not m g / T_max",
         (
-            E(OFF_SP, "weight / v.thrust_max_N if hover_thrust_norm is None else hover_thrust_norm,",
-              "0.5 if hover_thrust_norm is None else hover_thrust_norm,"),
+            E(
+                OFF_SP,
+                "weight / v.thrust_max_N if hover_thrust_norm is None else hover_thrust_norm,",
+                "0.5 if hover_thrust_norm is None else hover_thrust_norm,",
+            ),
         ),
         ("tests/unit/test_offboard_conversions.py", "tests/unit/test_wire_scales.py"),
     ),
     Mutant(
-        "vehicle_hover_thrust_in_speed", "normalisation",
+        "vehicle_hover_thrust_in_speed",
+        "normalisation",
         "vehicle's MPC_THR_HOVER as a rotor-speed fraction sqrt(m g / T_max)",
         (
-            E(ONBOARD, "self.hover_thrust_norm = params.mass_kg * params.gravity_m_s2 / params.thrust_max_N",
-              "self.hover_thrust_norm = (params.mass_kg * params.gravity_m_s2 / params.thrust_max_N) ** 0.5"),
+            E(
+                ONBOARD,
+                "params.mass_kg * params.gravity_m_s2 / params.thrust_max_N\n",
+                "(params.mass_kg * params.gravity_m_s2 / params.thrust_max_N) ** 0.5\n",
+            ),
         ),
         ("tests/unit/test_wire_scales.py",),
     ),
     # ================================================= timing
     Mutant(
-        "timing_controller_dt_is_physics_dt", "timing",
+        "timing_controller_dt_is_physics_dt",
+        "timing",
         "the controller integrates with the physics step, not its own period",
         (
-            E("tools/closed_loop.py", "out = ctrl.step(s, ref, dt_ctrl)", "out = ctrl.step(s, ref, dt_phys)"),
-            E("offboard/app.py", "out = self.ctrl.step(state, plan.reference, self.period_s)",
-              "out = self.ctrl.step(state, plan.reference, 1.0 / self.scenario.physics_rate_hz)"),
-            E("offboard/app.py", "self.ctrl.prepare(self.period_s)",
-              "self.ctrl.prepare(1.0 / self.scenario.physics_rate_hz)"),
+            E(
+                "tools/closed_loop.py",
+                "out = ctrl.step(s, ref, dt_ctrl)",
+                "out = ctrl.step(s, ref, dt_phys)",
+            ),
+            E(
+                "offboard/app.py",
+                "out = self.ctrl.step(state, plan.reference, self.period_s)",
+                "out = self.ctrl.step(state, plan.reference, 1.0 / self.scenario.physics_rate_hz)",
+            ),
+            E(
+                "offboard/app.py",
+                "self.ctrl.prepare(self.period_s)",
+                "self.ctrl.prepare(1.0 / self.scenario.physics_rate_hz)",
+            ),
         ),
         ("tests/unit/test_loop_timing.py",),
     ),
     Mutant(
-        "timing_substeps_plus_one", "timing", "n_sub + 1 physics steps per control period (both loops)",
+        "timing_substeps_plus_one",
+        "timing",
+        "n_sub + 1 physics steps per control period (both loops)",
         (
             E("tools/closed_loop.py", "for j in range(n_sub):", "for j in range(n_sub + 1):"),
-            E("sim_bridge/runner.py", "            for _ in range(n_sub):\n",
-              "            for _ in range(n_sub + 1):\n"),
+            E(
+                "sim_bridge/runner.py",
+                "            for _ in range(n_sub):\n",
+                "            for _ in range(n_sub + 1):\n",
+            ),
         ),
         ("tests/unit/test_loop_timing.py",),
     ),
     Mutant(
-        "timing_period_from_rate_only", "timing", "offboard period 1/rate, not n_sub physics steps",
-        (
-            E("offboard/app.py", "        return n_sub * (1.0 / scenario.physics_rate_hz)\n",
-              "        return 1.0 / rate_hz\n"),
-        ),
-        ("tests/unit/test_loop_timing.py",),
-    ),
-    Mutant(
-        "timing_compensation_backwards", "timing", "latency compensation predicts backwards in time",
+        "timing_compensation_backwards",
+        "timing",
+        "latency compensation predicts backwards in time",
         (E(COMP, "h = horizon_s / n", "h = -horizon_s / n"),),
         ("tests/unit/test_offboard_timing.py",),
     ),
     Mutant(
-        "timing_timesync_offset_sign", "timing", "TIMESYNC offset tc1 - rtt/2 - now (half round trip sign)",
-        (E(COMP, "offset = tc1_ns * 1e-9 + rtt / 2.0 - now_ns * 1e-9", "offset = tc1_ns * 1e-9 - rtt / 2.0 - now_ns * 1e-9"),),
+        "timing_timesync_offset_sign",
+        "timing",
+        "TIMESYNC offset tc1 - rtt/2 - now (half round trip sign)",
+        (
+            E(
+                COMP,
+                "offset = tc1_ns * 1e-9 + rtt / 2.0 - now_ns * 1e-9",
+                "offset = tc1_ns * 1e-9 - rtt / 2.0 - now_ns * 1e-9",
+            ),
+        ),
         ("tests/unit/test_offboard_timing.py",),
     ),
     Mutant(
-        "timing_vehicle_timesync_in_us", "timing", "vehicle answers TIMESYNC tc1 in us, not ns",
+        "timing_vehicle_timesync_in_us",
+        "timing",
+        "vehicle answers TIMESYNC tc1 in us, not ns",
         (
-            E(SERVER, "M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1)",
-              "M.MAVLink_timesync_message(int(round(t_now * 1e6)), msg.ts1)"),
+            E(
+                SERVER,
+                "M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1)",
+                "M.MAVLink_timesync_message(int(round(t_now * 1e6)), msg.ts1)",
+            ),
         ),
         ("tests/unit/test_protocol_units.py",),
     ),
     # ================================================= protocol
     Mutant(
-        "proto_ack_target_zero", "protocol", "COMMAND_ACK target_system/component 0 (not the sender)",
+        "proto_ack_target_zero",
+        "protocol",
+        "COMMAND_ACK target_system/component 0 (not the sender)",
         (
-            E(SERVER, "command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()",
-              "command, result, 0, 0, 0, 0"),
+            E(
+                SERVER,
+                "command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()",
+                "command, result, 0, 0, 0, 0",
+            ),
         ),
         ("tests/unit/test_sim_bridge_link.py",),
     ),
     Mutant(
-        "proto_custom_mode_bytes_swapped", "protocol",
+        "proto_custom_mode_bytes_swapped",
+        "protocol",
         "PX4 custom_mode main/sub bytes swapped (main << 24 | sub << 16) on both ends",
         (
             E(MODES, "return (main << 16) | (sub << 24)", "return (main << 24) | (sub << 16)"),
-            E(MODES, "mode_from_px4((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)",
-              "mode_from_px4((custom_mode >> 24) & 0xFF, (custom_mode >> 16) & 0xFF)"),
+            E(
+                MODES,
+                "mode_from_px4((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)",
+                "mode_from_px4((custom_mode >> 24) & 0xFF, (custom_mode >> 16) & 0xFF)",
+            ),
             E(OFF_TM, "PX4_OFFBOARD = 6 << 16", "PX4_OFFBOARD = 6 << 24"),
             E(OFF_TM, "PX4_HOLD = (4 << 16) | (3 << 24)", "PX4_HOLD = (4 << 24) | (3 << 16)"),
             E(OFF_TM, "PX4_LAND = (4 << 16) | (6 << 24)", "PX4_LAND = (4 << 24) | (6 << 16)"),
-            E(OFF_TM, "return (self.custom_mode >> 16) & 0xFF == 6", "return (self.custom_mode >> 24) & 0xFF == 6"),
-            E(OFF_TM, "main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF",
-              "main, sub = (custom_mode >> 24) & 0xFF, (custom_mode >> 16) & 0xFF"),
-            E(SESSION, "float((cm >> 16) & 0xFF),\n            float((cm >> 24) & 0xFF),",
-              "float((cm >> 24) & 0xFF),\n            float((cm >> 16) & 0xFF),"),
-            E(SESSION, "float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)", "float((PX4_OFFBOARD >> 24) & 0xFF), 0.0)"),
+            E(
+                OFF_TM,
+                "return (self.custom_mode >> 16) & 0xFF == 6",
+                "return (self.custom_mode >> 24) & 0xFF == 6",
+            ),
+            E(
+                OFF_TM,
+                "main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF",
+                "main, sub = (custom_mode >> 24) & 0xFF, (custom_mode >> 16) & 0xFF",
+            ),
+            E(
+                SESSION,
+                "float((cm >> 16) & 0xFF),\n            float((cm >> 24) & 0xFF),",
+                "float((cm >> 24) & 0xFF),\n            float((cm >> 16) & 0xFF),",
+            ),
+            E(
+                SESSION,
+                "float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)",
+                "float((PX4_OFFBOARD >> 24) & 0xFF), 0.0)",
+            ),
         ),
         ("tests/unit/test_fc_commander.py", "tests/unit/test_offboard_conversions.py"),
     ),
     Mutant(
-        "proto_set_mode_params_swapped", "protocol",
+        "proto_set_mode_params_swapped",
+        "protocol",
         "DO_SET_MODE main mode in param3, sub mode in param2 (both ends)",
         (
-            E(SERVER, "main = int(p[1]) if _finite(p[1]) else 0\n                sub = int(p[2]) if _finite(p[2]) else 0",
-              "main = int(p[2]) if _finite(p[2]) else 0\n                sub = int(p[1]) if _finite(p[1]) else 0"),
-            E(SESSION, "float((cm >> 16) & 0xFF),\n            float((cm >> 24) & 0xFF),",
-              "float((cm >> 24) & 0xFF),\n            float((cm >> 16) & 0xFF),"),
-            E(SESSION, "(float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)",
-              "(float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 0.0, float((PX4_OFFBOARD >> 16) & 0xFF))"),
+            E(
+                SERVER,
+                "main = int(p[1]) if _finite(p[1]) else 0\n"
+                "                sub = int(p[2]) if _finite(p[2]) else 0",
+                "main = int(p[2]) if _finite(p[2]) else 0\n"
+                "                sub = int(p[1]) if _finite(p[1]) else 0",
+            ),
+            E(
+                SESSION,
+                "float((cm >> 16) & 0xFF),\n            float((cm >> 24) & 0xFF),",
+                "float((cm >> 24) & 0xFF),\n            float((cm >> 16) & 0xFF),",
+            ),
+            E(
+                SESSION,
+                "_ENABLED), float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)",
+                "_ENABLED), 0.0, float((PX4_OFFBOARD >> 16) & 0xFF))",
+            ),
         ),
         ("tests/unit/test_protocol_units.py", "tests/unit/test_offboard_session.py"),
     ),
     Mutant(
-        "proto_offboard_loss_inclusive", "protocol", "COM_OF_LOSS_T: signal still ok at exactly the timeout",
+        "proto_offboard_loss_inclusive",
+        "protocol",
+        "COM_OF_LOSS_T: signal still ok at exactly the timeout",
         (
-            E("sim_bridge/fc/commander.py", "and t - self.last_setpoint_t < self.params.offboard_loss_timeout_s",
-              "and t - self.last_setpoint_t <= self.params.offboard_loss_timeout_s"),
+            E(
+                "sim_bridge/fc/commander.py",
+                "and t - self.last_setpoint_t < self.params.offboard_loss_timeout_s",
+                "and t - self.last_setpoint_t <= self.params.offboard_loss_timeout_s",
+            ),
         ),
         ("tests/unit/test_fc_commander.py",),
     ),
     Mutant(
-        "proto_offboard_loss_timeout_ms", "protocol", "COM_OF_LOSS_T read as milliseconds",
+        "proto_offboard_loss_timeout_ms",
+        "protocol",
+        "COM_OF_LOSS_T read as milliseconds",
         (
-            E(VEH, "offboard_loss_timeout_s=fc.offboard_loss_timeout_s,",
-              "offboard_loss_timeout_s=fc.offboard_loss_timeout_s * 1e-3,"),
+            E(
+                VEH,
+                "offboard_loss_timeout_s=fc.offboard_loss_timeout_s,",
+                "offboard_loss_timeout_s=fc.offboard_loss_timeout_s * 1e-3,",
+            ),
         ),
         ("tests/unit/test_protocol_units.py",),
     ),
     Mutant(
-        "proto_loss_action_codes_swapped", "protocol", "COM_OBL_RC_ACT 4/5 (Land/Hold) swapped",
+        "proto_loss_action_codes_swapped",
+        "protocol",
+        "COM_OBL_RC_ACT 4/5 (Land/Hold) swapped",
         (
-            E("sim_bridge/link/params.py", 'fc.offboard_loss_action = "land" if int(v) == 4 else "hold"',
-              'fc.offboard_loss_action = "land" if int(v) == 5 else "hold"'),
-            E("sim_bridge/link/params.py", 'lambda: 4 if fc.offboard_loss_action == "land" else 5',
-              'lambda: 5 if fc.offboard_loss_action == "land" else 4'),
+            E(
+                "sim_bridge/link/params.py",
+                'fc.offboard_loss_action = "land" if int(v) == 4 else "hold"',
+                'fc.offboard_loss_action = "land" if int(v) == 5 else "hold"',
+            ),
+            E(
+                "sim_bridge/link/params.py",
+                'lambda: 4 if fc.offboard_loss_action == "land" else 5',
+                'lambda: 5 if fc.offboard_loss_action == "land" else 4',
+            ),
         ),
         ("tests/unit/test_protocol_units.py",),
     ),

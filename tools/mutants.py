@@ -15,9 +15,10 @@ What it does (docs/mutants.md has the whole story):
    must still compile. A site that no longer matches is an error naming the
    mutant and the file (exit 2): the catalogue cannot rot silently when the
    code changes;
-2. the git-tracked files (and new, not ignored ones) are copied into a temporary folder per parallel job
-   (the real tree is never touched); the unmutated copy must pass every hint
-   file of the selected mutants (the baseline), else the tool says so and stops;
+2. the git-tracked files (and new, not ignored ones) are copied into a temporary
+   folder per parallel job (the real tree is never touched); the unmutated copy
+   must pass every hint file of the selected mutants (the baseline), else the
+   tool says so and stops;
 3. per mutant, in a copy: apply the edits, run ``python -m pytest -m "not
    slow" -x`` with cwd = the copy (so the copy's code is imported) on the
    mutant's hint files first (its likely killers), and only if it survives
@@ -76,6 +77,10 @@ PYTEST_ARGS = ("-x", "-q", "-p", "no:cacheprovider", "-rfE")
 DOC_BEGIN = "<!-- mutants:table:begin (written by python -m tools.mutants --doc) -->"
 DOC_END = "<!-- mutants:table:end -->"
 TIMEOUT_S = 600.0  # per pytest run; a mutant that hangs the tests is killed by it
+MAX_FLAKY = 3  # tests that fail unmutated too, skipped before a kill is believed
+# the catalogue's own test checks that every edit site matches the tree: in a
+# mutated copy it fails by construction, so it never runs there
+SELF_TEST = "tests/unit/test_mutant_catalogue.py"
 
 
 class CatalogueError(Exception):
@@ -91,6 +96,7 @@ class Verdict:
     first_failure: str  # test node id, "timeout ...", or "" if it survived
     phase: str  # "hints" | "fast tier" | "-"
     seconds: float
+    flaky: tuple[str, ...] = ()  # tests that failed on the unmutated copy too (not kills)
 
 
 # ------------------------------------------------------------------ edits
@@ -185,11 +191,20 @@ def child_env() -> dict[str, str]:
 # (offboard, sim_bridge, quadcore, tools, tests) fresh from the copy, as a new
 # interpreter would. The zygote imports nothing of the project. OpenBLAS is kept
 # to one thread: its thread pool must not exist when the zygote forks.
+# Hypothesis runs derandomized (the same examples every run: a verdict is
+# reproducible) and without shrinking (a failing example is a kill already;
+# shrinking it took minutes for some mutants), with no example database.
 ZYGOTE = r"""
 import json, os, sys
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
 import numpy, scipy.linalg, yaml, hypothesis, pytest  # noqa: F401, E401
 from pymavlink.dialects.v20 import common, ardupilotmega  # noqa: F401
+from hypothesis import Phase, settings
+settings.register_profile(
+    "mutants", derandomize=True, database=None, print_blob=False,
+    phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target],
+)
+settings.load_profile("mutants")
 for line in sys.stdin:
     req = json.loads(line)
     pid = os.fork()
@@ -236,27 +251,36 @@ class PytestRunner:
             self.lines.put(line)
         self.lines.put("")  # the zygote ended
 
-    def args(self, targets: list[str]) -> list[str]:
-        deselect = [] if self.oracles else [a for t in COPY_ORACLES for a in ("--deselect", t)]
-        return ["-m", FAST_TIER, *PYTEST_ARGS, *deselect, *targets]
+    def args(self, targets: list[str], deselect: list[str]) -> list[str]:
+        off = [*deselect, *([] if self.oracles else COPY_ORACLES), SELF_TEST]
+        return [
+            "-m",
+            FAST_TIER,
+            *PYTEST_ARGS,
+            *(a for t in off for a in ("--deselect", t)),
+            *targets,
+        ]
 
-    def run(self, targets: list[str]) -> tuple[int, str, float]:
+    def run(self, targets: list[str], deselect: list[str] = ()) -> tuple[int, str, float]:
         """(exit code, first failing test or reason, seconds) of the fast tier on
-        ``targets`` (all of it if empty); exit code -1 on timeout."""
-        shutil.rmtree(self.copy / ".hypothesis", ignore_errors=True)  # no earlier examples
+        ``targets`` (all of it if empty) without ``deselect``; exit code -1 on timeout."""
+        deselect = list(deselect)
+        # no failing examples saved by an earlier mutant (the no-zygote path has a database)
+        shutil.rmtree(self.copy / ".hypothesis" / "examples", ignore_errors=True)
         t0 = time.monotonic()
         if self.proc is None:
             try:
                 with open(self.log, "w") as log:
                     rc = subprocess.run(
-                        [sys.executable, "-m", "pytest", *self.args(targets)], cwd=self.copy,
+                        [sys.executable, "-m", "pytest", *self.args(targets, deselect)],
+                        cwd=self.copy,
                         env=child_env(), stdout=log, stderr=subprocess.STDOUT,
                         timeout=TIMEOUT_S,
                     ).returncode  # fmt: skip
             except subprocess.TimeoutExpired:
                 return -1, f"timeout after {TIMEOUT_S:.0f} s", time.monotonic() - t0
         else:
-            rc = self._run_forked(targets)
+            rc = self._run_forked(self.args(targets, deselect))
             if rc is None:
                 return -1, f"timeout after {TIMEOUT_S:.0f} s", time.monotonic() - t0
         secs = time.monotonic() - t0
@@ -266,8 +290,8 @@ class PytestRunner:
             return rc, found.group(2), secs
         return rc, " | ".join(out.strip().splitlines()[-3:]), secs
 
-    def _run_forked(self, targets: list[str]) -> int | None:
-        req = {"args": self.args(targets), "log": str(self.log)}
+    def _run_forked(self, args: list[str]) -> int | None:
+        req = {"args": args, "log": str(self.log)}
         self.proc.stdin.write(json.dumps(req) + "\n")
         self.proc.stdin.flush()
         pid = json.loads(self.lines.get(timeout=60.0))["pid"]
@@ -310,26 +334,52 @@ class PytestRunner:
 
 def run_mutant(m: Mutant, runner: PytestRunner, full_only: bool = False) -> Verdict:
     """Apply ``m`` to the runner's copy, run its hint files, then (if it survived
-    them) the whole fast tier; the copy's files are restored whatever happens."""
+    them) the whole fast tier; the copy's files are restored whatever happens.
+
+    The hint files passed unmutated in the baseline; a failure elsewhere in the
+    fast tier is confirmed by running that test on the unmutated copy: if it fails
+    there too it is flaky (a real-time test on a loaded machine), not a kill, and
+    the fast tier is run again without it (at most MAX_FLAKY times)."""
     copy = runner.copy
     texts = mutated_texts(m, copy)
     t0 = time.monotonic()
+
+    def apply(mutated: bool) -> None:
+        for p, (orig, new) in texts.items():
+            (copy / p).write_text(new if mutated else orig)
+
+    flaky: list[str] = []
     try:
-        for p, (_o, new) in texts.items():
-            (copy / p).write_text(new)
-        phases = [] if full_only else [("hints", list(m.hints))]
-        phases.append(("fast tier", []))
-        for phase, targets in phases:
-            rc, first, _s = runner.run(targets)
+        apply(True)
+        if not full_only:
+            rc, first, _s = runner.run(list(m.hints))
+            _check_rc(m, rc, first, "hints")
+            if rc != 0:
+                return Verdict(m.name, m.layer, m.breaks, True, first, "hints",
+                               time.monotonic() - t0)  # fmt: skip
+        while True:
+            rc, first, _s = runner.run([], deselect=flaky)
+            _check_rc(m, rc, first, "fast tier")
             if rc == 0:
-                continue  # survived this phase
-            if rc in (3, 4, 5):  # internal error, usage error, nothing collected
-                raise RuntimeError(f"mutant {m.name}: pytest exit {rc} ({phase}): {first}")
-            return Verdict(m.name, m.layer, m.breaks, True, first, phase, time.monotonic() - t0)
-        return Verdict(m.name, m.layer, m.breaks, False, "", "-", time.monotonic() - t0)
+                return Verdict(m.name, m.layer, m.breaks, False, "", "-", time.monotonic() - t0,
+                               tuple(flaky))  # fmt: skip
+            if rc < 0 or "::" not in first or len(flaky) >= MAX_FLAKY:
+                break  # a timeout (or no test to blame) is a kill as it stands
+            apply(False)
+            rc0, _f, _s = runner.run([first])
+            apply(True)
+            if rc0 == 0:
+                break  # passes unmutated: a real kill
+            flaky.append(first)
+        return Verdict(m.name, m.layer, m.breaks, True, first, "fast tier",
+                       time.monotonic() - t0, tuple(flaky))  # fmt: skip
     finally:
-        for p, (orig, _n) in texts.items():
-            (copy / p).write_text(orig)
+        apply(False)
+
+
+def _check_rc(m: Mutant, rc: int, first: str, phase: str) -> None:
+    if rc in (3, 4, 5):  # internal error, usage error, nothing collected
+        raise RuntimeError(f"mutant {m.name}: pytest exit {rc} ({phase}): {first}")
 
 
 # ------------------------------------------------------------------ output
@@ -359,6 +409,10 @@ def machine() -> str:
     )
 
 
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
 def markdown(report: dict) -> str:
     v = report["verdicts"]
     killed = sum(1 for r in v if r["killed"])
@@ -366,7 +420,12 @@ def markdown(report: dict) -> str:
         f"Run {report['date']} on {report['machine']}, `{report['command']}`: "
         f"**{killed} of {len(v)} mutants killed**, {len(v) - killed} survived; "
         f"catalogue run {report['total_s']:.0f} s with {report['jobs']} parallel copies "
-        f"(baseline {report['baseline_s']:.0f} s).",
+        f"(baseline {report['baseline_s']:.0f} s)"
+        + (
+            "; the copy-against-copy tests were deselected."
+            if report.get("copy_oracles_deselected", True)
+            else "; the copy-against-copy tests were selected."
+        ),
         "",
         "| mutant | layer | breaks | verdict | first failing test | phase | s |",
         "|---|---|---|---|---|---|---|",
@@ -374,8 +433,14 @@ def markdown(report: dict) -> str:
     for r in v:
         verdict = "killed" if r["killed"] else "**SURVIVED**"
         first = f"`{r['first_failure']}`" if r["killed"] else "-"
+        if r.get("flaky"):
+            first += (
+                " (failed unmutated too, not counted: "
+                + ", ".join(f"`{t}`" for t in r["flaky"])
+                + ")"
+            )
         lines.append(
-            f"| `{r['name']}` | {r['layer']} | {r['breaks']} | {verdict} | {first} | "
+            f"| `{r['name']}` | {r['layer']} | {_cell(r['breaks'])} | {verdict} | {_cell(first)} | "
             f"{r['phase']} | {r['seconds']:.1f} |"
         )
     return "\n".join(lines)

@@ -24,3 +24,15 @@ def vehicle_and_client():
         client.close()
         rc = sim.stop()
         assert rc == 0, f"sim_bridge exit code {rc}: {sim.stats_line}"
+
+
+# Slow like every module of this folder (real processes, seconds per test), but
+# marked here rather than in the file while another change rewrites these two
+# modules; move the mark into them (pytestmark) once both changes are merged.
+SLOW_MODULES_MARKED_HERE = ("test_offboard_signing.py", "test_sim_bridge_signing.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in SLOW_MODULES_MARKED_HERE:
+            item.add_marker(pytest.mark.slow)

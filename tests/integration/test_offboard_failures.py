@@ -19,6 +19,8 @@ from tests.integration.offboard_run import (
     wait_for_phase,
 )
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 os.environ["MAVLINK20"] = "1"
 
 

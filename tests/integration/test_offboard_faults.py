@@ -23,6 +23,8 @@ from tests.integration.offboard_faults_common import (
 )
 from tests.integration.offboard_run import short_scenario
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 PERIOD = 0.004  # 250 Hz
 
 

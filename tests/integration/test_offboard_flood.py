@@ -14,8 +14,12 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from tests.helpers import REPO, free_udp_port
 from tests.integration.offboard_run import Result, offboard_cmd, short_scenario
+
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
 RATE, FLOOD_S = 3000, 6.0
 

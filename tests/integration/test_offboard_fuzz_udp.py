@@ -26,6 +26,8 @@ from tests.integration.offboard_faults_common import Flight, wait_for_event
 from tests.integration.offboard_run import short_scenario
 from tools.fuzz_mavlink import VEHICLE_TELEMETRY, generate_frames
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 RATE = 1500  # datagrams/s
 DURATION_S = 2.5
 

@@ -17,6 +17,8 @@ from tests.helpers import REPO, SimBridge
 from tests.integration.offboard_run import run_offboard, short_scenario
 from tools.closed_loop_mavlink_view import run_closed_loop_mavlink
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 HOVER_START = ("--lockstep", "--start", "hover", "--start-mode", "offboard", "--end", "hold")
 
 

@@ -23,6 +23,8 @@ from tests.integration.offboard_faults_common import (
 )
 from tests.integration.offboard_run import short_scenario
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 CASES = {
     "SIGINT": (130, "stop requested: SIGINT"),
     "SIGTERM": (143, "stop requested: SIGTERM"),

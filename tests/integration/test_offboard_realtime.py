@@ -8,6 +8,7 @@ import subprocess
 import time
 
 import numpy as np
+import pytest
 
 from tests.helpers import REPO
 from tests.integration.offboard_run import (
@@ -17,6 +18,8 @@ from tests.integration.offboard_run import (
     short_scenario,
     wait_for_phase,
 )
+
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
 
 def test_short_real_time_flight(tmp_path):

@@ -9,9 +9,12 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
 import yaml
 
 from tests.helpers import REPO
+
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
 DEFAULT = REPO / "configs/sim_bridge/default.yaml"
 VEHICLE = REPO / "configs/vehicle/px4_quad_x.yaml"

@@ -21,7 +21,11 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from tests.helpers import REPO, Client, SimBridge, free_udp_port, mavutil
+
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
 M = mavutil.mavlink
 HOLD, LAND, OFFBOARD = 0x03040000, 0x06040000, 0x00060000

@@ -16,6 +16,8 @@ from sim_bridge.cli import build_parser, load
 from sim_bridge.runner import Runner
 from tools.fuzz_mavlink import KINDS, VEHICLE_TELEMETRY, generate_frames, generate_labelled
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 
 def test_generator_is_a_pure_function_of_its_arguments():
     a = list(generate_frames(7, 500))

@@ -19,6 +19,8 @@ import pytest
 
 from tests.helpers import REPO, Client, SimBridge, mavutil
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 M = mavutil.mavlink
 MASK_POS_VEL = 0x0DC0  # position + velocity feed-forward; no accel, no yaw/yaw rate
 FLOOD_S, RATE = 5.0, 10_000

@@ -8,9 +8,13 @@ import math
 import socket
 import time
 
+import pytest
+
 from quadcore.frames import frame_msgid, split_frames
 from sim_bridge.lockstep_client import LockstepClient, M
 from tests.helpers import SimBridge, free_udp_port
+
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
 HOVER_THRUST = 2.25 * 9.81 / 64.8
 Q_LEVEL_EAST = [math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]  # hover.yaml's start yaw (NED pi/2)

@@ -12,6 +12,8 @@ import pytest
 from sim_bridge.logs import TRUTH_COLUMNS
 from tests.helpers import mavutil
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 M = mavutil.mavlink
 
 

@@ -19,6 +19,8 @@ from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.offboard import Attitude, Offboard  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
 
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
+
 HOVER_THRUST = 2.25 * 9.81 / 64.8  # MPC_THR_HOVER of px4_quad_x.yaml
 
 

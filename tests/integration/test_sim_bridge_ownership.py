@@ -14,7 +14,11 @@ import json
 import math
 import time
 
+import pytest
+
 from tests.helpers import Client, SimBridge, mavutil
+
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
 M = mavutil.mavlink
 HOLD, LAND, OFFBOARD = 0x03040000, 0x06040000, 0x00060000

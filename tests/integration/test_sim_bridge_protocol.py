@@ -12,6 +12,8 @@ import json
 import math
 import time
 
+import pytest
+
 from tests.helpers import Client, mavutil
 
 M = mavutil.mavlink
@@ -30,6 +32,7 @@ def _stream(client: Client, seconds: float, rate_hz: float = 20.0, thrust: float
         time.sleep(1.0 / rate_hz)
 
 
+@pytest.mark.slow
 def test_heartbeat_identity_and_rate(vehicle_and_client):
     sim, c = vehicle_and_client()
     assert "listening on udp 127.0.0.1:" in sim.banner and "real-time" in sim.banner
@@ -45,6 +48,7 @@ def test_heartbeat_identity_and_rate(vehicle_and_client):
         assert hb.system_status == M.MAV_STATE_STANDBY
 
 
+@pytest.mark.slow
 def test_command_ack_addressing_and_unknown_and_foreign(vehicle_and_client):
     _sim, c = vehicle_and_client()
     other = Client.__new__(Client)  # a second identity on the same socket
@@ -66,6 +70,7 @@ def test_command_ack_addressing_and_unknown_and_foreign(vehicle_and_client):
     assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
 
 
+@pytest.mark.slow
 def test_mode_changes_show_in_heartbeat_at_once(vehicle_and_client):
     _sim, c = vehicle_and_client()
     base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -90,6 +95,7 @@ def test_arming_denied_with_reason_in_land_mode(vehicle_and_client):
     assert txt is not None and "Arming denied" in txt.text
 
 
+@pytest.mark.slow
 def test_offboard_refused_without_stream_accepted_with_one_then_loss_failsafe(
     vehicle_and_client,
 ):
@@ -116,6 +122,7 @@ def test_offboard_refused_without_stream_accepted_with_one_then_loss_failsafe(
     assert txt is not None and "offboard" in txt.text.lower()
 
 
+@pytest.mark.slow
 def test_request_message_and_set_message_interval(vehicle_and_client):
     _sim, c = vehicle_and_client()
     c.drain()
@@ -145,6 +152,7 @@ def test_request_message_and_set_message_interval(vehicle_and_client):
     assert rate("EXTENDED_SYS_STATE", 2.1) <= 1.5
 
 
+@pytest.mark.slow
 def test_state_messages_stamped_with_sample_time(vehicle_and_client):
     _sim, c = vehicle_and_client()
     c.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, 331, 4000)
@@ -158,6 +166,7 @@ def test_state_messages_stamped_with_sample_time(vehicle_and_client):
     assert odo[0].child_frame_id == M.MAV_FRAME_BODY_FRD
 
 
+@pytest.mark.slow
 def test_params_list_read_set(vehicle_and_client):
     _sim, c = vehicle_and_client()
     c.drain()
@@ -181,6 +190,7 @@ def test_params_list_read_set(vehicle_and_client):
     assert abs(pv.param_value - 2.25 * 9.81 / 64.8) < 1e-5  # read-only: unchanged
 
 
+@pytest.mark.slow
 def test_loss_failsafe_land_action_and_param_timeout(vehicle_and_client):
     _sim, c = vehicle_and_client("--start", "hover", "--offboard-loss-action", "land")
     c.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.5, M.MAV_PARAM_TYPE_REAL32)
@@ -209,6 +219,7 @@ def test_timesync_and_ping(vehicle_and_client):
     assert (ping.target_system, ping.target_component) == (255, 190)
 
 
+@pytest.mark.slow
 def test_requests_answered_on_arrival_setpoints_applied_at_the_next_step(vehicle_and_client):
     """The vehicle serves its socket between physics steps: a TIMESYNC answer carries
     the vehicle clock at arrival (not the 1 ms physics grid), and the statistics
@@ -235,6 +246,7 @@ def test_requests_answered_on_arrival_setpoints_applied_at_the_next_step(vehicle
     assert stats["setpoint_apply_delay_p99_ms"] >= stats["setpoint_apply_delay_p50_ms"]
 
 
+@pytest.mark.slow
 def test_landed_state_takeoff_land_and_auto_disarm(vehicle_and_client):
     _sim, c = vehicle_and_client("--disarm-preflight-s", "1.5", "--disarm-land-s", "0.5")
     ess = c.recv("EXTENDED_SYS_STATE", 1.0)
@@ -268,6 +280,7 @@ def test_landed_state_takeoff_land_and_auto_disarm(vehicle_and_client):
     assert hb is not None  # COM_DISARM_LAND after touchdown
 
 
+@pytest.mark.slow
 def test_real_time_link_latency_both_directions(vehicle_and_client):
     # 0.15 s each way: an ACK takes >= 0.3 s; the upper bound leaves 0.4 s of slack
     # for a shared machine.

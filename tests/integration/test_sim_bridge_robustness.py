@@ -9,9 +9,12 @@ import json
 import math
 import random
 
+import pytest
 from pymavlink.dialects.v10 import common as mavlink1
 
 from tests.helpers import mavutil
+
+pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
 M = mavutil.mavlink
 NAN, INF = math.nan, math.inf

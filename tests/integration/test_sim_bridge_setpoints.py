@@ -13,6 +13,8 @@ import math
 import time
 from collections.abc import Callable
 
+import pytest
+
 from tests.helpers import Client, mavutil
 
 M = mavutil.mavlink
@@ -44,6 +46,7 @@ def _quat_roll_yaw(roll: float, yaw: float) -> list[float]:
     return [cr * cy, sr * cy, sr * sy, cr * sy]
 
 
+@pytest.mark.slow
 def test_attitude_target_thrust_above_hover_climbs(vehicle_and_client):
     _sim, c = vehicle_and_client("--start", "hover")
 
@@ -55,6 +58,7 @@ def test_attitude_target_thrust_above_hover_climbs(vehicle_and_client):
     assert max(abs(a.roll) + abs(a.pitch) for a in att) < 0.05  # stays level
 
 
+@pytest.mark.slow
 def test_attitude_target_positive_roll_tilts_right_and_moves_right(vehicle_and_client):
     _sim, c = vehicle_and_client("--start", "hover")
     roll = 0.15
@@ -113,6 +117,7 @@ def test_actuator_control_target_thrust_and_roll_torque(vehicle_and_client):
     assert rates[-1] > 0.1
 
 
+@pytest.mark.slow
 def test_hil_actuator_controls_motor_order_and_scale(vehicle_and_client):
     _sim, c = vehicle_and_client("--start", "hover")
     u = {"right": U_HOVER + 0.05, "left": U_HOVER + 0.05}
@@ -134,6 +139,7 @@ def test_hil_actuator_controls_motor_order_and_scale(vehicle_and_client):
     assert rates[-1] > 0.1  # right side drops: positive roll
 
 
+@pytest.mark.slow
 def test_position_target_local_ned_position(vehicle_and_client):
     _sim, c = vehicle_and_client("--start", "hover")
     mask = 8 | 16 | 32 | 64 | 128 | 256 | 2048  # position + yaw
@@ -148,6 +154,7 @@ def test_position_target_local_ned_position(vehicle_and_client):
     assert math.dist((p.x, p.y, p.z), (1.0, -0.5, -3.0)) < 0.25
 
 
+@pytest.mark.slow
 def test_position_target_local_ned_velocity(vehicle_and_client):
     _sim, c = vehicle_and_client("--start", "hover")
     mask = 1 | 2 | 4 | 64 | 128 | 256 | 1024 | 2048  # velocity only

@@ -52,6 +52,7 @@ def test_numpy_controller_is_the_same_law():
         assert a.x1d_rad == pytest.approx(x1d.tolist(), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_bench_quick_sections_run(tmp_path):
     assert main(["--only", "plant,codec", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "bench.json").read_text())

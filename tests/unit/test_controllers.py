@@ -32,6 +32,7 @@ def state(pos=(0.0, 0.0, 2.0), vel=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0), omega
     return VehicleState(pos, vel, euler, omega, 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_converges_from_perturbed_start(kind, seed):
@@ -69,6 +70,7 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 vec3 = st.tuples(finite, finite, finite)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 @given(
     steps=st.lists(st.tuples(vec3, vec3, vec3, vec3, finite, vec3, vec3), min_size=1, max_size=4)
@@ -237,6 +239,7 @@ def test_lag_discretisation_is_exact(k, dt, x0, u):
     )
 
 
+@pytest.mark.slow
 @given(
     F1=st.floats(1.0, 1e4),
     zeta=st.floats(0.3, 2.0),
@@ -299,6 +302,7 @@ def test_controller_config_kind_sections_are_checked():
         from_mapping({k: v for k, v in data.items() if v is not None}, ControllerParams)
 
 
+@pytest.mark.slow
 def test_nominal_model_mismatch_still_tracks():
     """Robustness: the true vehicle is 20 % heavier than the controller's model."""
     heavy = dataclasses.replace(VEHICLE, mass_kg=VEHICLE.mass_kg * 1.2)

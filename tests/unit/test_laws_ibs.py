@@ -60,12 +60,16 @@ FLIGHT = flight()
 
 def test_eqs_10_13_17_22_from_consecutive_steps():
     """Every step after the first: the paper's v1 and v2 from the step's inputs."""
-    for (_xa, _ra, a), (x, ref, b), (_xc, _rc, _c) in zip(FLIGHT, FLIGHT[1:], FLIGHT[2:], strict=False):
+    for (_xa, _ra, a), (x, ref, b), (_xc, _rc, _c) in zip(
+        FLIGHT, FLIGHT[1:], FLIGHT[2:], strict=False
+    ):
         phi, theta, _ = x.euler_rad
         x1d = np.array(b.x1d_rad)
         dx1d = np.array([(b.x1d_rad[0] - a.x1d_rad[0]) / DT, (b.x1d_rad[1] - a.x1d_rad[1]) / DT,
                          ref.yaw_rate_rad_s])  # fmt: skip
-        z1 = np.array([x1d[0] - x.euler_rad[0], x1d[1] - x.euler_rad[1], wrap(x1d[2] - x.euler_rad[2])])
+        z1 = np.array(
+            [x1d[0] - x.euler_rad[0], x1d[1] - x.euler_rad[1], wrap(x1d[2] - x.euler_rad[2])]
+        )
         assert b.diag["z1"] == pytest.approx(z1, abs=1e-12)  # eq 10
         v1 = np.linalg.solve(g0(phi, theta), L1 * np.array(b.diag["xi1"]) + dx1d + A1 * z1)
         assert b.diag["v1"] == pytest.approx(v1, rel=1e-9, abs=1e-12)  # eq 13
@@ -131,3 +135,27 @@ def test_yaw_error_across_pi_is_the_short_way():
     out = ctrl.step(x, ref, DT)
     assert out.diag["z1"][2] == pytest.approx(math.radians(2.0), abs=1e-12)
     assert out.U[3] > 0.0
+
+
+@pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
+@pytest.mark.parametrize("theta", [math.pi / 2 - 1e-9, -(math.pi / 2 - 1e-9)])
+def test_moments_stay_bounded_at_90_degrees_pitch(kind, theta):
+    """ERRATA 10: g0's tan(theta) and 1/cos(theta) are evaluated at most at
+    g0_pitch_max, so near theta = +-90 deg the first step's moments obey the bound
+    that clamp implies, derived from eq 22 (eq 53 is the same at the first step:
+    eps = 0, alpha2 = 0, v1f = v1):
+    |U_i| <= |(w x I w)_i| + I_i (G max|z1| + A2_i (2 max|A1 z1| + |w_i|)),
+    G = 1 + tan(pm) + 1/cos(pm) bounding a column of g0, 2 bounding a row of g0^-1."""
+    params = PARAMS[kind]
+    pm, tilt = params.limits.g0_pitch_max_rad, params.limits.tilt_max_rad
+    ref = RefSample((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0)
+    euler, w = (0.3, theta, 0.4), np.array([0.5, -0.2, 0.3])
+    out = make_controller(VEHICLE, params).step(
+        VehicleState((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), euler, tuple(w), 0.0), ref, DT
+    )
+    z1_max = tilt + max(abs(e) for e in euler)  # |x1d_i| <= tilt_max, psi_d = 0
+    G = 1.0 + math.tan(pm) + 1.0 / math.cos(pm)
+    J = np.array(INERTIA)
+    bound = np.abs(np.cross(w, J * w)) + J * (G * z1_max + A2 * (2 * A1.max() * z1_max + np.abs(w)))
+    assert all(math.isfinite(u) for u in out.U) and not out.fault
+    assert np.all(np.abs(out.U[1:]) <= bound), (out.U, bound)

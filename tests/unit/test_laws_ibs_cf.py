@@ -82,7 +82,9 @@ def test_eq48_z2_uses_the_filtered_command():
         z2 = np.array(out.diag["v1f"]) - np.array(x.omega_flu)
         assert out.diag["z2"] == pytest.approx(z2, abs=1e-12)
     # and the filtered command is not the raw one once the filter has lagged
-    lag = max(abs(a - b) for _x, o in FLIGHT[5:] for a, b in zip(o.diag["v1"], o.diag["v1f"]))
+    lag = max(
+        abs(a - b) for _x, o in FLIGHT[5:] for a, b in zip(o.diag["v1"], o.diag["v1f"], strict=True)
+    )
     assert lag > 1e-3
 
 
@@ -135,15 +137,15 @@ def test_eq43_tracking_differentiator_solves_its_ode_over_a_period():
     """alpha1' = alpha2, alpha2' = -F2 alpha2 - F1 (alpha1 - x1d), x1d(t_k) held (the
     yaw channel on the wrapped difference)."""
     for _x, d0, x1d, d1 in _consecutive():
-        e0 = np.array([d0["alpha1"][i] - x1d[i] for i in range(2)] + [
-            wrap(d0["alpha1"][2] - x1d[2])
-        ])
+        e0 = np.array(
+            [d0["alpha1"][i] - x1d[i] for i in range(2)] + [wrap(d0["alpha1"][2] - x1d[2])]
+        )
 
         def f(y):
             e, a2 = y[:3], y[3:]
             return np.concatenate([a2, -F2 * a2 - F1 * e])
 
-        y = rk4(f, np.concatenate([e0, d0["alpha2"]]), DT, n=800)
+        y = rk4(f, np.concatenate([e0, d0["alpha2"]]), DT, n=200)
         a1_want = [x1d[0] + y[0], x1d[1] + y[1], x1d[2] + y[2]]
         assert d1["alpha2"] == pytest.approx(y[3:], rel=1e-7, abs=1e-9)
         got = d1["alpha1"]

@@ -99,7 +99,7 @@ def test_eqs_28_to_40_acceleration_and_eq_1_thrust_vector(kind):
 def test_eq25_xi2_is_the_rectangle_rule_integral_of_z3(kind):
     ctrl = make_controller(VEHICLE, PARAMS[kind])
     xi2 = np.zeros(3)
-    for t, ref, x3, x4, euler in cases(10):
+    for _t, ref, x3, x4, euler in cases(10):
         out = ctrl.step(VehicleState(tuple(x3), tuple(x4), euler, (0.0, 0.0, 0.0), 0.0), ref, DT)
         xi2 = xi2 + (np.array(ref.pos_enu) - x3) * DT
         assert out.diag["xi2"] == pytest.approx(xi2, abs=1e-13)

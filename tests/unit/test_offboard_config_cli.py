@@ -53,6 +53,7 @@ def _short(scenario, duration_s):
     return dataclasses.replace(scenario, duration_s=duration_s)
 
 
+@pytest.mark.slow
 def test_mavlink_view_differs_from_the_in_process_loop_by_float32_rounding_only():
     v = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)
     sc = _short(load_scenario(str(REPO / "configs/scenario/paper_helix.yaml")), 5.0)

@@ -74,6 +74,7 @@ def test_collective_thrust_uses_the_vehicles_hover_thrust():
     assert collective_thrust_norm(math.nan, n) == 0.0
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(U1=st.floats(0.0, 64.8), U2=small, U3=small, U4=st.floats(-0.4, 0.4))
 def test_thrust_torque_normalisation_inverts_to_the_flu_moments(U1, U2, U3, U4):
@@ -111,6 +112,7 @@ def test_motor_command_is_linear_in_speed(w):
     assert all(0.0 <= ui <= 1.0 for ui in u)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(phi=angle, theta=angle, psi=yaw)
 def test_attitude_quaternion_is_frd_relative_to_ned(phi, theta, psi):

@@ -14,6 +14,8 @@ import pytest
 from offboard.link.session import ExitCode
 from tools.fuzz_offboard import run_inprocess_fuzz
 
+pytestmark = pytest.mark.slow  # whole in-process flights under hostile traffic
+
 LONG = os.environ.get("OFFBOARD_FUZZ_LONG") == "1"
 
 

@@ -39,6 +39,7 @@ def static_deflection_bound_m() -> float:
     return d / (g.A3_1_s[0] * g.A4_1_s[0] + 1.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
 def test_both_track_within_the_static_deflection_bound(results, kind):
     m = results[kind]
@@ -46,6 +47,7 @@ def test_both_track_within_the_static_deflection_bound(results, kind):
     assert m["max_err_after_startup_m"] < static_deflection_bound_m()  # 1/7 = 0.143 m
 
 
+@pytest.mark.slow
 def test_ibs_cf_moment_spikes_are_at_most_a_quarter_of_ibs(results):
     a, b = results["ibs"], results["ibs_cf"]
     steps = disturbance_steps(SCENARIO)
@@ -60,12 +62,14 @@ def test_ibs_cf_moment_spikes_are_at_most_a_quarter_of_ibs(results):
     assert checked == 2  # U3 after the x step, U2 after the y step
 
 
+@pytest.mark.slow
 def test_ibs_cf_tracks_slightly_better(results):
     # the paper's "slight improvement": not worse, and by less than a factor 2
     r = results["ibs_cf"]["rmse_3d_m"] / results["ibs"]["rmse_3d_m"]
     assert 0.5 < r <= 1.0
 
 
+@pytest.mark.slow
 def test_paper_study_command_writes_its_outputs(tmp_path):
     """The tool end to end on a shortened scenario (2 s, steps kept in range)."""
     short = tmp_path / "short.yaml"

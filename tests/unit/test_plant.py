@@ -115,6 +115,7 @@ def test_quad_x_is_px4_order():
     assert signs == [(1, -1, 1), (-1, 1, 1), (1, 1, -1), (-1, -1, -1)]
 
 
+@pytest.mark.slow
 @given(w=st.tuples(*[st.floats(50.0, 900.0)] * 4))
 @settings(max_examples=200, deadline=None)
 def test_mixer_inverse_round_trip(w):
@@ -256,6 +257,7 @@ def test_gauss_markov_is_seeded_and_has_its_std():
     assert 0.4 < std < 0.6  # stationary std 0.5; 20 s is 400 correlation times
 
 
+@pytest.mark.slow
 @given(
     U1=st.floats(0.0, 120.0),
     U2=st.floats(-1.5, 1.5),

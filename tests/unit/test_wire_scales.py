@@ -53,8 +53,10 @@ IDS = ["quad_x", "plus", "quad_x_w_min_100"]
 def definitions(v: VehicleParams) -> tuple[float, float, float]:
     """(TQ_RP, TQ_Y, thrust_max) as documented."""
     w2 = v.rotor_speed_max_rad_s**2
-    return v.thrust_coeff_N_s2 * v.arm_length_m * w2, 2.0 * v.drag_coeff_N_m_s2 * w2, (
-        4.0 * v.thrust_coeff_N_s2 * w2
+    return (
+        v.thrust_coeff_N_s2 * v.arm_length_m * w2,
+        2.0 * v.drag_coeff_N_m_s2 * w2,
+        (4.0 * v.thrust_coeff_N_s2 * w2),
     )
 
 
