@@ -238,6 +238,8 @@ class PytestRunner:
         self.oracles = oracles
         self.log = copy.parent / f"{copy.name}.pytest.log"
         self.proc: subprocess.Popen | None = None
+        self.child_pid: int | None = None  # the forked pytest run now, if any
+        self.stopping = threading.Event()  # set by stop(): no further runs
         if zygote:
             self.proc = subprocess.Popen(
                 [sys.executable, "-c", ZYGOTE], cwd=copy, env=child_env(),
@@ -265,6 +267,8 @@ class PytestRunner:
         """(exit code, first failing test or reason, seconds) of the fast tier on
         ``targets`` (all of it if empty) without ``deselect``; exit code -1 on timeout."""
         deselect = list(deselect)
+        if self.stopping.is_set():
+            return -1, "interrupted", 0.0
         # no failing examples saved by an earlier mutant (the no-zygote path has a database)
         shutil.rmtree(self.copy / ".hypothesis" / "examples", ignore_errors=True)
         t0 = time.monotonic()
@@ -295,12 +299,17 @@ class PytestRunner:
         self.proc.stdin.write(json.dumps(req) + "\n")
         self.proc.stdin.flush()
         pid = json.loads(self.lines.get(timeout=60.0))["pid"]
+        self.child_pid = pid
+        if self.stopping.is_set():  # stop() came between the request and the fork
+            self.kill_child()
         try:
             line = self.lines.get(timeout=TIMEOUT_S)
         except queue.Empty:
-            os.killpg(pid, signal.SIGKILL)  # the group the child made for itself
+            self.kill_child()
             self.lines.get(timeout=60.0)
             return None
+        finally:
+            self.child_pid = None
         if not line:
             raise RuntimeError(f"the pytest zygote of {self.copy} ended")
         return json.loads(line)["rc"]
@@ -321,6 +330,21 @@ class PytestRunner:
             if not Path(f).resolve().is_relative_to(self.copy.resolve()):
                 return f"{f} is imported from outside the copy {self.copy}"
         return None
+
+    def kill_child(self) -> None:
+        """End the pytest run in progress and the processes its tests started (the
+        process group the child made for itself)."""
+        pid = self.child_pid
+        if pid is not None:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+    def stop(self) -> None:
+        """No further runs; the one in progress (if any) is ended."""
+        self.stopping.set()
+        self.kill_child()
 
     def close(self) -> None:
         if self.proc is not None:
@@ -478,6 +502,10 @@ def select(args: argparse.Namespace) -> list[Mutant]:
     return chosen
 
 
+def _sigterm(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def list_catalogue(mutants: list[Mutant]) -> str:
     lines = []
     for m in mutants:
@@ -532,7 +560,8 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.monotonic()
     files = tracked_files()
     jobs = min(args.jobs, len(mutants))
-    with tempfile.TemporaryDirectory(prefix="mutants-") as tmp:
+    signal.signal(signal.SIGTERM, _sigterm)
+    with tempfile.TemporaryDirectory(prefix="mutants-", ignore_cleanup_errors=True) as tmp:
         runners = []
         try:
             for i in range(jobs):
@@ -559,22 +588,37 @@ def main(argv: list[str] | None = None) -> int:
             for r in runners:
                 free.put(r)
             lock = threading.Lock()
+            stopping = threading.Event()
 
-            def work(m: Mutant) -> Verdict:
+            def work(m: Mutant) -> Verdict | None:
+                if stopping.is_set():
+                    return None
                 runner = free.get()
                 try:
                     v = run_mutant(m, runner, args.no_hints)
                 finally:
                     free.put(runner)
+                if stopping.is_set():
+                    return None  # its runs were cut short: no verdict
                 with lock:
                     tag = "killed  " if v.killed else "SURVIVED"
                     print(f"  {tag} {v.name:34s} {v.seconds:6.1f} s  {v.first_failure}", flush=True)
                 return v
 
-            with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
+            pool = concurrent.futures.ThreadPoolExecutor(jobs)
+            try:
                 verdicts = list(pool.map(work, mutants))
+            except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (below): stop the runs in progress
+                stopping.set()
+                for r in runners:
+                    r.stop()
+                pool.shutdown(wait=True, cancel_futures=True)
+                print("interrupted: no report written", file=sys.stderr)
+                return 130
+            pool.shutdown()
         finally:
             for r in runners:
+                r.stop()
                 r.close()
     total_s = time.monotonic() - t_start
     print()
