@@ -1148,12 +1148,17 @@ CATALOGUE: tuple[Mutant, ...] = (
     Mutant(
         "timing_vehicle_timesync_in_us",
         "timing",
-        "vehicle answers TIMESYNC tc1 in us, not ns",
+        "vehicle TIMESYNC in us, not ns (its answers and its own stream)",
         (
             E(
                 SERVER,
                 "M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1)",
                 "M.MAVLink_timesync_message(int(round(t_now * 1e6)), msg.ts1)",
+            ),
+            E(
+                SIM_TM,
+                "M.MAVLink_timesync_message(0, int(round(s.t_s * 1e9)))",
+                "M.MAVLink_timesync_message(0, int(round(s.t_s * 1e6)))",
             ),
         ),
         ("tests/unit/test_protocol_units.py",),

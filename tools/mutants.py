@@ -217,7 +217,13 @@ for line in sys.stdin:
             log = os.open(req["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
             os.dup2(log, 1)
             os.dup2(log, 2)
-            rc = int(pytest.main(req["args"]))
+            if "imports" in req:  # where this child's packages come from
+                import importlib
+                for name in req["imports"]:
+                    print(importlib.import_module(name).__file__)
+                rc = 0
+            else:
+                rc = int(pytest.main(req["args"]))
         finally:
             sys.stdout.flush()
             sys.stderr.flush()
@@ -294,8 +300,10 @@ class PytestRunner:
             return rc, found.group(2), secs
         return rc, " | ".join(out.strip().splitlines()[-3:]), secs
 
-    def _run_forked(self, args: list[str]) -> int | None:
+    def _run_forked(self, args: list[str], imports: list[str] | None = None) -> int | None:
         req = {"args": args, "log": str(self.log)}
+        if imports is not None:
+            req["imports"] = imports
         self.proc.stdin.write(json.dumps(req) + "\n")
         self.proc.stdin.flush()
         pid = json.loads(self.lines.get(timeout=60.0))["pid"]
@@ -315,18 +323,24 @@ class PytestRunner:
         return json.loads(line)["rc"]
 
     def check_imports(self) -> str | None:
-        """None if the copy's own packages are what its Python imports, else why not."""
-        code = (
-            "import offboard, sim_bridge, quadcore, tools, tests.helpers as h; "
-            "print('\\n'.join(m.__file__ for m in (offboard, sim_bridge, quadcore, tools, h)))"
-        )
-        p = subprocess.run(
-            [sys.executable, "-c", code], cwd=self.copy, env=child_env(), capture_output=True,
-            text=True,
-        )  # fmt: skip
-        if p.returncode != 0:
-            return p.stderr.strip()
-        for f in p.stdout.split():
+        """None if the copy's own packages are what its pytest runs import (through
+        the zygote, as the runs do; else a fresh interpreter), else why not."""
+        names = ["offboard", "sim_bridge", "quadcore", "tools", "tests.helpers"]
+        if self.proc is not None:
+            rc = self._run_forked([], imports=names)
+            out = self.log.read_text(errors="replace")
+        else:
+            code = (
+                f"import importlib\nfor n in {names!r}: print(importlib.import_module(n).__file__)"
+            )
+            p = subprocess.run(
+                [sys.executable, "-c", code], cwd=self.copy, env=child_env(),
+                capture_output=True, text=True,
+            )  # fmt: skip
+            rc, out = p.returncode, p.stdout + p.stderr
+        if rc != 0:
+            return out.strip()
+        for f in out.split():
             if not Path(f).resolve().is_relative_to(self.copy.resolve()):
                 return f"{f} is imported from outside the copy {self.copy}"
         return None
