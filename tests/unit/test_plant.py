@@ -168,6 +168,7 @@ def g0(phi, theta):
     return ((1, sp * tt, cp * tt), (0, cp, -sp), (0, sp / ct, cp / ct))
 
 
+@pytest.mark.slow
 @given(
     euler=st.tuples(st.floats(-3.0, 3.0), st.floats(-1.3, 1.3), st.floats(-3.0, 3.0)),
     omega=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
