@@ -82,7 +82,8 @@ def test_eqs_10_13_17_22_from_consecutive_steps():
 
 def test_eq10_xi1_is_the_rectangle_rule_integral_of_z1():
     for (_x, _r, a), (_x2, _r2, b) in zip(FLIGHT, FLIGHT[1:], strict=False):
-        want = np.clip(np.array(a.diag["xi1"]) + np.array(a.diag["z1"]) * DT, -1.0, 1.0)
+        lim = PARAMS["ibs"].limits.attitude_integral_max_rad_s
+        want = np.clip(np.array(a.diag["xi1"]) + np.array(a.diag["z1"]) * DT, -lim, lim)
         assert b.diag["xi1"] == pytest.approx(want, abs=1e-13)
     assert max(abs(v) for v in FLIGHT[-1][2].diag["xi1"]) > 1e-3
 

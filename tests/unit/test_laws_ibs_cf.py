@@ -157,7 +157,8 @@ def test_eq43_tracking_differentiator_solves_its_ode_over_a_period():
 def test_eq44_xi1_is_the_rectangle_rule_integral_of_z1():
     for x, d0, _x1d, d1 in _consecutive():
         z1 = z1_of(d0["alpha1"], x.euler_rad)
-        want = np.clip(np.array(d0["xi1"]) + z1 * DT, -1.0, 1.0)  # attitude_integral_max
+        lim = PARAMS.limits.attitude_integral_max_rad_s
+        want = np.clip(np.array(d0["xi1"]) + z1 * DT, -lim, lim)
         assert d1["xi1"] == pytest.approx(want, abs=1e-13)
     assert max(abs(v) for v in FLIGHT[-1][1].diag["xi1"]) > 1e-3  # it did integrate
 
