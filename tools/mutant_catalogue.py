@@ -470,6 +470,16 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_laws_translational.py", "tests/unit/test_paper_claims.py"),
     ),
     Mutant(
+        "tr_eq28_integral_dropped",
+        "translational",
+        "eq 28: v3 without Lambda2 xi2 (the position integral never acts)",
+        (
+            E(COMMON, "v3 = l2 * xi2 + dx3d + a3 * z3  # eq 28", "v3 = dx3d + a3 * z3  # eq 28"),
+            E(NP, "v3 = self.L2 @ self.xi2 + dx3d + self.A3 @ z3", "v3 = dx3d + self.A3 @ z3"),
+        ),
+        ("tests/unit/test_laws_translational.py",),
+    ),
+    Mutant(
         "tr_eq40_feedforward_dropped",
         "translational",
         "eq 40: x3d-ddot dropped from v3-dot",
