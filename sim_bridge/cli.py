@@ -20,6 +20,14 @@ DEFAULT_CONFIG = "configs/sim_bridge/default.yaml"
 
 # (flag, dotted config key(s), type, help)
 OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
+    ("--backend", ("backend",), str,
+     "mavlink (default: the PX4-like MAVLink vehicle), px4-sitl (the simulator of a real "
+     "PX4 SITL: TCP, HIL messages, lockstep) or ardupilot-json (the physics of ArduPilot "
+     "SITL --model JSON); see docs/autopilots.md"),
+    ("--px4-port", ("px4_sitl.tcp_port",), int,
+     "px4-sitl: TCP port to listen on for PX4's simulator_mavlink (4560)"),
+    ("--ardupilot-port", ("ardupilot_json.udp_port",), int,
+     "ardupilot-json: UDP port to listen on for SITL's servo packets (9002)"),
     ("--udp", ("link.api_port",), int,
      "offboard/API port on the peer address to send to (PX4: 14540)"),
     ("--gcs-port", ("link.gcs_port",), int, "GCS port to send to (14550); 0 disables the GCS link"),
@@ -143,9 +151,14 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         cfg = load(args)
-        from sim_bridge.runner import Runner
+        if cfg.backend == "mavlink":
+            from sim_bridge.runner import Runner
 
-        runner = Runner(cfg)
+            runner = Runner(cfg)
+        else:
+            from sim_bridge.backends import make_runner
+
+            runner = make_runner(cfg)
     except (ConfigError, SigningKeyError, OSError) as exc:
         print(f"sim_bridge: {exc}", file=sys.stderr)
         return EXIT_CONFIG
@@ -159,7 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     print(runner.describe(), flush=True)
     code = EXIT_OK
     try:
-        if args.max_time_s is not None:
+        if cfg.backend != "mavlink":
+            runner.run(max_time_s=args.max_time_s)  # closes (flushes) the logs
+        elif args.max_time_s is not None:
             max_steps = round(args.max_time_s * runner.vehicle.physics_rate_hz)
             try:
                 if runner.lockstep:

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 from quadcore.config import spec
 
+BACKENDS = ("mavlink", "px4-sitl", "ardupilot-json")
+
 
 @dataclass(frozen=True)
 class LinkSpec:
@@ -60,6 +62,15 @@ class NoiseSpec:
     velocity_std_m_s: float = spec(min=0.0)
     attitude_std_rad: float = spec(min=0.0)
     rate_std_rad_s: float = spec(min=0.0)
+    # the sensors of the simulator backends (HIL_SENSOR, ArduPilot JSON imu); the
+    # MAVLink persona publishes accel, mag and baro without noise
+    accel_std_m_s2: float = spec(min=0.0, doc="accelerometer white noise std")
+    accel_bias_frd_m_s2: tuple[float, ...] = spec(length=3, doc="constant accelerometer bias")
+    gyro_bias_frd_rad_s: tuple[float, ...] = spec(
+        length=3, doc="constant gyro bias (white noise: rate_std_rad_s)"
+    )
+    mag_std_gauss: float = spec(min=0.0, doc="magnetometer white noise std")
+    baro_std_pa: float = spec(min=0.0, doc="barometer white noise std")
 
 
 @dataclass(frozen=True)
@@ -152,6 +163,49 @@ class FcSpec:
 
 
 @dataclass(frozen=True)
+class Px4SitlSpec:
+    """``backend: px4-sitl``: sim_bridge is the simulator PX4's simulator_mavlink
+    connects to (docs/autopilots.md)."""
+
+    tcp_port: int = spec(min=1, max=65535, doc="TCP port to listen on (PX4: 4560 + instance)")
+    lockstep: bool = spec(doc="after PX4's first HIL_ACTUATOR_CONTROLS, one step per answer")
+    lockstep_timeout_s: float = spec(
+        min=0.01, max=60.0, doc="step on without an answer after this long (Gazebo: 1 s)"
+    )
+    sensor_rate_hz: float = spec(
+        min=10.0, max=2000.0, doc="HIL_SENSOR (IMU) rate = the step rate (PX4 IMU_INTEG_RATE 250)"
+    )
+    mag_rate_hz: float = spec(min=1.0, max=2000.0, doc="MAG fields in HIL_SENSOR")
+    baro_rate_hz: float = spec(min=1.0, max=2000.0, doc="BARO fields in HIL_SENSOR")
+    gps_rate_hz: float = spec(min=1.0, max=100.0, doc="HIL_GPS")
+    state_rate_hz: float = spec(
+        min=0.0, max=2000.0, doc="HIL_STATE_QUATERNION until PX4 asks for an interval; 0 off"
+    )
+    heartbeat_hz: float = spec(min=0.1, max=10.0, doc="simulator HEARTBEAT (simulated time)")
+    gps_eph_m: float = spec(min=0.01, max=600.0, doc="HIL_GPS eph (horizontal accuracy)")
+    gps_epv_m: float = spec(min=0.01, max=600.0, doc="HIL_GPS epv (vertical accuracy)")
+    gps_satellites: int = spec(min=0, max=255, doc="HIL_GPS satellites_visible")
+    wmm_decimal_year: float = spec(
+        min=2025.0, max=2030.0, doc="date of the World Magnetic Model field (WMM2025)"
+    )
+
+
+@dataclass(frozen=True)
+class ArduPilotJsonSpec:
+    """``backend: ardupilot-json``: sim_bridge is the physics of ArduPilot SITL
+    ``--model JSON`` (docs/autopilots.md)."""
+
+    udp_port: int = spec(min=1, max=65535, doc="UDP port the servo packets come to (9002)")
+    pwm_min_us: float = spec(min=0.0, max=3000.0, doc="PWM of a stopped rotor (MOT_PWM_MIN)")
+    pwm_max_us: float = spec(min=0.0, max=3000.0, doc="PWM of a full-speed rotor (MOT_PWM_MAX)")
+
+    def validate(self) -> str | None:
+        if self.pwm_min_us >= self.pwm_max_us:
+            return "pwm_min_us must be below pwm_max_us"
+        return None
+
+
+@dataclass(frozen=True)
 class LogSpec:
     directory: str | None = spec(doc="null: no logs; else a .tlog and truth.csv go there")
     truth_rate_hz: float = spec(min=1.0, max=20000.0, doc="truth CSV row rate (sim time)")
@@ -161,6 +215,11 @@ class LogSpec:
 class SimBridgeConfig:
     """Top-level sim_bridge config (configs/sim_bridge/default.yaml)."""
 
+    backend: str = spec(
+        choices=BACKENDS,
+        doc="mavlink: the PX4-like MAVLink vehicle; px4-sitl / ardupilot-json: the "
+        "physics under a real PX4 / ArduPilot SITL",
+    )
     vehicle_config: str = spec(doc="path of the vehicle YAML (configs/vehicle/)")
     scenario_config: str = spec(doc="path of the scenario YAML (configs/scenario/)")
     start_condition: str | None = spec(
@@ -173,6 +232,8 @@ class SimBridgeConfig:
     telemetry: TelemetryRatesSpec = spec()
     fc: FcSpec = spec()
     log: LogSpec = spec()
+    px4_sitl: Px4SitlSpec = spec()
+    ardupilot_json: ArduPilotJsonSpec = spec()
 
     def validate(self) -> str | None:
         if self.link.gcs_port and self.link.gcs_port == self.link.api_port:

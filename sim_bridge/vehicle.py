@@ -199,10 +199,24 @@ class Vehicle:
     # --------------------------------------------------------------- step
     def step(self) -> None:
         """Integrate [t_k, t_k+1) and advance the FC rules to t_k+1."""
-        st = self.state_ned()
         cmd = self.commander
-        x = self.x
+        st = self.state_ned()
         self.w_cmd = self.onboard.update(self.k, st, cmd, self.setpoint, self.on_ground)
+        self._integrate()
+        st = self.state_ned()
+        cmd.update(self.k * self.dt, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))
+
+    def step_rotors(self, w_cmd: tuple[float, ...]) -> None:
+        """Integrate [t_k, t_k+1) with rotor speed commands ``w_cmd`` [rad/s] (airframe
+        order) from an external flight controller (the simulator backends: PX4 SITL,
+        ArduPilot SITL). The same plant, ESC lag, ground contact and disturbances as
+        :meth:`step`; the onboard emulation (commander, loops) is not run."""
+        self.w_cmd = w_cmd
+        self._integrate()
+
+    def _integrate(self) -> None:
+        """One physics step with the held command ``self.w_cmd``."""
+        x = self.x
         if self._has_disturbances:
             self.dist = self.disturbances.sample(self.k * self.dt)
         self._last_step = (x, [(0.0, self.w_cmd)], self.dist)
@@ -212,5 +226,3 @@ class Vehicle:
         self._vel_prev = (x[3], x[4], x[5])
         self.x = x_next
         self.k += 1
-        st = self.state_ned()
-        cmd.update(self.k * self.dt, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))

@@ -1,5 +1,6 @@
 # sim_bridge defaults: a PX4-SITL-like vehicle on loopback, landed, real time.
 # Every key is documented in sim_bridge/config.py and docs/sim_bridge.md.
+backend: mavlink                 # mavlink | px4-sitl | ardupilot-json (docs/autopilots.md)
 vehicle_config: configs/vehicle/px4_quad_x.yaml
 scenario_config: configs/scenario/hover.yaml
 start_condition: landed          # null keeps the scenario's start.condition (hover.yaml: hover)
@@ -25,6 +26,11 @@ noise:
   velocity_std_m_s: 0.01
   attitude_std_rad: 0.002
   rate_std_rad_s: 0.005
+  accel_std_m_s2: 0.02           # the simulator backends' sensors (HIL_SENSOR, JSON imu):
+  accel_bias_frd_m_s2: [0.0, 0.0, 0.0]
+  gyro_bias_frd_rad_s: [0.0, 0.0, 0.0]
+  mag_std_gauss: 0.001
+  baro_std_pa: 1.0
 telemetry:                       # PX4 onboard-link defaults (MAVLINK_PROFILE.md)
   heartbeat_hz: 1.0
   attitude_hz: 100.0
@@ -73,3 +79,21 @@ fc:
 log:
   directory: null
   truth_rate_hz: 250.0
+px4_sitl:                        # --backend px4-sitl: PX4 SITL's simulator_mavlink connects here
+  tcp_port: 4560                 # --px4-port; PX4 connects to 4560 + instance
+  lockstep: true                 # one step per HIL_ACTUATOR_CONTROLS (PX4 SITL's lockstep)
+  lockstep_timeout_s: 1.0        # step on after this long without an answer (as Gazebo)
+  sensor_rate_hz: 250.0          # HIL_SENSOR = step rate (PX4 sets IMU_INTEG_RATE 250 in SITL)
+  mag_rate_hz: 100.0
+  baro_rate_hz: 50.0
+  gps_rate_hz: 10.0
+  state_rate_hz: 250.0           # HIL_STATE_QUATERNION until PX4 asks (it asks for 200 Hz)
+  heartbeat_hz: 1.0
+  gps_eph_m: 0.3
+  gps_epv_m: 0.4
+  gps_satellites: 10
+  wmm_decimal_year: 2026.0
+ardupilot_json:                  # --backend ardupilot-json: ArduPilot SITL --model JSON
+  udp_port: 9002                 # --ardupilot-port
+  pwm_min_us: 1000.0             # rotor stopped (ArduPilot MOT_PWM_MIN)
+  pwm_max_us: 2000.0             # rotor at rotor_speed_max_rad_s (MOT_PWM_MAX)
