@@ -11,13 +11,15 @@ which SITL follows. No wall clock: SITL sets the pace.
 
 ``imu`` is what the vehicle's sensors measure (sensors.py, with ``noise.*``);
 position, velocity and quaternion are the truth, from which SITL simulates its own
-GPS, compass and barometer (with its SIM_* noise parameters).
+GPS, compass and barometer (with its SIM_* noise parameters). The position is
+measured from the start point on the ground (Vehicle.home_ned_m), SITL's home.
 """
 
 from __future__ import annotations
 
 import socket
 
+from quadcore.config import ConfigError
 from sim_bridge.backends import ardupilot_json as aj
 from sim_bridge.backends.base import BackendBase
 from sim_bridge.backends.motor_order import ardupilot_rotor_for_channel
@@ -35,8 +37,6 @@ class ArduPilotJsonRunner(BackendBase):
         try:
             self.rotor_for_channel = ardupilot_rotor_for_channel(self.vehicle.params)
         except ValueError as exc:  # a layout ArduPilot has no quad frame for
-            from quadcore.config import ConfigError
-
             raise ConfigError(f"{cfg.vehicle_config}: {exc}") from None
         self.frames = aj.FrameCounter()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -45,6 +45,7 @@ class ArduPilotJsonRunner(BackendBase):
         self.last_reply: bytes | None = None
         self.replies = 0
         self.sitl_address: tuple[str, int] | None = None
+        self.open_logs()
 
     def describe(self) -> str:
         a, p = self.sock.getsockname()

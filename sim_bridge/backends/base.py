@@ -39,7 +39,7 @@ class BackendBase:
         self.vehicle = self._new_vehicle()
         self.stop = False
         self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
-        self.logs = Logs(cfg.log.directory) if cfg.log.directory else None
+        self.logs: Logs | None = None  # opened by open_logs(), once the backend is set up
         self.truth_div = max(1, round(self.vehicle.physics_rate_hz / cfg.log.truth_rate_hz))
         self.setpoint_stats = SetpointStats()  # the vehicle's validation of [0, 1] commands
         self.armed = False  # as the autopilot says (truth.csv)
@@ -53,6 +53,11 @@ class BackendBase:
         self.sensors = SensorModel(self.cfg.noise, home, v.home_ned_m, mag)
         self.w_cmd: tuple[float, ...] = tuple(v.w_cmd)  # the start rotor speeds, held
         return v
+
+    def open_logs(self) -> None:
+        """Last in a backend's __init__: a config or socket error leaves no log behind."""
+        if self.cfg.log.directory:
+            self.logs = Logs(self.cfg.log.directory)
 
     def reset_vehicle(self) -> None:
         """Back to the start state and time 0 (an autopilot that restarted)."""

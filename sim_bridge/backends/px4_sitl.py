@@ -80,6 +80,7 @@ class Px4SitlRunner(BackendBase):
             "state_interval_us": None,
         }  # fmt: skip
         self._new_session()
+        self.open_logs()
 
     def _new_session(self) -> None:
         s = self.spec
