@@ -1,4 +1,5 @@
-"""``sim_bridge``: a PX4-like software vehicle on MAVLink 2 / UDP.
+"""``sim_bridge``: a PX4-like software vehicle on MAVLink 2 / UDP, or (``--backend``)
+the simulator a real PX4 / ArduPilot SITL flies (sim_bridge/backends/).
 
 Parses arguments, applies them as overrides to the config file (validated
 by the same strict loader), and hands over to the runner.
@@ -71,8 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="sim_bridge",
         description="A PX4-like software quadrotor speaking MAVLink 2 over UDP "
-        "(sysid 1, compid 1). Settings come from --config; each option below "
-        "overrides one key of it. Runs until SIGINT/SIGTERM.",
+        "(sysid 1, compid 1), or with --backend px4-sitl / ardupilot-json the same "
+        "physics under a real PX4 / ArduPilot SITL. Settings come from --config; each "
+        "option below overrides one key of it. Runs until SIGINT/SIGTERM.",
     )
     ap.add_argument("--config", default=DEFAULT_CONFIG, help=f"sim_bridge YAML ({DEFAULT_CONFIG})")
     for flag, _keys, tp, help_text in OVERRIDES:

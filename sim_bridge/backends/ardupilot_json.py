@@ -61,15 +61,6 @@ def decode_servo_packet(data: bytes) -> ServoPacket | None:
     return None
 
 
-def encode_servo_packet(frame_rate_hz: int, frame_count: int, pwm_us: list[int]) -> bytes:
-    """What SITL's JSON::output_servos sends (16 channels, or 32 if given 32)."""
-    if len(pwm_us) == 32:
-        return _PKT_32.pack(MAGIC_32, frame_rate_hz, frame_count, *pwm_us)
-    if len(pwm_us) == 16:
-        return _PKT_16.pack(MAGIC_16, frame_rate_hz, frame_count, *pwm_us)
-    raise ValueError(f"16 or 32 PWM channels, got {len(pwm_us)}")
-
-
 def pwm_to_norm(pwm_us: tuple[int, ...], rotor_for_channel: tuple[int, ...],
                 pwm_min_us: float, pwm_max_us: float) -> list[float]:  # fmt: skip
     """u in [0, 1] per rotor (our order) from the motor channels: linear between

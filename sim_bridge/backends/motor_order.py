@@ -13,7 +13,7 @@ geometry, so a wrong table or layout is an error, never a silent swap.
   (PX4/PX4-Autopilot @ ce5991dca3178deb6998dfbb614b0b94b07a2688):
   0 (+0.15, +0.25) CCW, 1 (-0.15, -0.19) CCW, 2 (+0.15, -0.25) CW, 3 (-0.15, +0.19) CW.
   PX4's allocation is parametric: for another layout set CA_ROTORi from
-  :func:`px4_ca_rotor_params` and the order is the airframe's own.
+  :func:`px4_airframe_params` and the order is the airframe's own.
 - ArduPilot: servo channel i carries motor i+1 (SERVOn_FUNCTION = 33 + n - 1) at
   ``angle`` degrees clockwise from the nose, with AP_MOTORS_MATRIX_YAW_FACTOR
   CCW (+1) / CW (-1), from AP_MotorsMatrix::setup_quad_matrix
@@ -77,7 +77,7 @@ def _match(motors: list[tuple[float, float]], layout: str, arm_m: float, who: st
 def px4_rotor_for_motor(params: VehicleParams) -> tuple[int, ...]:
     """Our rotor (0-based) driven by HIL_ACTUATOR_CONTROLS controls[i]. quad_x is
     PX4's own order (checked against none_iris); other layouts: identity, with
-    CA_ROTORi set from :func:`px4_ca_rotor_params`."""
+    CA_ROTORi set from :func:`px4_airframe_params`."""
     if params.layout == "quad_x":
         motors = [(_bearing_deg(x, y), s) for (x, y, s) in PX4_NONE_IRIS]
         return _match(motors, "quad_x", params.arm_length_m, "PX4 none_iris")
@@ -92,9 +92,10 @@ def ardupilot_rotor_for_channel(params: VehicleParams) -> tuple[int, ...]:
     return _match(list(table), params.layout, params.arm_length_m, "ArduPilot")
 
 
-def px4_ca_rotor_params(params: VehicleParams) -> list[str]:
-    """PX4 ``param set`` lines that describe our airframe to PX4's control
-    allocation (positions FRD [m], KM = d/b with PX4's sign, CCW > 0)."""
+def px4_airframe_params(params: VehicleParams) -> list[str]:
+    """PX4 ``param set`` lines that describe our airframe to PX4: the control
+    allocation geometry (positions FRD [m], KM = d/b with PX4's sign, CCW > 0),
+    the motor output functions, the thrust model and the hover thrust."""
     km = params.drag_coeff_N_m_s2 / params.thrust_coeff_N_s2
     lines = ["param set CA_ROTOR_COUNT 4"]
     for i, (x, y, s) in enumerate(rotor_geometry(params.layout, params.arm_length_m)):
@@ -105,6 +106,8 @@ def px4_ca_rotor_params(params: VehicleParams) -> list[str]:
         ]
     lines += [f"param set PWM_MAIN_FUNC{i + 1} {101 + i}" for i in range(4)]
     lines.append("param set THR_MDL_FAC 1.0  # thrust ~ command^2: the ESC commands speed")
+    hover = params.mass_kg * params.gravity_m_s2 / params.thrust_max_N
+    lines.append(f"param set MPC_THR_HOVER {hover:.4f}  # m g / max thrust")
     return lines
 
 
@@ -121,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# {path}: layout {params.layout}")
     print("# PX4 (simulator_mavlink, HIL_ACTUATOR_CONTROLS controls[i] -> rotor):")
     print("#   " + ", ".join(f"{i} -> {r + 1}" for i, r in enumerate(px4_rotor_for_motor(params))))
-    print("\n".join(px4_ca_rotor_params(params)))
+    print("\n".join(px4_airframe_params(params)))
     try:
         order = ardupilot_rotor_for_channel(params)
     except ValueError as exc:

@@ -49,11 +49,6 @@ UTC_EPOCH_S = LOCKSTEP_EPOCH_S
 ACCEPT_POLL_S = 0.2
 
 
-class _Sink:
-    def write(self, _data: bytes) -> None:  # pragma: no cover - pymavlink wants a file
-        pass
-
-
 class Px4SitlRunner(BackendBase):
     name = "px4-sitl"
 
@@ -66,7 +61,7 @@ class Px4SitlRunner(BackendBase):
                               "px4_sitl.sensor_rate_hz")  # fmt: skip
         self.step_us = round(1e6 / spec.sensor_rate_hz)
         self.rotor_for_motor = px4_rotor_for_motor(self.vehicle.params)
-        self.tx = M.MAVLink(_Sink(), srcSystem=px4_hil.SIM_SYSID, srcComponent=px4_hil.SIM_COMPID)
+        self.tx = M.MAVLink(None, srcSystem=px4_hil.SIM_SYSID, srcComponent=px4_hil.SIM_COMPID)
         self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.listener.bind((cfg.link.bind_address, spec.tcp_port))  # OSError: exit 2
@@ -91,7 +86,7 @@ class Px4SitlRunner(BackendBase):
         self.gps_due = RateSchedule(s.gps_rate_hz)
         self.state_due = RateSchedule(s.state_rate_hz)
         self.hb_due = RateSchedule(s.heartbeat_hz)
-        self.rx = M.MAVLink(_Sink())
+        self.rx = M.MAVLink(None)
         self.rx.robust_parsing = True
 
     def describe(self) -> str:

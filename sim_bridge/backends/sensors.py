@@ -22,7 +22,6 @@ constant accelerometer / gyro biases (``noise.*``).
 
 from __future__ import annotations
 
-import math
 import random
 from functools import lru_cache
 from typing import NamedTuple
@@ -175,7 +174,3 @@ def kinematic_accel_ned_m_s2(s: Snapshot, gravity_m_s2: float) -> Vec3:
     """a_ned = R f_frd + g_ned: the acceleration behind the specific force."""
     a = quat_rotate(s.q_ned_frd, s.accel_frd_m_s2)
     return (a[0], a[1], a[2] + gravity_m_s2)
-
-
-def finite(*vals: float) -> bool:
-    return all(math.isfinite(v) for v in vals)

@@ -13,7 +13,7 @@ import pytest
 
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config
-from sim_bridge.backends.motor_order import px4_ca_rotor_params
+from sim_bridge.backends.motor_order import px4_airframe_params
 from sim_bridge.backends.sensors import wmm_field_ned_gauss
 from tests.helpers import REPO, SimBridge, free_tcp_port
 from tests.integration.px4_peer import Px4Peer
@@ -26,7 +26,7 @@ HOVER_Z_NED_M = -2.0
 def _peer(port: int) -> Px4Peer:
     b_n, b_e, _ = wmm_field_ned_gauss(*HOME, 2026.0)  # what PX4 looks up in its WMM tables
     return Px4Peer(
-        port, px4_ca_rotor_params(PARAMS), PARAMS.mass_kg,
+        port, px4_airframe_params(PARAMS), PARAMS.mass_kg,
         (PARAMS.inertia_kg_m2.x, PARAMS.inertia_kg_m2.y, PARAMS.inertia_kg_m2.z),
         PARAMS.thrust_max_N / 4.0, HOME[0], HOME[1], math.atan2(b_e, b_n),
     )  # fmt: skip

@@ -16,7 +16,7 @@ from sim_bridge.backends import ardupilot_json as aj
 from sim_bridge.backends import px4_hil
 from sim_bridge.backends.motor_order import (
     ardupilot_rotor_for_channel,
-    px4_ca_rotor_params,
+    px4_airframe_params,
     px4_rotor_for_motor,
 )
 from sim_bridge.backends.sensors import (
@@ -218,12 +218,13 @@ def test_px4_requests_and_actuator_controls():
 def test_motor_orders_match_the_autopilots_own_tables():
     # PX4 none_iris: 0 front-right CCW, 1 rear-left CCW, 2 front-left CW, 3 rear-right CW
     assert px4_rotor_for_motor(QUAD_X) == (0, 1, 2, 3)
-    lines = px4_ca_rotor_params(QUAD_X)
+    lines = px4_airframe_params(QUAD_X)
     v = {ln.split()[2]: float(ln.split()[3]) for ln in lines if ln.startswith("param set")}
     signs = [(math.copysign(1, v[f"CA_ROTOR{i}_PX"]), math.copysign(1, v[f"CA_ROTOR{i}_PY"]),
               math.copysign(1, v[f"CA_ROTOR{i}_KM"])) for i in range(4)]  # fmt: skip
     assert signs == [(1, 1, 1), (-1, -1, 1), (1, -1, -1), (-1, 1, -1)]
     assert v["THR_MDL_FAC"] == 1.0 and v["CA_ROTOR0_KM"] == pytest.approx(0.015)
+    assert v["MPC_THR_HOVER"] == pytest.approx(2.25 * 9.81 / 64.8, abs=1e-4)
     # ArduPilot QUAD X = the same order; QUAD PLUS: 1 right, 2 left, 3 front, 4 back
     assert ardupilot_rotor_for_channel(QUAD_X) == (0, 1, 2, 3)
     # our plus: 1 left, 2 rear, 3 right, 4 front
@@ -240,7 +241,6 @@ def test_servo_packets_both_magics_and_rejects():
     assert (b.frame_rate_hz, b.frame_count, b.pwm_us[31], len(b.pwm_us)) == (400, 8, 1131, 32)
     assert aj.decode_servo_packet(struct.pack("<HHI16H", 29569, 1, 1, *[0] * 16)) is None
     assert aj.decode_servo_packet(p16[:-1]) is None
-    assert aj.encode_servo_packet(1200, 7, list(range(1000, 1016))) == p16
     u = aj.pwm_to_norm((1000, 1500, 2000, 2500) + (0,) * 12, (0, 1, 2, 3), 1000.0, 2000.0)
     assert u == [0.0, 0.5, 1.0, 1.0]
     assert aj.pwm_to_norm((1900, 1100, 1500, 1500), (2, 0, 3, 1), 1100.0, 1900.0) == [
