@@ -96,24 +96,25 @@ def test_frame_count_repeated_skipped_reset_and_bad_packets(backend):
     assert (st["repeated"], st["missed"], st["resets"], st["bad_packets"]) == (1, 2, 1, 2)
 
 
-@pytest.mark.parametrize(
-    ("channels_slow", "axis", "sign"),
-    [
+def test_motor_order_and_body_rate_signs(backend):
+    """ArduPilot QUAD X motor order (AP_MotorsMatrix setup_quad_matrix): servo
+    channel i = motor i+1; the body rate that follows has the sign an FRD gyro shows.
+    Each case starts from hover: frame_count 0 resets the vehicle (a SITL restart)."""
+    _sim, peer = backend("--start", "hover")
+    cases = (
         ((0, 3), 0, +1),  # motors 1, 4 (front-right, rear-right) slower: roll right
         ((0, 2), 1, -1),  # motors 1, 3 (front-right, front-left) slower: nose down
         ((2, 3), 2, +1),  # CW motors 3, 4 slower (CCW 1, 2 dominate): yaw right
-    ],
-)
-def test_motor_order_and_body_rate_signs(backend, channels_slow, axis, sign):
-    """ArduPilot QUAD X motor order (AP_MotorsMatrix setup_quad_matrix): servo
-    channel i = motor i+1; the body rate that follows has the sign an FRD gyro shows."""
-    _sim, peer = backend("--start", "hover")
-    pwm = [PWM_HOVER] * 4
-    for ch in channels_slow:
-        pwm[ch] -= 30
-    for _ in range(80):
-        s = peer.exchange(pwm)
-    gyro = s["imu"]["gyro"]
-    assert sign * gyro[axis] > 0.005  # rad/s after 80 ms (yaw has the least authority)
-    others = [abs(g) for i, g in enumerate(gyro) if i != axis]
-    assert max(others) < 0.2 * abs(gyro[axis])
+    )
+    for channels_slow, axis, sign in cases:
+        peer.frame_counter = 0
+        pwm = [PWM_HOVER] * 4
+        for ch in channels_slow:
+            pwm[ch] -= 30
+        for _ in range(80):
+            s = peer.exchange(pwm)
+        assert s["timestamp"] == pytest.approx(0.080, abs=1e-9)  # restarted from hover
+        gyro = s["imu"]["gyro"]
+        assert sign * gyro[axis] > 0.005, (channels_slow, gyro)  # rad/s after 80 ms
+        others = [abs(g) for i, g in enumerate(gyro) if i != axis]
+        assert max(others) < 0.2 * abs(gyro[axis]), (channels_slow, gyro)
