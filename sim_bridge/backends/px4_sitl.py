@@ -47,6 +47,7 @@ M = mavlink
 # HIL_GPS UTC time and .tlog stamps: this epoch + simulated time (repeatable)
 UTC_EPOCH_S = LOCKSTEP_EPOCH_S
 ACCEPT_POLL_S = 0.2
+SEND_TIMEOUT_S = 5.0  # PX4 not reading for this long: the session ends
 
 
 class Px4SitlRunner(BackendBase):
@@ -122,7 +123,7 @@ class Px4SitlRunner(BackendBase):
 
     def _serve(self, conn: socket.socket) -> None:
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        conn.setblocking(False)
+        conn.settimeout(SEND_TIMEOUT_S)  # reads only after select(); a stuck send ends it
         self._new_session()
         period_s = self.step_us * 1e-6
         wall_next = self.monotonic()
@@ -171,8 +172,6 @@ class Px4SitlRunner(BackendBase):
                 continue
             try:
                 data = conn.recv(65536)
-            except BlockingIOError:
-                continue
             except OSError:
                 data = b""
             if not data:

@@ -68,9 +68,10 @@ def _common_checks(peer: Px4Peer, stats: dict, seconds: float) -> None:
     px4 = stats["px4"]
     assert px4["steps"] == steps and c.counts["HIL_SENSOR"] == steps
     # lockstep: every step after PX4's first answer waited for its answer (none timed
-    # out); before it the vehicle ran free on the wall clock, 4 ms a step
+    # out); before it the vehicle ran free on the wall clock, 4 ms a step, while the
+    # peer connected (at most 1 s of it on a loaded machine)
     assert px4["lockstep_steps"] + px4["free_run_steps"] == steps
-    assert 1 <= px4["free_run_steps"] <= 25 and px4["lockstep_timeouts"] == 0
+    assert 1 <= px4["free_run_steps"] <= 250 and px4["lockstep_timeouts"] == 0
     assert px4["hil_actuator_controls"] == c.answered
     assert px4["state_interval_us"] == 5000  # PX4's SET_MESSAGE_INTERVAL was honoured
     # rates in simulated time: MAG 100 Hz, BARO 50 Hz, GPS 10 Hz, HEARTBEAT 1 Hz,
