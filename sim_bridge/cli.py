@@ -1,4 +1,5 @@
-"""``sim_bridge``: a PX4-like software vehicle on MAVLink 2 / UDP.
+"""``sim_bridge``: a PX4-like software vehicle on MAVLink 2 / UDP, or (``--backend``)
+the simulator a real PX4 / ArduPilot SITL flies (sim_bridge/backends/).
 
 Parses arguments, applies them as overrides to the config file (validated
 by the same strict loader), and hands over to the runner.
@@ -20,6 +21,14 @@ DEFAULT_CONFIG = "configs/sim_bridge/default.yaml"
 
 # (flag, dotted config key(s), type, help)
 OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
+    ("--backend", ("backend",), str,
+     "mavlink (default: the PX4-like MAVLink vehicle), px4-sitl (the simulator of a real "
+     "PX4 SITL: TCP, HIL messages, lockstep) or ardupilot-json (the physics of ArduPilot "
+     "SITL --model JSON); see docs/autopilots.md"),
+    ("--px4-port", ("px4_sitl.tcp_port",), int,
+     "px4-sitl: TCP port to listen on for PX4's simulator_mavlink (4560)"),
+    ("--ardupilot-port", ("ardupilot_json.udp_port",), int,
+     "ardupilot-json: UDP port to listen on for SITL's servo packets (9002)"),
     ("--udp", ("link.api_port",), int,
      "offboard/API port on the peer address to send to (PX4: 14540)"),
     ("--gcs-port", ("link.gcs_port",), int, "GCS port to send to (14550); 0 disables the GCS link"),
@@ -63,8 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="sim_bridge",
         description="A PX4-like software quadrotor speaking MAVLink 2 over UDP "
-        "(sysid 1, compid 1). Settings come from --config; each option below "
-        "overrides one key of it. Runs until SIGINT/SIGTERM.",
+        "(sysid 1, compid 1), or with --backend px4-sitl / ardupilot-json the same "
+        "physics under a real PX4 / ArduPilot SITL. Settings come from --config; each "
+        "option below overrides one key of it. Runs until SIGINT/SIGTERM.",
     )
     ap.add_argument("--config", default=DEFAULT_CONFIG, help=f"sim_bridge YAML ({DEFAULT_CONFIG})")
     for flag, _keys, tp, help_text in OVERRIDES:
@@ -143,9 +153,14 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         cfg = load(args)
-        from sim_bridge.runner import Runner
+        if cfg.backend == "mavlink":
+            from sim_bridge.runner import Runner
 
-        runner = Runner(cfg)
+            runner = Runner(cfg)
+        else:
+            from sim_bridge.backends import make_runner
+
+            runner = make_runner(cfg)
     except (ConfigError, SigningKeyError, OSError) as exc:
         print(f"sim_bridge: {exc}", file=sys.stderr)
         return EXIT_CONFIG
@@ -159,7 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     print(runner.describe(), flush=True)
     code = EXIT_OK
     try:
-        if args.max_time_s is not None:
+        if cfg.backend != "mavlink":
+            runner.run(max_time_s=args.max_time_s)  # closes (flushes) the logs
+        elif args.max_time_s is not None:
             max_steps = round(args.max_time_s * runner.vehicle.physics_rate_hz)
             try:
                 if runner.lockstep:
