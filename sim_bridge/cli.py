@@ -25,6 +25,9 @@ OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
      "mavlink (default: the PX4-like MAVLink vehicle), px4-sitl (the simulator of a real "
      "PX4 SITL: TCP, HIL messages, lockstep) or ardupilot-json (the physics of ArduPilot "
      "SITL --model JSON); see docs/autopilots.md"),
+    ("--persona", ("persona",), str,
+     "mavlink backend: px4 (default: speak as PX4) or ardupilot (speak as ArduCopter: "
+     "ArduCopter mode numbers, GUIDED, SRn_ streams, ArduPilot parameters)"),
     ("--px4-port", ("px4_sitl.tcp_port",), int,
      "px4-sitl: TCP port to listen on for PX4's simulator_mavlink (4560)"),
     ("--ardupilot-port", ("ardupilot_json.udp_port",), int,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from quadcore.config import spec
 
 BACKENDS = ("mavlink", "px4-sitl", "ardupilot-json")
+PERSONAS = ("px4", "ardupilot")  # sim_bridge/personas/
 
 
 @dataclass(frozen=True)
@@ -237,6 +238,11 @@ class SimBridgeConfig:
     log: LogSpec = spec()
     px4_sitl: Px4SitlSpec = spec()
     ardupilot_json: ArduPilotJsonSpec = spec()
+    persona: str = spec(
+        default="px4",
+        choices=PERSONAS,
+        doc="mavlink backend: speak as PX4 (px4) or as ArduCopter (ardupilot)",
+    )
 
     def validate(self) -> str | None:
         if self.link.gcs_port and self.link.gcs_port == self.link.api_port:

@@ -28,16 +28,17 @@ from quadcore.signing import load_signing_key
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
-from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
+from sim_bridge.link.server import VehicleServer
 from sim_bridge.link.transport import AnswerRateLimit, UdpTransport
 from sim_bridge.logs import Logs
 from sim_bridge.vehicle import Vehicle
 
 M = mavlink
 LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated time
-# lockstep: the messages of every period, in this order (the rotor speeds first, so a
-# client has them when the state arrives)
-HANDSHAKE = (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, M.MAVLINK_MSG_ID_ODOMETRY)
+# lockstep: the messages of every period are the persona's ``handshake_ids`` (PX4:
+# ACTUATOR_OUTPUT_STATUS + ODOMETRY; ArduPilot: ESC_TELEMETRY_1_TO_4 +
+# LOCAL_POSITION_NED + ATTITUDE_QUATERNION), in that order (the rotor speeds first, so
+# a client has them when the state arrives)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
 # caused by a request but sent to every peer (the rest of a request's replies go to its
 # sender only, real time)
@@ -71,12 +72,12 @@ def set_timer_slack_ns(ns: int = 1) -> bool:
         return False
 
 
-def _sets_handshake_rate(msg: M.MAVLink_message) -> bool:
+def _sets_handshake_rate(msg: M.MAVLink_message, handshake: tuple[int, ...]) -> bool:
     """SET_MESSAGE_INTERVAL (COMMAND_LONG/INT) for a handshake message."""
     return (
         msg.get_type() in ("COMMAND_LONG", "COMMAND_INT")
         and msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL
-        and msg.param1 in HANDSHAKE
+        and msg.param1 in handshake
     )
 
 
@@ -84,7 +85,7 @@ def build_vehicle(cfg: SimBridgeConfig) -> Vehicle:
     params = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
     scenario = load_config(resolve_path(cfg.scenario_config), ScenarioSpec)
     start = cfg.start_condition or scenario.start.condition
-    return Vehicle(params, scenario, cfg.fc, start)
+    return Vehicle(params, scenario, cfg.fc, start, cfg.persona)
 
 
 def _percentile(sorted_vals: list[float], p: float) -> float:
@@ -108,7 +109,11 @@ class Runner:
         key = None
         if cfg.link.signing_key_file:
             key = load_signing_key(resolve_path(cfg.link.signing_key_file))
-        self.codec = Codec(signing_key=key, unix_time_s=unix_time())
+        self.codec = Codec(
+            signing_key=key,
+            unix_time_s=unix_time(),
+            unsigned_allowed=self.server.persona.unsigned_allowed_ids,
+        )
         link = cfg.link
         peers = [(link.peer_address, link.api_port)]
         if link.gcs_port:
@@ -166,6 +171,9 @@ class Runner:
         goes to (each link has its own sequence numbers); what the outbox holds goes to
         every link."""
         outbox, self.server.outbox = self.server.outbox, []
+        if self.server.outbox_all:
+            outbox += self.server.outbox_all
+            self.server.outbox_all = []
         streams = self.server.take_streams()
         if not (outbox or streams or self._directed or self.downlink.queue):
             return  # most physics ticks: nothing due
@@ -236,7 +244,7 @@ class Runner:
             v = self.vehicle
             c = v.commander
             self.logs.truth.write(
-                v.t_s, c.mode.label, c.armed, v.landed, v.x, tuple(v.w_cmd), tuple(v.dist)
+                v.t_s, c.mode_label, c.armed, v.landed, v.x, tuple(v.w_cmd), tuple(v.dist)
             )
             self.logs.ulog.sample(v, self.server)
 
@@ -335,7 +343,7 @@ class Runner:
             self._process(batch, t_sim, budget_end)
             self.server.rx_clock_s = None
         self.server.after_change()
-        if self.server.outbox or self._directed or self.downlink.queue:
+        if self.server.outbox or self.server.outbox_all or self._directed or self.downlink.queue:
             self._flush_outbox(now, t_sim)
 
     def _process(self, batch: list[tuple[bytes, tuple]], t_sim: float, budget_end: float) -> None:
@@ -399,6 +407,8 @@ class Runner:
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:
         v, server, tr = self.vehicle, self.server, self.transport
+        HANDSHAKE = server.persona.handshake_ids  # noqa: N806
+        SETPOINT_TYPES = server.persona.setpoint_types  # noqa: N806
         n_sub = max(1, round(v.physics_rate_hz / self.lockstep_rate_hz))
         spin_s = self.cfg.lockstep.spin_s
         pending: deque[tuple[M.MAVLink_message, tuple]] = deque()  # (message, its link)
@@ -442,7 +452,7 @@ class Runner:
                         queue.push(t_k, sp)
                 else:  # replies are not impaired in lockstep (time stands still)
                     server.after_change()
-                    if _sets_handshake_rate(msg):
+                    if _sets_handshake_rate(msg, HANDSHAKE):
                         # a client that came late (it missed this step's state): the
                         # handshake of t_k again (a client ignores a repeated time)
                         server.telemetry(t_k, (addr,), force=HANDSHAKE)

@@ -58,6 +58,7 @@ class Vehicle:
         scenario: ScenarioSpec,
         fc: FcSpec,
         start_condition: str,
+        persona: str = "px4",
     ) -> None:
         self.params = params
         self.scenario = scenario
@@ -88,17 +89,38 @@ class Vehicle:
         )
         st = self.state_ned()
         yaw = yaw_of(st.q_ned_frd)
-        start_mode = Mode.OFFBOARD if airborne and fc.start_mode == "offboard" else Mode.HOLD
-        self.commander = Commander(
-            self.fc_params, st.pos_ned_m, yaw, armed=airborne, mode=start_mode, airborne=airborne
-        )
         from sim_bridge.fc.onboard import OnboardControl  # local: avoids a cycle at import
 
         self.onboard = OnboardControl(fc, params, self.physics_rate_hz)
+        self.persona = persona
+        start_offboard = airborne and fc.start_mode == "offboard"
         self.setpoint: Setpoint | None = None
-        if start_mode is Mode.OFFBOARD:
-            self.setpoint = AttitudeSetpoint(st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0)
-            self.commander.on_setpoint(0.0)
+        if persona == "ardupilot":
+            # ArduCopter boots in STABILIZE (INITIAL_MODE 0); airborne starts in
+            # LOITER (hold) or GUIDED (offboard: flying a level hover-thrust target)
+            from sim_bridge.fc.ardupilot_commander import ApMode, ApParams, ArduCopterCommander
+
+            self.ap_params = ApParams()
+            ap_mode = ApMode.GUIDED if start_offboard else ApMode.LOITER
+            self.commander = ArduCopterCommander(
+                self.ap_params, st.pos_ned_m, yaw, self.home_ned_m, armed=airborne,
+                ap_mode=ap_mode if airborne else ApMode.STABILIZE, airborne=airborne,
+                hover_thrust_norm=self.onboard.hover_thrust_norm,
+            )  # fmt: skip
+            if start_offboard:
+                self.setpoint = AttitudeSetpoint(
+                    st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0, angle_boost=True
+                )
+                self.commander.on_setpoint(0.0, self.setpoint)
+        else:
+            start_mode = Mode.OFFBOARD if start_offboard else Mode.HOLD
+            self.commander = Commander(
+                self.fc_params, st.pos_ned_m, yaw, armed=airborne, mode=start_mode,
+                airborne=airborne,
+            )  # fmt: skip
+            if start_offboard:
+                self.setpoint = AttitudeSetpoint(st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0)
+                self.commander.on_setpoint(0.0)
         self.setpoint_stats = SetpointStats()
         self.w_cmd: tuple[float, ...] = tuple(self.x[13:17])
         self.dist: tuple[float, ...] = (0.0,) * 6
@@ -156,9 +178,9 @@ class Vehicle:
     def landed_state(self) -> int:
         if self.on_ground:
             return LANDED_ON_GROUND
-        if self.commander.mode is Mode.TAKEOFF:
+        if self.commander.is_taking_off():
             return LANDED_TAKEOFF
-        if self.commander.mode is Mode.LAND:
+        if self.commander.is_landing():
             return LANDED_LANDING
         return LANDED_IN_AIR
 
@@ -166,7 +188,7 @@ class Vehicle:
     def submit_setpoint(self, sp: Setpoint) -> None:
         """A validated setpoint, applied now (the shell handles link latency)."""
         self.setpoint = sp
-        self.commander.on_setpoint(self.t_s)
+        self.commander.on_setpoint(self.t_s, sp)
 
     def apply_within_last_step(self, sp: Setpoint, elapsed_s: float) -> bool:
         """Real time: ``sp`` (already submitted) arrived ``elapsed_s`` into the
@@ -201,7 +223,8 @@ class Vehicle:
         """Integrate [t_k, t_k+1) and advance the FC rules to t_k+1."""
         cmd = self.commander
         st = self.state_ned()
-        self.w_cmd = self.onboard.update(self.k, st, cmd, self.setpoint, self.on_ground)
+        sp = cmd.override_setpoint or self.setpoint  # ArduCopter's own targets first
+        self.w_cmd = self.onboard.update(self.k, st, cmd, sp, self.on_ground)
         self._integrate()
         st = self.state_ned()
         cmd.update(self.k * self.dt, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))

@@ -1,6 +1,7 @@
 # sim_bridge defaults: a PX4-SITL-like vehicle on loopback, landed, real time.
 # Every key is documented in sim_bridge/config.py and docs/sim_bridge.md.
 backend: mavlink                 # mavlink | px4-sitl | ardupilot-json (docs/autopilots.md)
+persona: px4                     # mavlink backend: px4 | ardupilot (ArduCopter; docs/sim_bridge.md)
 vehicle_config: configs/vehicle/px4_quad_x.yaml
 scenario_config: configs/scenario/hover.yaml
 start_condition: landed          # null keeps the scenario's start.condition (hover.yaml: hover)

@@ -58,6 +58,8 @@ class Outcome:
 
 
 class Commander:
+    override_setpoint = None  # PX4 flies the client's setpoint only (fc/onboard.py)
+
     def __init__(
         self,
         params: FcParams,
@@ -83,6 +85,24 @@ class Commander:
         self.events: list[tuple[int, str]] = []
 
     # ----------------------------------------------------------- queries
+    @property
+    def custom_mode(self) -> int:
+        return self.mode.custom_mode
+
+    @property
+    def mode_label(self) -> str:
+        return self.mode.label
+
+    @property
+    def in_offboard(self) -> bool:
+        return self.mode is Mode.OFFBOARD
+
+    def is_taking_off(self) -> bool:
+        return self.mode is Mode.TAKEOFF
+
+    def is_landing(self) -> bool:
+        return self.mode is Mode.LAND
+
     def offboard_signal_ok(self, t: float) -> bool:
         return (
             self.last_setpoint_t is not None
@@ -100,7 +120,7 @@ class Commander:
         return None
 
     # ---------------------------------------------------------- requests
-    def on_setpoint(self, t: float) -> None:
+    def on_setpoint(self, t: float, sp: object = None) -> None:
         self.last_setpoint_t = t
 
     def arm(self, t: float, landed: bool, force: bool = False) -> Outcome:

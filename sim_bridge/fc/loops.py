@@ -114,6 +114,7 @@ class PositionControl:
         vel_ff: tuple[float | None, float | None, float | None],
         yaw_sp_rad: float,
         dt: float,
+        acc_ff: Vec3 | None = None,
     ) -> tuple[Quat, float]:
         g = self.g
         kp = (g.position_p_1_s.x, g.position_p_1_s.y, g.position_p_1_s.z)
@@ -145,6 +146,8 @@ class PositionControl:
             e = vel_sp[i] - vel[i]
             self.vel_int[i] = _clamp(self.vel_int[i] + ki[i] * e * dt, -lim, lim)
             acc.append(kv[i] * e + self.vel_int[i] - kd[i] * acc_meas[i])
+        if acc_ff is not None:  # acceleration feed-forward (ArduCopter GUIDED targets)
+            acc = [acc[0] + acc_ff[0], acc[1] + acc_ff[1], acc[2] + acc_ff[2]]
         # specific force demand f = a - g (NED, g points down); thrust along -z_body
         f = [acc[0], acc[1], acc[2] - self.gravity]
         f[2] = min(f[2], -0.1 * self.gravity)  # always some upward thrust
@@ -158,6 +161,54 @@ class PositionControl:
         q_sp = body_z_to_attitude((-f[0] / fn, -f[1] / fn, -f[2] / fn), yaw_sp_rad)
         thrust_norm = _clamp(self.mass_kg * fn / self.thrust_max_N, 0.0, 1.0)
         return q_sp, thrust_norm
+
+
+def angle_boost(thrust_norm: float, cos_tilt: float, cos_tilt_target: float) -> float:
+    """ArduCopter's angle boost (AC_AttitudeControl_Multi::get_throttle_boosted):
+    the collective divided by the cosine of the target tilt (held to 0.1..1) and
+    faded out between 84 and 90 deg of the current tilt (10 cos, held to 0..1)."""
+    inverted = _clamp(10.0 * cos_tilt, 0.0, 1.0)
+    return thrust_norm * inverted / _clamp(cos_tilt_target, 0.1, 1.0)
+
+
+def cos_tilt_of(q: Quat) -> float:
+    """cos of the angle between body z and world z (= cos roll cos pitch)."""
+    return 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
+
+
+class VerticalControl:
+    """Altitude from a climb-rate demand (ArduCopter's
+    ``set_pos_target_U_from_climb_rate`` + ``update_U_controller`` shape): the z
+    target moves at the demanded rate, P on its error -> vertical velocity, PI on
+    that -> vertical acceleration -> collective thrust along world z (the caller
+    applies the tilt compensation). NED: up is -z."""
+
+    def __init__(self, gains: GainsSpec, params: VehicleParams) -> None:
+        self.g = gains
+        self.mass_kg = params.mass_kg
+        self.gravity = params.gravity_m_s2
+        self.thrust_max_N = params.thrust_max_N
+        self.reset(None)
+
+    def reset(self, z_ned_m: float | None) -> None:
+        self.z_target: float | None = z_ned_m
+        self.vel_int = 0.0
+
+    def update(self, state: StateNed, climb_rate_m_s: float, dt: float) -> float:
+        """Collective thrust [0, 1] along world z for a climb rate [m/s] (up +)."""
+        g = self.g
+        z = state.pos_ned_m[2]
+        if self.z_target is None:
+            self.z_target = z
+        self.z_target -= climb_rate_m_s * dt
+        vz_sp = -climb_rate_m_s + g.position_p_1_s.z * (self.z_target - z)
+        vz_sp = _clamp(vz_sp, -g.max_speed_up_m_s, g.max_speed_down_m_s)
+        e = vz_sp - state.vel_ned_m_s[2]
+        lim = g.velocity_integral_limit_m_s2
+        self.vel_int = _clamp(self.vel_int + g.velocity_i_1_s2.z * e * dt, -lim, lim)
+        acc_down = g.velocity_p_1_s.z * e + self.vel_int
+        thrust = self.mass_kg * max(self.gravity - acc_down, 0.1 * self.gravity)
+        return _clamp(thrust / self.thrust_max_N, 0.0, 1.0)
 
 
 class AttitudeControl:

@@ -10,6 +10,11 @@ Setpoint -> actuator semantics (docs/sim_bridge.md):
   TQ_RP = b l_a w_max^2, TQ_Y = 2 d w_max^2; mixed.
 - RatesSetpoint: rate loop -> mixer; AttitudeSetpoint: attitude -> rate -> mixer;
   PositionSetpoint: position/velocity -> attitude -> rate -> mixer.
+- AttitudeClimbSetpoint (ArduCopter): attitude (or rates) -> rate -> mixer, the
+  collective from the vertical controller on the climb rate, tilt-compensated as
+  ArduCopter's angle boost; on the ground with no positive climb rate: idle.
+- ``angle_boost`` on an attitude/rates setpoint (ArduCopter thrust as thrust): the
+  collective divided by the cosine of the target tilt (loops.angle_boost).
 - Disarmed: rotors at w_min. Armed on the ground in Hold/Land: idle (w_min).
 """
 
@@ -18,9 +23,19 @@ from __future__ import annotations
 from quadcore.airframe import Mixer, VehicleParams
 from sim_bridge.config import FcSpec
 from sim_bridge.fc.commander import Commander
-from sim_bridge.fc.loops import AttitudeControl, PositionControl, RateControl, StateNed, yaw_of
+from sim_bridge.fc.loops import (
+    AttitudeControl,
+    PositionControl,
+    RateControl,
+    StateNed,
+    VerticalControl,
+    angle_boost,
+    cos_tilt_of,
+    yaw_of,
+)
 from sim_bridge.fc.modes import Mode
 from sim_bridge.fc.setpoints import (
+    AttitudeClimbSetpoint,
     AttitudeSetpoint,
     MotorsSetpoint,
     PositionSetpoint,
@@ -50,6 +65,7 @@ class OnboardControl:
         self.pos_ctl = PositionControl(fc.gains, params)
         self.att_ctl = AttitudeControl(fc.gains)
         self.rate_ctl = RateControl(fc.gains, params)
+        self.vert_ctl = VerticalControl(fc.gains, params)
         r = fc.gains.max_rate_rad_s
         self.max_rate_rad_s = (r.x, r.y, r.z)
         w_max = params.rotor_speed_max_rad_s
@@ -63,7 +79,10 @@ class OnboardControl:
     def reset(self) -> None:
         self.pos_ctl.reset()
         self.rate_ctl.reset()
+        self.vert_ctl.reset(None)
         self.q_sp = None
+        self.climb_rate = None  # an AttitudeClimbSetpoint's climb rate while one applies
+        self.boost = False
         self.thrust_norm = 0.0
         self.yaw_ff = 0.0
         self.rate_sp: Vec3 = (0.0, 0.0, 0.0)
@@ -78,6 +97,9 @@ class OnboardControl:
         if name != self._source:
             self.pos_ctl.reset()
             self.rate_ctl.reset()
+            self.vert_ctl.reset(None)
+            self.climb_rate = None
+            self.boost = False
             self._source = name
 
     def update(
@@ -116,11 +138,31 @@ class OnboardControl:
                 self.q_sp = None
                 self.rate_sp = setpoint.omega_frd_rad_s
                 self.thrust_norm = setpoint.thrust_norm
+                self.boost = setpoint.angle_boost
             elif isinstance(setpoint, AttitudeSetpoint):
                 self._chain("attitude")
                 self.q_sp = setpoint.q_ned_frd
                 self.yaw_ff = setpoint.yaw_rate_ff_rad_s
                 self.thrust_norm = setpoint.thrust_norm
+                self.boost = setpoint.angle_boost
+            elif isinstance(setpoint, AttitudeClimbSetpoint):
+                self._chain("attitude_climb")
+                climb = setpoint.climb_rate_m_s
+                if landed and climb <= 0.0:  # ArduCopter make_safe_ground_handling
+                    self.reset()
+                    self._source = "attitude_climb"
+                    return self.w_idle
+                self.q_sp = setpoint.q_ned_frd
+                if self.q_sp is None:
+                    self.rate_sp = setpoint.omega_frd_rad_s
+                self.yaw_ff = 0.0
+                if k % self.div_pos == 0 or self.climb_rate is None:
+                    self.climb_rate = climb
+                    hover_z = self.vert_ctl.update(state, climb, self.dt * self.div_pos)
+                    q_t = self.q_sp if self.q_sp is not None else state.q_ned_frd
+                    self.thrust_norm = angle_boost(
+                        hover_z, cos_tilt_of(state.q_ned_frd), cos_tilt_of(q_t)
+                    )
             elif isinstance(setpoint, PositionSetpoint):
                 self._chain("position")
                 if k % self.div_pos == 0:
@@ -131,7 +173,12 @@ class OnboardControl:
                         )
                     self.yaw_ff = setpoint.yaw_rate_rad_s or 0.0
                     self.q_sp, self.thrust_norm = self.pos_ctl.update(
-                        state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos
+                        state,
+                        setpoint.pos_ned_m,
+                        setpoint.vel_ned_m_s,
+                        yaw,
+                        self.dt * self.div_pos,
+                        setpoint.acc_ned_m_s2,
                     )
         else:
             if landed and (mode is _HOLD or mode is _LAND):
@@ -161,6 +208,13 @@ class OnboardControl:
             self.torque_frd = self.rate_ctl.update(
                 state.omega_frd_rad_s, self.rate_sp, self.dt * div_rate, self.saturated, landed
             )
+            if self.boost:  # ArduCopter thrust as thrust: boosted at the output
+                q_t = self.q_sp if self.q_sp is not None else state.q_ned_frd
+                base = self.thrust_norm
+                self.thrust_norm = angle_boost(base, cos_tilt_of(state.q_ned_frd), cos_tilt_of(q_t))
+                w = self._mix()
+                self.thrust_norm = base
+                return w
             return self._mix()
         return self.w_cmd
 

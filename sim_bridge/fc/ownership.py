@@ -25,6 +25,13 @@ from sim_bridge.fc.modes import Mode
 
 Source = tuple[int, int]
 ALWAYS_ALLOWED_MODES = frozenset({Mode.HOLD, Mode.LAND})
+# ``mode`` below: the PX4 Mode, or a bool "the vehicle is in its offboard mode"
+# (PX4 OFFBOARD, ArduCopter GUIDED); ``new_mode``: a Mode, or a bool "a mode that stays
+# open to everyone" (PX4 Hold/Land, ArduCopter LOITER/BRAKE/LAND/RTL)
+
+
+def _offboard(mode: Mode | bool) -> bool:
+    return mode if isinstance(mode, bool) else mode is Mode.OFFBOARD
 
 
 @dataclass
@@ -40,9 +47,9 @@ class SetpointOwnership:
         self.owner: Source | None = None
         self.stats = OwnershipStats()
 
-    def sync(self, mode: Mode) -> None:
+    def sync(self, mode: Mode | bool) -> None:
         """Release the owner once the vehicle is no longer in OFFBOARD."""
-        if self.owner is not None and mode is not Mode.OFFBOARD:
+        if self.owner is not None and not _offboard(mode):
             self.owner = None
             self.stats.releases += 1
 
@@ -51,22 +58,27 @@ class SetpointOwnership:
             self.owner = src
             self.stats.claims += 1
 
-    def foreign(self, src: Source, mode: Mode) -> bool:
+    def foreign(self, src: Source, mode: Mode | bool) -> bool:
         """True if ``src`` is not the owner of an owned OFFBOARD (no counting)."""
         self.sync(mode)
         return self.owner is not None and src != self.owner
 
-    def allows_setpoint(self, src: Source, mode: Mode) -> bool:
-        if mode is Mode.OFFBOARD and self.owner is None:
+    def allows_setpoint(self, src: Source, mode: Mode | bool) -> bool:
+        if _offboard(mode) and self.owner is None:
             self.claim(src)  # started in OFFBOARD: the first to send a setpoint
         if self.foreign(src, mode):
             self.stats.setpoints_refused += 1
             return False
         return True
 
-    def allows_command(self, src: Source, mode: Mode, new_mode: Mode | None = None) -> bool:
+    def allows_command(
+        self, src: Source, mode: Mode | bool, new_mode: Mode | bool | None = None
+    ) -> bool:
         """Arming, stream changes (``new_mode`` None) or a mode change to ``new_mode``."""
-        if new_mode in ALWAYS_ALLOWED_MODES or not self.foreign(src, mode):
+        always = new_mode is True or (
+            isinstance(new_mode, Mode) and new_mode in ALWAYS_ALLOWED_MODES
+        )
+        if always or not self.foreign(src, mode):
             return True
         self.stats.commands_refused += 1
         return False

@@ -47,12 +47,36 @@ class AttitudeSetpoint:
     q_ned_frd: Quat  # unit
     thrust_norm: float
     yaw_rate_ff_rad_s: float  # 0 unless given
+    # ArduCopter (thrust as thrust): the collective is raised by 1 / cos(target tilt)
+    # and faded out past 84 deg of tilt (AC_AttitudeControl_Multi::get_throttle_boosted)
+    angle_boost: bool = False
 
 
 @dataclass(frozen=True)
 class RatesSetpoint:
     omega_frd_rad_s: Vec3
     thrust_norm: float
+    angle_boost: bool = False  # as AttitudeSetpoint; the target tilt is the current one
+
+
+@dataclass(frozen=True)
+class AttitudeClimbSetpoint:
+    """ArduCopter's attitude + climb rate (SET_ATTITUDE_TARGET without
+    GUID_OPTIONS bit 3, ALT_HOLD, a GUIDED angle timeout): the attitude loop on
+    ``q_ned_frd`` (None: body rates ``omega_frd_rad_s``) and the vertical position
+    controller on a target that moves at ``climb_rate_m_s`` (up positive)."""
+
+    q_ned_frd: Quat | None
+    omega_frd_rad_s: Vec3
+    climb_rate_m_s: float
+
+
+@dataclass(frozen=True)
+class GuidedStop:
+    """ArduCopter ``ModeGuided::init(true)`` after an unusable setpoint: stop and
+    hold where the vehicle is (it is not a setpoint the loops follow)."""
+
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -61,10 +85,17 @@ class PositionSetpoint:
     vel_ned_m_s: tuple[float | None, float | None, float | None]
     yaw_rad: float | None
     yaw_rate_rad_s: float | None
+    acc_ned_m_s2: Vec3 = (0.0, 0.0, 0.0)  # feed-forward (ArduCopter; PX4 ignores it)
 
 
 Setpoint = (
-    MotorsSetpoint | ThrustTorqueSetpoint | AttitudeSetpoint | RatesSetpoint | PositionSetpoint
+    MotorsSetpoint
+    | ThrustTorqueSetpoint
+    | AttitudeSetpoint
+    | RatesSetpoint
+    | PositionSetpoint
+    | AttitudeClimbSetpoint
+    | GuidedStop
 )
 
 

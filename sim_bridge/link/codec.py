@@ -18,7 +18,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+# ardupilotmega: common plus ArduPilot's own messages (EKF_STATUS_REPORT,
+# ESC_TELEMETRY_1_TO_4, MEMINFO, ...) that the ArduPilot persona sends
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from quadcore.frames import split_frames  # noqa: E402
 from sim_bridge.link.signing import ACCEPTED, SigningPolicy  # noqa: E402
@@ -55,6 +57,7 @@ class Codec:
         compid: int = COMPID,
         signing_key: bytes | None = None,
         unix_time_s: float = 0.0,
+        unsigned_allowed: frozenset[int] | None = None,
     ) -> None:
         self.mav = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
@@ -66,7 +69,8 @@ class Codec:
         # (frame, msgid, sysid, compid) the last decode() fast-dropped, else None
         self.fast_dropped: tuple[bytes, int, int, int] | None = None
         if signing_key is not None:
-            self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s)
+            kw = {} if unsigned_allowed is None else {"unsigned_allowed": unsigned_allowed}
+            self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s, **kw)
 
     def encode(self, msg: mavlink.MAVLink_message, link: object = None) -> bytes | None:
         """One MAVLink 2 frame of ``msg`` for ``link`` (any hashable naming the peer

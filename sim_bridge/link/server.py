@@ -1,13 +1,17 @@
-"""The PX4 persona: MAVLink protocol handling around the vehicle core (sans-I/O).
+"""MAVLink protocol handling around the vehicle core (sans-I/O), shared by the
+personas (sim_bridge/personas/: PX4 and ArduCopter).
 
 ``handle(msg, t, addr)`` processes one decoded message at vehicle time t from the
 peer link ``addr`` and returns a validated setpoint if the message was one (the shell
 applies it, possibly after simulated latency); replies go to ``outbox`` (the shell
-sends a request's replies to its sender, and HEARTBEAT/STATUSTEXT to every link).
-``telemetry(t, peers)`` queues, per peer link, the streams due at t on that link in
-``streams`` as (message, link) pairs: each link has its own stream table, as each PX4
-MAVLink instance has (the API link in PX4's onboard mode, the GCS link in normal
-mode; see link/telemetry.py). No socket or clock here.
+sends a request's replies to its sender, and HEARTBEAT/STATUSTEXT to every link) and
+to ``outbox_all`` (replies that go to every link, e.g. ArduPilot's PARAM_VALUE after
+a PARAM_SET). ``telemetry(t, peers)`` queues, per peer link, the streams due at t on
+that link in ``streams`` as (message, link) pairs: each link has its own stream table
+(PX4: one per MAVLink instance, the API link in onboard mode, the GCS link in normal
+mode; ArduPilot: one per channel, its SRn_ rates). What is shared lives here
+(setpoint ownership, TIMESYNC, PING, the parameter protocol, FTP, STATUSTEXT
+chunking, stream scheduling); what differs is the persona's. No socket or clock here.
 """
 
 from __future__ import annotations
@@ -19,46 +23,18 @@ from dataclasses import dataclass, field
 from quadcore.rotations import quat_mul, quat_normalize
 from sim_bridge.config import NoiseSpec, SimBridgeConfig
 from sim_bridge.fc import setpoints as sp
-from sim_bridge.fc.commander import (
-    MAV_RESULT_ACCEPTED,
-    MAV_RESULT_DENIED,
-    MAV_RESULT_UNSUPPORTED,
-    SEVERITY_CRITICAL,
-    SEVERITY_INFO,
-    SEVERITY_WARNING,
-    Outcome,
-)
-from sim_bridge.fc.loops import yaw_of
-from sim_bridge.fc.modes import Mode, mode_from_px4
+from sim_bridge.fc.commander import MAV_RESULT_DENIED, SEVERITY_WARNING, Outcome
 from sim_bridge.fc.ownership import SetpointOwnership
 from sim_bridge.link.codec import COMPID, SYSID, mavlink
 from sim_bridge.link.ftp import FtpServer
-from sim_bridge.link.params import ParamDef, ParamTable
-from sim_bridge.link.telemetry import (
-    NORMAL_MODE_HZ,
-    REQUESTABLE,
-    STATE_MESSAGES,
-    STATUS_MESSAGES,
-    Status,
-    TelemetryBuilder,
-    TelemetryScheduler,
-)
+from sim_bridge.link.params import ParamDef
+from sim_bridge.link.telemetry import Status, TelemetryScheduler
+from sim_bridge.personas import make_persona
 from sim_bridge.vehicle import Snapshot, Vehicle
 
 M = mavlink
-SETPOINT_TYPES = frozenset(
-    {
-        "HIL_ACTUATOR_CONTROLS",
-        "SET_ACTUATOR_CONTROL_TARGET",
-        "SET_ATTITUDE_TARGET",
-        "SET_POSITION_TARGET_LOCAL_NED",
-    }
-)
-SETPOINT_IDS = frozenset({93, 139, 82, 84})
-# ids _handle acts on; any other valid message is ignored (so it may be fast-dropped)
-HANDLED_IDS = SETPOINT_IDS | {76, 75, 111, 4, 21, 20, 23, 110}
-FORCE_MAGIC = 21196
-SYS_STANDBY, SYS_ACTIVE, SYS_CRITICAL = 3, 4, 5
+# the messages the server itself handles for every persona (the persona adds its own)
+SHARED_HANDLED_IDS = frozenset({76, 75, 111, 4, 21, 20, 23, 110})
 STATUSTEXT_CHUNK = 50  # bytes of text per STATUSTEXT (MAVLink 2 chunks longer ones)
 Address = tuple[str, int]
 
@@ -103,24 +79,21 @@ class VehicleServer:
             (link.peer_address, link.gcs_port) if link.gcs_port else None
         )
         self.links: dict[Address | None, TelemetryScheduler] = {}
-        self.link((link.peer_address, link.api_port))  # the API link's, from the start
-        self.builder = TelemetryBuilder(
-            M.MAVLink(None, SYSID, COMPID),
-            cfg.fc.home_lat_deg,
-            cfg.fc.home_lon_deg,
-            cfg.fc.home_alt_m,
-            vehicle.home_ned_m,
-        )
-        self.params = ParamTable(vehicle.fc_params, vehicle.onboard.hover_thrust_norm, SYSID)
         self.noise = StateNoise(cfg.noise)
         self.stats = ServerStats()
         self.ownership = SetpointOwnership()
         self.refused_last = False  # the last setpoint handled was refused (ownership)
+        self.outbox: list[M.MAVLink_message] = []
+        self.outbox_all: list[M.MAVLink_message] = []  # replies for every link
+        self.persona = make_persona(cfg.persona, self)
+        self.builder = self.persona.builder
+        self.params = self.persona.params
+        self.handled_ids = SHARED_HANDLED_IDS | self.persona.handled_ids
+        self.link((link.peer_address, link.api_port))  # the API link's, from the start
         # real time: the vehicle clock [s] when the datagram being handled arrived
         # (between physics steps); TIMESYNC answers carry it. None: the step time t
         self.rx_clock_s: float | None = None
         self._refusal_text_t: dict[tuple[int, int], float] = {}
-        self.outbox: list[M.MAVLink_message] = []
         self.streams: list[tuple[M.MAVLink_message, Address | None]] = []  # per link
         self.ftp = FtpServer()
         self._owner_addr: Address | None = None  # the link OFFBOARD was claimed on
@@ -136,23 +109,16 @@ class VehicleServer:
         sched = self.links.get(addr)
         if sched is None:
             gcs = addr is not None and addr == self.gcs_addr
-            sched = TelemetryScheduler(NORMAL_MODE_HZ if gcs else self.cfg.telemetry)
+            sched = self.persona.link_schedule(gcs)
             self.links[addr] = sched
         return sched
 
     def status(self) -> Status:
-        v, c = self.vehicle, self.vehicle.commander
-        if c.failsafe:
-            sys_status = SYS_CRITICAL
-        else:
-            sys_status = SYS_ACTIVE if c.armed else SYS_STANDBY
-        prearm = c.armed or c.arming_denial(v.t_s, v.landed) is None
-        thrust = v.onboard.mixer.forward(v.w_cmd)[0] / v.onboard.thrust_max_N if c.armed else 0.0
-        return Status(c.armed, c.mode.custom_mode, sys_status, v.landed_state(), prearm, thrust)
+        return self.persona.status()
 
     def _shown(self) -> tuple:
         c = self.vehicle.commander
-        return (c.armed, c.mode, c.failsafe)
+        return (c.armed, c.custom_mode, c.failsafe)
 
     def _text(self, severity: int, text: str) -> None:
         """STATUSTEXT; a text longer than 50 bytes goes in 50-byte chunks sharing one
@@ -179,7 +145,7 @@ class VehicleServer:
         """STATUSTEXTs of FC events, and a HEARTBEAT at once when mode/arming changed."""
         for severity, text in self.vehicle.commander.drain_events():
             self._text(severity, text)
-        self.ownership.sync(self.vehicle.commander.mode)  # released on leaving OFFBOARD
+        self.ownership.sync(self.vehicle.commander.in_offboard)  # released on leaving it
         shown = self._shown()
         if shown != self._last_shown:
             self._last_shown = shown
@@ -203,15 +169,17 @@ class VehicleServer:
             due = self.link(addr).due(t)
             if force and (addr is None or addr != self.gcs_addr):
                 due += [m for m in force if m not in due]
+            b = self.builder
             for m in due:
                 msg = built.get(m)
                 if msg is None:
-                    if st is None and m in STATUS_MESSAGES:
+                    if st is None and m in b.status_messages:
                         st = self.status()
-                    if snap is None and m in STATE_MESSAGES:
+                    if snap is None and m in b.state_messages:
                         snap = self.snapshot()
-                    msg = built[m] = self.builder.stream(m, snap or self.snapshot(), st)
-                self.streams.append((msg, addr))
+                    msg = built[m] = b.stream(m, snap or self.snapshot(), st)
+                if msg is not None:  # None: a message with nothing to say now
+                    self.streams.append((msg, addr))
 
     def drain_log_texts(self) -> list[tuple[int, str]]:
         """The (severity, text) of the STATUSTEXTs since the last call (for a log)."""
@@ -248,7 +216,7 @@ class VehicleServer:
 
     def _handle(self, msg: M.MAVLink_message, t: float) -> sp.Setpoint | None:
         mtype = msg.get_type()
-        if mtype in SETPOINT_TYPES:
+        if mtype in self.persona.setpoint_types:
             return self._setpoint(msg, mtype)
         if mtype == "COMMAND_LONG":
             if self._for_us(msg):
@@ -295,7 +263,11 @@ class VehicleServer:
                 if refusal:
                     self._text(SEVERITY_WARNING, refusal)
                 if d is not None:
-                    self._param_value(d, self.params.index_of(d.name))
+                    if not refusal:
+                        self.persona.apply_params()
+                    self.persona.param_set_reply(d)
+        else:
+            self.persona.handle_other(msg, mtype, t)
         return None
 
     def _refused(self, src: tuple[int, int], what: str, t: float | None = None) -> None:
@@ -315,15 +287,15 @@ class VehicleServer:
         """Would this message be ignored (pure)? Messages the vehicle does not act
         on, and setpoints from a source that does not own OFFBOARD: the codec then
         skips parsing them (load)."""
-        if msgid not in HANDLED_IDS:
+        if msgid not in self.handled_ids:
             return True
-        return msgid in SETPOINT_IDS and self.ownership.foreign(
-            (sysid, compid), self.vehicle.commander.mode
+        return msgid in self.persona.setpoint_ids and self.ownership.foreign(
+            (sysid, compid), self.vehicle.commander.in_offboard
         )
 
     def note_fast_drop(self, msgid: int, sysid: int, compid: int) -> None:
         """Count a fast-dropped message as ``handle`` would have."""
-        if msgid in SETPOINT_IDS:
+        if msgid in self.persona.setpoint_ids:
             self.ownership.stats.setpoints_refused += 1
             self._refused((sysid, compid), "Setpoint", self.vehicle.t_s)
 
@@ -333,8 +305,9 @@ class VehicleServer:
             self.stats.ignored_other_target += 1
         return ok
 
-    def _param_value(self, d: ParamDef, index: int) -> None:
-        self.outbox.append(
+    def _param_value(self, d: ParamDef, index: int, every_link: bool = False) -> None:
+        out = self.outbox_all if every_link else self.outbox
+        out.append(
             M.MAVLink_param_value_message(
                 d.name.encode(), self.params.wire_value(d), d.ptype, len(self.params), index
             )
@@ -342,173 +315,76 @@ class VehicleServer:
 
     # -------------------------------------------------------- setpoints
     def _setpoint(self, msg: M.MAVLink_message, mtype: str) -> sp.Setpoint | None:
-        stats = self.vehicle.setpoint_stats
+        """Ownership and accounting (shared), then the persona reads the fields."""
         self.refused_last = False
         if mtype != "HIL_ACTUATOR_CONTROLS" and msg.target_system not in (0, SYSID):
             self.stats.ignored_other_target += 1
             return None
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        self.refused_last = not self.ownership.allows_setpoint(src, self.vehicle.commander.mode)
+        c = self.vehicle.commander
+        self.refused_last = not self.ownership.allows_setpoint(src, c.in_offboard)
         if self.refused_last:
             self._refused(src, "Setpoint", self.vehicle.t_s)
             return None
         if self.ownership.owner == src:
             self._owner_addr = self._rx_addr
         self.stats.setpoints_received += 1
-        if mtype == "HIL_ACTUATOR_CONTROLS":
-            out = sp.motors_from_hil_actuator_controls(list(msg.controls), stats)
-            stamp_s = msg.time_usec * 1e-6
-        elif mtype == "SET_ACTUATOR_CONTROL_TARGET":
-            out = sp.thrust_torque_from_actuator_control_target(
-                msg.group_mlx, list(msg.controls), stats
-            )
-            stamp_s = msg.time_usec * 1e-6
-        elif mtype == "SET_ATTITUDE_TARGET":
-            out = sp.from_attitude_target(
-                msg.type_mask, list(msg.q), (msg.body_roll_rate, msg.body_pitch_rate,
-                msg.body_yaw_rate), msg.thrust, self.vehicle.max_rate_rad_s, stats,
-            )  # fmt: skip
-            stamp_s = msg.time_boot_ms * 1e-3
-        else:
-            out = sp.from_position_target_local_ned(
-                msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z),
-                (msg.vx, msg.vy, msg.vz), msg.yaw, msg.yaw_rate, stats,
-            )  # fmt: skip
-            stamp_s = msg.time_boot_ms * 1e-3
+        out = self.persona.read_setpoint(msg, mtype)
+        stamp_s = msg.time_usec * 1e-6 if hasattr(msg, "time_usec") else msg.time_boot_ms * 1e-3
         if out is not None and stamp_s > 0:
             self.stats.setpoint_state_age_s_last = self.vehicle.t_s - stamp_s
         return out
 
     # --------------------------------------------------------- commands
-    def _ack(self, msg: M.MAVLink_message, command: int, result: int) -> None:
+    def ack(self, msg: M.MAVLink_message, command: int, result: int) -> None:
         self.outbox.append(
             M.MAVLink_command_ack_message(
                 command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
             )
         )
 
-    def _outcome(self, msg: M.MAVLink_message, command: int, o: Outcome) -> None:
-        self._ack(msg, command, o.result)
+    def outcome(self, msg: M.MAVLink_message, command: int, o: Outcome) -> None:
+        self.ack(msg, command, o.result)
         if o.text:
-            self._text(*o.text)
+            self.text(*o.text)
+
+    def text(self, severity: int, text: str) -> None:
+        self._text(severity, text)
+
+    def refused(self, src: tuple[int, int], what: str) -> None:
+        self._refused(src, what)
+
+    def deny_not_owner(self, msg: M.MAVLink_message, command: int, what: str) -> bool:
+        """Ownership (docs/safety.md): True (DENIED + text sent) if ``msg``'s source
+        may not send this command while another source owns the offboard mode."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if self.ownership.allows_command(src, self.vehicle.commander.in_offboard):
+            return False
+        self.ack(msg, command, MAV_RESULT_DENIED)
+        self._refused(src, what)
+        return True
+
+    def claim_offboard(self, msg: M.MAVLink_message) -> None:
+        """The source of ``msg`` switched the vehicle into its offboard mode."""
+        self.ownership.claim((msg.get_srcSystem(), msg.get_srcComponent()))
+        self._owner_addr = self._rx_addr
+
+    def on_owner_link(self) -> bool:
+        """The message being handled came on the OFFBOARD owner's link."""
+        return self._rx_addr == self._owner_addr
 
     def _command(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
         self.stats.commands[command] = self.stats.commands.get(command, 0) + 1
-        v, c = self.vehicle, self.vehicle.commander
-        st = v.state_ned()
-        yaw = yaw_of(st.q_ned_frd)
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        own = self.ownership
-        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = _finite(p[1]) and round(p[1]) == FORCE_MAGIC
-            if _finite(p[0]) and round(p[0]) == 1:
-                if not own.allows_command(src, c.mode):
-                    self._ack(msg, command, MAV_RESULT_DENIED)
-                    self._refused(src, "Arming")
-                    return
-                self._outcome(msg, command, c.arm(t, v.landed, force))
-            elif _finite(p[0]) and round(p[0]) == 0:
-                self._outcome(msg, command, c.disarm(t, v.landed, force))
-            else:
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._text(SEVERITY_WARNING, "Arm/disarm denied: param1 must be 0 or 1")
-        elif command == M.MAV_CMD_DO_SET_MODE:
-            base = int(p[0]) if _finite(p[0]) else 0
-            mode = None
-            if base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                main = int(p[1]) if _finite(p[1]) else 0
-                sub = int(p[2]) if _finite(p[2]) else 0
-                mode = mode_from_px4(main, sub)
-            if mode is None:
-                self._text(SEVERITY_WARNING, "Mode change denied: mode not supported")
-                self._ack(msg, command, MAV_RESULT_UNSUPPORTED)
-            elif not own.allows_command(src, c.mode, mode):
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._refused(src, "Mode change")
-            else:
-                o = c.set_mode(t, mode, st.pos_ned_m, yaw)
-                if o.accepted and mode is Mode.OFFBOARD:
-                    own.claim(src)
-                    self._owner_addr = self._rx_addr
-                own.sync(c.mode)
-                self._outcome(msg, command, o)
-        elif command == M.MAV_CMD_NAV_TAKEOFF:
-            if not own.allows_command(src, c.mode, Mode.TAKEOFF):
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._refused(src, "Takeoff")
-                return
-            # p7 = target altitude AMSL (PX4); as PX4's Navigator (takeoff.cpp, commit
-            # 3e1c9d75): at least MIS_TAKEOFF_ALT above the current altitude, a lower
-            # target is raised to that with a critical "Using minimum takeoff altitude"
-            # (unless within 0.1 m), NaN uses it with an info one
-            home_alt, min_climb = self.cfg.fc.home_alt_m, v.fc_params.takeoff_altitude_m
-            alt_amsl = home_alt - st.pos_ned_m[2]
-            note = None
-            if _finite(p[6]):
-                if p[6] - home_alt > 100.0:
-                    self._text(SEVERITY_WARNING, "Takeoff denied: above 100 m over home")
-                    self._ack(msg, command, MAV_RESULT_DENIED)
-                    return
-                climb = p[6] - alt_amsl
-                if climb < min_climb - 0.1:
-                    note = SEVERITY_CRITICAL
-                climb = max(climb, min_climb)
-            else:
-                climb, note = min_climb, SEVERITY_INFO
-            o = c.takeoff(t, climb, st.pos_ned_m, yaw)
-            self._outcome(msg, command, o)
-            if note is not None and o.accepted:
-                self._text(note, f"Using minimum takeoff altitude: {min_climb:.2f} m")
-        elif command == M.MAV_CMD_NAV_LAND:
-            self._outcome(msg, command, c.set_mode(t, Mode.LAND, st.pos_ned_m, yaw))
-        elif command == M.MAV_CMD_REQUEST_MESSAGE:
-            mid = int(p[0]) if _finite(p[0]) else -1
-            if mid in REQUESTABLE:
-                self._send_once(mid)
-                self._ack(msg, command, MAV_RESULT_ACCEPTED)
-            else:
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._text(SEVERITY_WARNING, f"Request denied: message {mid} not available")
-        elif command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self._send_once(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            self._ack(msg, command, MAV_RESULT_ACCEPTED)
-        elif command == M.MAV_CMD_GET_HOME_POSITION:
-            self._send_once(M.MAVLINK_MSG_ID_HOME_POSITION)
-            self._ack(msg, command, MAV_RESULT_ACCEPTED)
-        elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            # acts on the requester's link only; refused to others than the OFFBOARD
-            # owner only on the owner's own link
-            addr = self._rx_addr
-            if addr == self._owner_addr and not own.allows_command(src, c.mode):
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._refused(src, "Interval change")
-                return
-            mid = int(p[0]) if _finite(p[0]) else -1
-            sched = self.link(addr)
-            others = sum(s.total_rate_hz() for a, s in self.links.items() if a != addr)
-            ok = _finite(p[1]) and sched.set_interval_us(mid, p[1], t, others)
-            self._ack(msg, command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
-            if not ok:
-                self._text(SEVERITY_WARNING, f"Interval denied: message {mid} not streamed")
-        elif command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            mid = int(p[0]) if _finite(p[0]) else -1
-            sched = self.link(self._rx_addr)
-            if mid in sched.interval_s:
-                self.outbox.append(M.MAVLink_message_interval_message(
-                    mid, sched.interval_us(mid)))  # fmt: skip
-                self._ack(msg, command, MAV_RESULT_ACCEPTED)
-            else:
-                self._ack(msg, command, MAV_RESULT_DENIED)
-        else:
-            self.stats.unsupported_commands += 1
-            self._ack(msg, command, MAV_RESULT_UNSUPPORTED)
+        self.persona.command(msg, command, p, t)
         self.after_change()
 
-    def _send_once(self, mid: int) -> None:
+    def send_once(self, mid: int) -> None:
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.outbox.append(self.builder.autopilot_version())
         else:
-            self.outbox.append(self.builder.stream(mid, self.snapshot(), self.status()))
+            m = self.builder.stream(mid, self.snapshot(), self.status())
+            if m is not None:
+                self.outbox.append(m)
 
 
 def _finite(v: float) -> bool:

@@ -123,15 +123,22 @@ class TelemetryScheduler:
     """One link's per-message intervals; ``due(t)`` says which streams to send at t.
 
     ``rates``: the config's rates (the API link) or a rate per stream id (the GCS
-    link: :data:`NORMAL_MODE_HZ`); they are also what an interval of 0 restores."""
+    link: :data:`NORMAL_MODE_HZ`; a persona's own table); they are also what an
+    interval of 0 restores. ``stream_ids``: the messages this link can stream (default
+    :data:`STREAMS`, PX4's)."""
 
-    def __init__(self, rates: TelemetryRatesSpec | dict[int, float]) -> None:
+    def __init__(
+        self,
+        rates: TelemetryRatesSpec | dict[int, float],
+        stream_ids: tuple[int, ...] | None = None,
+    ) -> None:
+        ids = tuple(STREAMS) if stream_ids is None else stream_ids
         self.default_interval_s: dict[int, float | None] = {}
-        for msg_id, field_name in STREAMS.items():
-            hz = rates[msg_id] if isinstance(rates, dict) else getattr(rates, field_name)
+        for msg_id in ids:
+            hz = rates[msg_id] if isinstance(rates, dict) else getattr(rates, STREAMS[msg_id])
             self.default_interval_s[msg_id] = 1.0 / hz if hz > 0 else None
         self.interval_s = dict(self.default_interval_s)
-        self.next_due = {m: 0.0 for m in STREAMS}
+        self.next_due = {m: 0.0 for m in ids}
         self._active = [m for m, i in self.interval_s.items() if i is not None]
         self._earliest = 0.0  # no stream is due before this time
 
@@ -140,7 +147,7 @@ class TelemetryScheduler:
     ) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval [us].
         ``other_links_hz``: what the other links send [msg/s], for the budget."""
-        if msg_id not in STREAMS or not math.isfinite(interval_us):
+        if msg_id not in self.default_interval_s or not math.isfinite(interval_us):
             return False
         if interval_us > MAX_INTERVAL_US:  # MESSAGE_INTERVAL.interval_us is an int32
             return False
@@ -157,11 +164,16 @@ class TelemetryScheduler:
         proposed[msg_id] = new
         if self.total_rate_hz(proposed) + other_links_hz > max(MAX_TOTAL_RATE_HZ, old_total):
             return False  # telemetry budget: a client cannot make the vehicle flood
-        self.interval_s[msg_id] = new
+        self.set_interval_s(msg_id, new, t)
+        return True
+
+    def set_interval_s(self, msg_id: int, interval_s: float | None, t: float) -> None:
+        """Set one stream's interval [s] (None: off) from time t, no questions asked
+        (the persona's rules come first)."""
+        self.interval_s[msg_id] = interval_s
         self.next_due[msg_id] = t
         self._active = [m for m, i in self.interval_s.items() if i is not None]
         self._earliest = min(t, self._earliest)
-        return True
 
     def restart(self, t: float) -> None:
         """Every stream due at t (as at start)."""
@@ -206,6 +218,9 @@ class Status:
 
 
 class TelemetryBuilder:
+    status_messages = STATUS_MESSAGES  # built from the FC status (Status)
+    state_messages = STATE_MESSAGES  # built from the state snapshot
+
     def __init__(
         self, mav: M.MAVLink, home_lat_deg: float, home_lon_deg: float, home_alt_m: float,
         home_ned_m: tuple[float, float, float],

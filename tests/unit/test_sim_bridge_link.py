@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import random
+
+import pytest
 
 from quadcore.config import ConfigError, load_config
 from sim_bridge.cli import build_parser, load
@@ -101,14 +104,24 @@ def test_state_noise_is_seeded_and_only_on_the_published_state():
     assert off.apply(truth) is truth
 
 
-def test_fast_drop_ids_match_the_handled_message_types():
-    from sim_bridge.link.server import HANDLED_IDS, SETPOINT_IDS, SETPOINT_TYPES
+@pytest.mark.parametrize(
+    ("persona", "extra"),
+    [("px4", ()), ("ardupilot", ("HEARTBEAT", "REQUEST_DATA_STREAM", "SETUP_SIGNING"))],
+)
+def test_fast_drop_ids_match_the_handled_message_types(persona, extra):
+    from sim_bridge.link.server import SHARED_HANDLED_IDS
+    from sim_bridge.personas import make_persona
 
-    ids = {getattr(mavlink, f"MAVLINK_MSG_ID_{t}") for t in SETPOINT_TYPES}
-    assert ids == SETPOINT_IDS
+    cfg = dataclasses.replace(CFG, persona=persona)
+    server = VehicleServer(build_vehicle(cfg), cfg)
+    p = make_persona(persona, server)
+    ids = {getattr(mavlink, f"MAVLINK_MSG_ID_{t}") for t in p.setpoint_types}
+    assert ids == p.setpoint_ids
     names = ("COMMAND_LONG", "COMMAND_INT", "TIMESYNC", "PING", "PARAM_REQUEST_LIST",
              "PARAM_REQUEST_READ", "PARAM_SET", "FILE_TRANSFER_PROTOCOL")  # fmt: skip
-    assert HANDLED_IDS == ids | {getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names}
+    assert SHARED_HANDLED_IDS == {getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names}
+    extra_ids = {getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in extra}
+    assert server.handled_ids == SHARED_HANDLED_IDS | ids | extra_ids
 
 
 def _frame(msg, sysid: int = 66, key: bytes | None = None) -> bytes:  # noqa: ANN001
