@@ -390,9 +390,17 @@ class Runner:
                 else:
                     self._directed.append((m, addr))
 
+    def _apply_signing_setup(self) -> None:
+        """A SETUP_SIGNING the persona accepted (ArduPilot) takes effect now."""
+        req = getattr(self.server.persona, "new_signing_key", None)
+        if req is not None:
+            self.server.persona.new_signing_key = None
+            self.codec.set_signing_key(req[0], req[1], self.unix_time())
+
     def _handle_datagram(self, data: bytes, addr, t_sim: float) -> None:  # noqa: ANN001
         for msg in self._decode(data, t_sim, addr):
             sp = self.server.handle(msg, t_sim, addr)
+            self._apply_signing_setup()
             if sp is not None:
                 v = self.vehicle
                 v.submit_setpoint(sp)
@@ -445,6 +453,7 @@ class Runner:
                         last_hb = self.monotonic()
                     continue
                 sp = server.handle(msg, t_k, addr)
+                self._apply_signing_setup()
                 if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
                     answered = True
                     last_hb = self.monotonic()

@@ -33,6 +33,7 @@ OFF_TM = "offboard/link/telemetry.py"
 SIM_SP = "sim_bridge/fc/setpoints.py"
 SIM_TM = "sim_bridge/link/telemetry.py"
 SERVER = "sim_bridge/link/server.py"
+PX4_PERSONA = "sim_bridge/personas/px4.py"
 SESSION = "offboard/link/session.py"
 MODES = "sim_bridge/fc/modes.py"
 
@@ -1230,7 +1231,7 @@ CATALOGUE: tuple[Mutant, ...] = (
         "DO_SET_MODE main mode in param3, sub mode in param2 (both ends)",
         (
             E(
-                SERVER,
+                PX4_PERSONA,
                 "main = int(p[1]) if _finite(p[1]) else 0\n"
                 "                sub = int(p[2]) if _finite(p[2]) else 0",
                 "main = int(p[2]) if _finite(p[2]) else 0\n"

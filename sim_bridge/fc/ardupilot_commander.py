@@ -280,7 +280,7 @@ class ArduCopterCommander:
             return Outcome(MAV_RESULT_ACCEPTED)
         name = MODE_NAMES[mode]
         if mode not in EMULATED:
-            text = f"Mode change to {name} failed: not emulated by sim_bridge"
+            text = f"Mode change to {name} failed: not emulated"
             return Outcome(MAV_RESULT_FAILED, (SEVERITY_WARNING, text))
         if mode is ApMode.AUTO and self.armed:  # ModeAuto::init: no mission here
             self.events.append((SEVERITY_CRITICAL, "Auto: Missing Takeoff Cmd"))

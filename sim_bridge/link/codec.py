@@ -68,9 +68,23 @@ class Codec:
         self._tx_seq: dict[object, int] = {}  # link -> sequence number of its next frame
         # (frame, msgid, sysid, compid) the last decode() fast-dropped, else None
         self.fast_dropped: tuple[bytes, int, int, int] | None = None
+        self._unsigned_allowed = unsigned_allowed
         if signing_key is not None:
             kw = {} if unsigned_allowed is None else {"unsigned_allowed": unsigned_allowed}
             self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s, **kw)
+
+    def set_signing_key(self, key: bytes, initial_timestamp: int, unix_time_s: float) -> None:
+        """SETUP_SIGNING (ArduPilot GCS_Signing.cpp): sign with ``key`` from now on, the
+        timestamp at least ``initial_timestamp``; an all-zero key and timestamp turn
+        signing off."""
+        if initial_timestamp == 0 and not any(key):
+            self.signing = None
+            self.mav.signing.sign_outgoing = False
+            return
+        allowed = self._unsigned_allowed
+        kw = {} if allowed is None else {"unsigned_allowed": allowed}
+        self.signing = SigningPolicy(key, self.mav.signing, unix_time_s, **kw)
+        self.signing.tx.timestamp = max(self.signing.tx.timestamp, initial_timestamp)
 
     def encode(self, msg: mavlink.MAVLink_message, link: object = None) -> bytes | None:
         """One MAVLink 2 frame of ``msg`` for ``link`` (any hashable naming the peer

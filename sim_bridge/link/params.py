@@ -1,10 +1,13 @@
 """The vehicle's parameters (PARAM protocol), backed by the live FC parameters.
 
-Names are PX4's. REAL32 values travel as floats; INT32 values travel
-"bytewise" as PX4 does (the int's 4 bytes reinterpreted as the float field);
-PARAM_SET for an INT32 also accepts a plain integral float (pymavlink/MAVProxy
-style). Read-only parameters and out-of-range values are refused: the reply
-is a PARAM_VALUE with the unchanged value plus a STATUSTEXT.
+The table's names are the persona's (PX4's here, ArduCopter's in
+sim_bridge/personas/ardupilot_params.py). REAL32 values travel as floats; integer
+values travel "bytewise" as PX4 does (the int's 4 bytes reinterpreted as the float
+field; PARAM_SET of an INT32 also accepts a plain integral float, pymavlink/MAVProxy
+style) or "cast" as ArduPilot does (the int as a float; PARAM_SET rounds the float
+as AP_Param::set_float: +-0.01 then truncation). Read-only parameters and
+out-of-range values are refused: the reply is a PARAM_VALUE with the unchanged value
+plus a STATUSTEXT (the persona's text).
 """
 
 from __future__ import annotations
@@ -16,8 +19,11 @@ from dataclasses import dataclass
 
 from sim_bridge.fc.commander import FcParams
 
+MAV_PARAM_TYPE_INT8 = 2
+MAV_PARAM_TYPE_INT16 = 4
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
+INT_TYPES = frozenset({MAV_PARAM_TYPE_INT8, MAV_PARAM_TYPE_INT16, MAV_PARAM_TYPE_INT32})
 
 
 @dataclass(frozen=True)
@@ -40,6 +46,20 @@ def bytewise_float_to_int(f: float) -> int:
 
 
 class ParamTable:
+    # the texts of a refusal (PX4 persona; ArduPilot's: personas/ardupilot_params.py)
+    read_only_text = "Param {name} is read-only"
+    bytewise = True  # integers travel bytewise (PX4); False: C cast (ArduPilot)
+
+    @classmethod
+    def from_defs(cls, defs: list[ParamDef], bytewise: bool, read_only_text: str) -> ParamTable:
+        t = cls.__new__(cls)
+        t.defs = list(defs)
+        t.by_name = {d.name: d for d in t.defs}
+        t._index = {d.name: i for i, d in enumerate(t.defs)}
+        t.bytewise = bytewise
+        t.read_only_text = read_only_text
+        return t
+
     def __init__(self, fc: FcParams, hover_thrust_norm: float, sysid: int = 1) -> None:
         def setter(attr: str) -> Callable[[float], None]:
             return lambda v: setattr(fc, attr, float(v))
@@ -82,16 +102,19 @@ class ParamTable:
             ParamDef("MAV_SYS_ID", MAV_PARAM_TYPE_INT32, lambda: sysid, None, 1, 255),
         ]  # fmt: skip
         self.by_name = {d.name: d for d in self.defs}
+        self._index = {d.name: i for i, d in enumerate(self.defs)}
 
     def __len__(self) -> int:
         return len(self.defs)
 
     def index_of(self, name: str) -> int:
-        return [d.name for d in self.defs].index(name)
+        return self._index[name]
 
     def wire_value(self, d: ParamDef) -> float:
         v = d.get()
-        return int_to_bytewise_float(int(v)) if d.ptype == MAV_PARAM_TYPE_INT32 else float(v)
+        if d.ptype in INT_TYPES:
+            return int_to_bytewise_float(int(v)) if self.bytewise else float(int(v))
+        return float(v)
 
     def lookup(self, name: str, index: int) -> ParamDef | None:
         if index >= 0:
@@ -104,11 +127,16 @@ class ParamTable:
         if d is None:
             return None, None
         if d.set is None:
-            return d, f"Param {name} is read-only"
-        if d.ptype == MAV_PARAM_TYPE_INT32:
-            candidates = [bytewise_float_to_int(wire_value)]
-            if math.isfinite(wire_value) and wire_value == int(wire_value):
-                candidates.append(int(wire_value))
+            return d, self.read_only_text.format(name=name)
+        if d.ptype in INT_TYPES:
+            if self.bytewise:
+                candidates = [bytewise_float_to_int(wire_value)]
+                if math.isfinite(wire_value) and wire_value == int(wire_value):
+                    candidates.append(int(wire_value))
+            elif math.isfinite(wire_value):  # AP_Param::set_float
+                candidates = [int(wire_value + (0.01 if wire_value >= 0 else -0.01))]
+            else:
+                candidates = []
             ok = [c for c in candidates if (c in d.choices if d.choices else d.lo <= c <= d.hi)]
             if not ok:
                 return d, f"Param {name}: value out of range"

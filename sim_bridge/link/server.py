@@ -111,6 +111,7 @@ class VehicleServer:
             gcs = addr is not None and addr == self.gcs_addr
             sched = self.persona.link_schedule(gcs)
             self.links[addr] = sched
+            self.persona.link_created(addr, sched)
         return sched
 
     def status(self) -> Status:

@@ -215,6 +215,7 @@ class Status:
     landed_state: int
     prearm_ok: bool
     thrust_norm: float = 0.0  # collective thrust command / maximum thrust (VFR_HUD)
+    base_mode: int = 0  # the HEARTBEAT's base_mode where the persona computes it
 
 
 class TelemetryBuilder:
@@ -263,7 +264,7 @@ class TelemetryBuilder:
     def stream(self, msg_id: int, s: Snapshot, st: Status | None) -> M.MAVLink_message:
         """The message ``msg_id`` of snapshot ``s``; ``st`` is needed (not None) only
         for STATUS_MESSAGES."""
-        t_ms = int(s.t_s * 1000.0)
+        t_ms = int(round(s.t_s * 1000.0))  # the sample time (k dt is not exact in binary)
         t_us = int(round(s.t_s * 1e6))
         n, e, d = s.pos_ned_m
         vn, ve, vd = s.vel_ned_m_s

@@ -42,6 +42,9 @@ class Persona:
     def link_schedule(self, gcs: bool) -> TelemetryScheduler:
         raise NotImplementedError
 
+    def link_created(self, addr: object, sched: TelemetryScheduler) -> None:
+        """A new peer link (its schedule made by link_schedule)."""
+
     # inbound
     def read_setpoint(self, msg: M.MAVLink_message, mtype: str) -> sp.Setpoint | None:
         """The validated setpoint of a setpoint message (None: ignored or dropped)."""
