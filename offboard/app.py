@@ -39,6 +39,7 @@ from offboard.controllers import (
     load_controller_params,
     make_controller,
 )
+from offboard.link.autopilot import ArduPilotStateAssembler
 from offboard.link.codec import MavCodec
 from offboard.link.session import ExitCode, Phase, Session
 from offboard.link.setpoints import Normalisation, SetpointEncoder
@@ -147,6 +148,8 @@ class OffboardApp:
         self.rotor_time_usec = -1
         self.rotor_sum_rad_s = 0.0
         self.rotor_seen = False
+        self.rotor_stamped = True  # False: ESC_TELEMETRY_1_TO_4 (no time field)
+        self.ap_state = ArduPilotStateAssembler()  # ArduCopter: LPN + ATTITUDE_QUATERNION
         self.arrivals: list[tuple[float, int]] = []  # (local rx time, vehicle time_usec)
         self.last_out: ControlOutput | None = None
         self.last_answered_usec: int | None = None
@@ -268,15 +271,18 @@ class OffboardApp:
                     if sample is None:
                         self.invalid_states += 1
                         continue
-                    if not self.session.accept_state_time(sample.time_usec, now):
-                        continue  # duplicate / reordered / from before a vehicle restart
-                    self.latest = sample
-                    self.latest_rx_s = now
-                    self.arrivals.append((now, sample.time_usec))
-                    if len(self.arrivals) > 400:
-                        del self.arrivals[:200]
-                    self.session.on_state(sample, now)
-                    new_state = True
+                    new_state |= self._on_state(sample, now)
+                    continue
+                if kind in ("LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"):  # ArduCopter
+                    asm = self.ap_state
+                    bad = asm.invalid
+                    pair = (asm.on_local_position(msg) if kind == "LOCAL_POSITION_NED"
+                            else asm.on_attitude_quaternion(msg))  # fmt: skip
+                    self.invalid_states += asm.invalid - bad
+                    if pair is not None:
+                        t_ms, st = pair
+                        st = st._replace(rotor_speed_sum_rad_s=self.rotor_sum_rad_s)
+                        new_state |= self._on_state(StateSample(t_ms * 1000, st), now)
                     continue
                 rs = decode_rotor_speeds(
                     msg, actuator_output_is_rpm=self.cfg.link.actuator_output_is_rpm
@@ -284,6 +290,7 @@ class OffboardApp:
                 if rs is not None:
                     t_us, w = rs
                     self.rotor_seen = True
+                    self.rotor_stamped = kind != "ESC_TELEMETRY_1_TO_4"
                     self.rotor_time_usec = t_us
                     self.rotor_sum_rad_s = self.mixer.signed_speed_sum(w)
                     if self.latest is not None and self.latest.time_usec == t_us:
@@ -294,10 +301,29 @@ class OffboardApp:
                 self.session.on_message(msg, now)
         return new_state
 
+    def _on_state(self, sample: StateSample, now: float) -> bool:
+        """A decoded state (ODOMETRY, or ArduCopter's LPN + ATTITUDE_QUATERNION pair):
+        True if it is new and now the latest."""
+        if not self.session.accept_state_time(sample.time_usec, now):
+            return False  # duplicate / reordered / from before a vehicle restart
+        self.latest = sample
+        self.latest_rx_s = now
+        self.arrivals.append((now, sample.time_usec))
+        if len(self.arrivals) > 400:
+            del self.arrivals[:200]
+        self.session.on_state(sample, now)
+        return True
+
     def _poll_session(self) -> None:
-        for m in self.session.poll(self.clock.now_s()):
+        sess = self.session
+        for m in sess.poll(self.clock.now_s()):
             self._send(m)
         self._report_session_events()
+        enc = self.encoder
+        enc.ardupilot = sess.autopilot == "ardupilot"
+        h = sess.hover_thrust_norm  # the vehicle's MPC_THR_HOVER / MOT_THST_HOVER
+        if h is not None and h != enc.norm.hover_thrust_norm:
+            enc.norm = dataclasses.replace(enc.norm, hover_thrust_norm=h)
 
     # ------------------------------------------------------------ one tick
     def _tick(self, k: int, deadline_s: float, wake_s: float) -> None:
@@ -308,6 +334,10 @@ class OffboardApp:
         lockstep = self.cfg.lockstep
         if sample is None:
             self.stats.no_state += 1
+            return
+        if not plan.send:  # ArduCopter flies by itself (its takeoff): no setpoint
+            if lockstep:
+                self._send(self.encoder.lockstep_tick(sample.time_usec))
             return
         if lockstep:
             age = 0.0
@@ -351,6 +381,8 @@ class OffboardApp:
                     "(state stream stopped)",
                     wake_s,
                 )
+        phi, theta = sample.state.euler_rad[0], sample.state.euler_rad[1]
+        self.encoder.cos_tilt_now = math.cos(phi) * math.cos(theta)
         if out is None:
             msg = self.encoder.idle(sample.time_usec, plan.reference.yaw_rad)
         else:
@@ -566,7 +598,11 @@ class OffboardApp:
                 sess.streaming
                 and s is not None
                 and s.time_usec != self.last_answered_usec
-                and (not self.rotor_seen or self.rotor_time_usec == s.time_usec)
+                and (
+                    not self.rotor_seen
+                    or not self.rotor_stamped
+                    or self.rotor_time_usec == s.time_usec
+                )
             ):
                 now = self.clock.now_s()
                 self._tick(self.k_lockstep, now, now)

@@ -72,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="bundled vehicle start (hover: airborne at the start)")  # fmt: skip
     ap.add_argument("--start-mode", choices=("hold", "offboard"),
                     help="bundled vehicle: mode when starting airborne")  # fmt: skip
+    ap.add_argument("--persona", choices=("px4", "ardupilot"),
+                    help="bundled vehicle: speak as PX4 (default) or as ArduCopter")  # fmt: skip
     ap.add_argument("--end", choices=("land", "hold"), help="after the flight (default land)")
     ap.add_argument("--log-dir", metavar="DIR", help="parent of the run folder (runs/)")
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -94,6 +96,7 @@ OVERRIDES = (
     ("compensate", "compensation.enabled"),
     ("start", "bundled.start_condition"),
     ("start_mode", "bundled.start_mode"),
+    ("persona", "bundled.persona"),
     ("end", "session.end_action"),
     ("log_dir", "log.directory"),
     ("heartbeat_timeout_s", "session.heartbeat_timeout_s"),

@@ -108,6 +108,11 @@ class BundledVehicleSpec:
     jitter_s: float = spec(min=0.0, max=10.0)
     loss_prob: float = spec(min=0.0, max=1.0)
     startup_timeout_s: float = spec(min=0.1, max=120.0, doc="heartbeat wait at least this")
+    persona: str = spec(
+        default="px4",
+        choices=("px4", "ardupilot"),
+        doc="the bundled vehicle speaks as PX4 (OFFBOARD) or as ArduCopter (GUIDED)",
+    )
     separate_cpus: bool = spec(
         default=True,
         doc="pin offboard and the vehicle to two different CPUs (Linux, >= 2 allowed), as a "

@@ -48,6 +48,8 @@ def vehicle_command(
     cmd += ["--scenario", str(scenario_path), "--vehicle", str(resolve_path(cfg.vehicle_config))]
     if b.start_condition is not None:
         cmd += ["--start", b.start_condition]
+    if b.persona != "px4":
+        cmd += ["--persona", b.persona]
     if cfg.lockstep:
         cmd += ["--lockstep", "--lockstep-rate-hz", repr(float(rate_hz))]
         if spin:

@@ -454,7 +454,9 @@ class Runner:
                     continue
                 sp = server.handle(msg, t_k, addr)
                 self._apply_signing_setup()
-                if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
+                if (
+                    msg.get_type() in SETPOINT_TYPES and not server.refused_last
+                ) or server.persona.is_lockstep_tick(msg):
                     answered = True
                     last_hb = self.monotonic()
                     if sp is not None:

@@ -64,6 +64,7 @@ bundled:
   jitter_s: 0.0
   loss_prob: 0.0
   startup_timeout_s: 10.0          # bundled: heartbeat wait is at least this (child start-up)
+  persona: px4                     # px4 (OFFBOARD) | ardupilot (ArduCopter GUIDED): how the child speaks
   separate_cpus: true              # pin offboard and the vehicle to different CPUs (Linux, >= 2 CPUs)
 log:
   directory: runs

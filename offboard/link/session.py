@@ -20,6 +20,12 @@ Sequence (docs/offboard.md):
     transfer to the reference start) -> SETTLE -> FLY (scenario t = 0) ->
     SAFE (Hold or Land) -> LANDING (wait on the ground) -> DISARM -> DONE
 
+ArduCopter (offboard/link/autopilot.py): CONFIGURE raises LOCAL_POSITION_NED +
+ATTITUDE_QUATERNION (+ ESC_TELEMETRY_1_TO_4) instead of ODOMETRY and sets
+GUID_OPTIONS bit 3 (thrust is thrust); then SWITCH (GUIDED) -> ARM -> CLIMB
+(MAV_CMD_NAV_TAKEOFF to the reference start's height above home, flown by the
+autopilot, no setpoints sent) -> TAKEOFF (the transfer) -> ... as above.
+
 A vehicle that is already armed in OFFBOARD when the first state arrives
 (sim_bridge started airborne with start_mode offboard) goes straight to FLY:
 the first answered state is the scenario's t = 0.
@@ -36,6 +42,7 @@ import math
 from dataclasses import dataclass, field
 
 from offboard.config import SessionSpec
+from offboard.link import autopilot as ap
 from offboard.link.telemetry import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     PX4_HOLD,
@@ -50,6 +57,7 @@ from offboard.reference import RefSample, make_trajectory
 from offboard.timing.latency import TimesyncEstimator
 from quadcore.scenario import HoverSpec, PointToPointSpec, ReferenceSpec
 
+MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
@@ -65,6 +73,7 @@ MAV_RESULT_NAMES = {
 }
 MSG_ID_ODOMETRY = 331
 MAV_LANDED_STATE_ON_GROUND = 1
+MAV_LANDED_STATE_TAKEOFF = 3
 APM_GUIDED, APM_LAND, APM_LOITER = 4, 9, 5
 TIMESYNC_PERIOD_S = 0.5  # TIMESYNC requests while streaming
 
@@ -94,6 +103,7 @@ class Phase(enum.Enum):
     PRESTREAM = "prestream"
     ARM = "arm"
     SWITCH = "switch"
+    CLIMB = "climb"  # ArduCopter: NAV_TAKEOFF, flown by the autopilot
     TAKEOFF = "takeoff"
     SETTLE = "settle"
     FLY = "fly"
@@ -107,6 +117,7 @@ STREAMING_PHASES = {
     Phase.PRESTREAM,
     Phase.ARM,
     Phase.SWITCH,
+    Phase.CLIMB,
     Phase.TAKEOFF,
     Phase.SETTLE,
     Phase.FLY,
@@ -114,7 +125,7 @@ STREAMING_PHASES = {
     Phase.LANDING,
     Phase.DISARM,
 }
-CONTROLLED_PHASES = {Phase.TAKEOFF, Phase.SETTLE, Phase.FLY}
+CONTROLLED_PHASES = {Phase.CLIMB, Phase.TAKEOFF, Phase.SETTLE, Phase.FLY}
 
 
 @dataclass
@@ -137,6 +148,9 @@ class TickPlan:
     reset_controller: bool  # reset the controller's internal states first
     phase: Phase
     t_scenario_s: float | None  # scenario time in FLY, else None
+    # False: send no setpoint (ArduCopter before and during its own takeoff, where a
+    # SET_ATTITUDE_TARGET would take over GUIDED); in lockstep a tick answers instead
+    send: bool = True
 
 
 @dataclass
@@ -200,6 +214,10 @@ class Session:
         self._param_attempts = 0
         self._timesync_sent_at = -math.inf
         self._timesync_pending: set[int] = set()
+        self._guid_options: int | None = None  # ArduCopter GUID_OPTIONS as last read
+        self._guid_sent_at = -math.inf
+        self._guid_attempts = 0
+        self._climb_alt_m: float | None = None
         self._stop_code: ExitCode | None = None
         self._stop_reason = ""
         self._ctrl_t = 0.0
@@ -221,6 +239,10 @@ class Session:
     @property
     def streaming(self) -> bool:
         return self.phase in STREAMING_PHASES
+
+    @property
+    def profile(self) -> ap.AutopilotProfile:
+        return ap.profile(self.autopilot)
 
     @property
     def hover_thrust_param(self) -> str:
@@ -247,10 +269,13 @@ class Session:
         elif kind == "PARAM_VALUE":
             pid = msg.param_id
             pid = pid.decode() if isinstance(pid, bytes) else pid
-            if pid.rstrip("\x00") == self.hover_thrust_param:
+            pid = pid.rstrip("\x00")
+            if pid == self.hover_thrust_param:
                 v = float(msg.param_value)
                 if math.isfinite(v) and 0.0 < v < 1.0:
                     self.hover_thrust_norm = v
+            elif pid == "GUID_OPTIONS" and math.isfinite(msg.param_value):
+                self._guid_options = int(round(msg.param_value))  # ArduPilot: C cast
         elif kind == "TIMESYNC":
             if msg.ts1 in self._timesync_pending:  # the answer to one of ours
                 self._timesync_pending.discard(msg.ts1)
@@ -354,6 +379,26 @@ class Session:
                     return self._hold_plan()
             reset, self._reset_pending = self._reset_pending, False
             return TickPlan(True, ref, reset, ph, t_s)
+        if self.profile.autopilot_takeoff and ph in (Phase.SWITCH, Phase.ARM, Phase.CLIMB):
+            # ArduCopter: GUIDED is entered on the ground and the autopilot climbs;
+            # a SET_ATTITUDE_TARGET now would take GUIDED over (and, with thrust,
+            # lift off): nothing is sent
+            if ph is Phase.CLIMB and st is not None and self._climb_alt_m is not None:
+                if (
+                    abs(st.pos_enu[2] - self._climb_alt_m) < 0.2
+                    and abs(st.vel_enu[2]) < 0.2
+                    and self.landed_state != MAV_LANDED_STATE_TAKEOFF
+                ):
+                    self.events.add(now_s, f"climbed to {st.pos_enu[2]:.2f} m: transfer starts")
+                    self._set_phase(Phase.TAKEOFF, now_s)
+                elif t - self._phase_tick_t > self.spec.settle_timeout_s:
+                    self._finish(
+                        ExitCode.NOT_SETTLED,
+                        f"GUIDED takeoff not complete within {self.spec.settle_timeout_s} s",
+                        now_s,
+                    )
+            ref = self._hold_ref or self.ref_start
+            return TickPlan(False, ref, False, ph, None, send=False)
         if ph in (Phase.SWITCH, Phase.TAKEOFF):
             # The transfer starts when the switch is requested: the vehicle may
             # enter OFFBOARD before its heartbeat tells us, and must then find
@@ -389,7 +434,8 @@ class Session:
                 else:
                     self._settled_since = None
             return TickPlan(True, ref, False, ph, None)
-        if ph is Phase.PRESTREAM and t - self._phase_tick_t >= self.spec.prestream_s:
+        prestream = 0.0 if self.profile.switch_before_arm else self.spec.prestream_s
+        if ph is Phase.PRESTREAM and t - self._phase_tick_t >= prestream:
             self._begin_arming(now_s)
         if ph in (Phase.PRESTREAM, Phase.ARM):
             # hold where the vehicle is: the setpoint is valid if it is applied
@@ -498,6 +544,38 @@ class Session:
     ) -> None:
         self._queue.append(_Command(name, command, params, required))
 
+    def _guid_options_set(self, now_s: float) -> bool:
+        """ArduCopter: GUID_OPTIONS bit 3 on, so that SET_ATTITUDE_TARGET's thrust is
+        thrust (else ArduCopter reads it as a climb rate). Reads it, sets it with
+        the bit added, until a PARAM_VALUE shows the bit; fails after
+        ``command_attempts`` tries (exit 4)."""
+        opts = self._guid_options
+        bit = ap.GUID_OPTIONS_THRUST_AS_THRUST
+        if opts is not None and opts & bit:
+            return True
+        sp = self.spec
+        if now_s - self._guid_sent_at < sp.param_timeout_s:
+            return False
+        if self._guid_attempts >= 2 * sp.command_attempts:
+            reason = "GUID_OPTIONS bit 3 (thrust as thrust) could not be set"
+            self.events.add(now_s, f"command failed: {reason}")
+            self.exit_code, self.exit_reason = ExitCode.COMMAND_FAILED, reason
+            self._set_phase(Phase.DONE, now_s)
+            return False
+        if opts is None:
+            msg = self.mav.param_request_read_encode(
+                self.target[0], self.target[1], b"GUID_OPTIONS", -1
+            )
+        else:
+            msg = self.mav.param_set_encode(
+                self.target[0], self.target[1], b"GUID_OPTIONS", float(opts | bit), 6
+            )
+            self.events.add(now_s, f"GUID_OPTIONS {opts} -> {opts | bit} (thrust as thrust)")
+        self._send(msg)
+        self._guid_sent_at = now_s
+        self._guid_attempts += 1
+        return False
+
     def _pump_commands(self, now_s: float) -> bool | None:
         """Drive the command queue: True when all done and accepted, False on
         failure (sets the failure), None while in progress."""
@@ -556,12 +634,38 @@ class Session:
 
     def _begin_arming(self, now_s: float) -> None:
         hb = self.heartbeat
+        if self.profile.switch_before_arm:  # ArduCopter: GUIDED, then arm, then climb
+            if hb is not None and hb.in_offboard:
+                self._after_switch(now_s)
+            else:
+                self._set_phase(Phase.SWITCH, now_s)
+                self._command("switch to GUIDED", MAV_CMD_DO_SET_MODE, self._offboard_mode_params())
+            return
         if hb is not None and hb.armed:
             self._set_phase(Phase.SWITCH, now_s)
             self._command("switch to OFFBOARD", MAV_CMD_DO_SET_MODE, self._offboard_mode_params())
         else:
             self._set_phase(Phase.ARM, now_s)
             self._command("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+
+    def _after_switch(self, now_s: float) -> None:
+        """ArduCopter in GUIDED: arm (unless armed), then the climb."""
+        hb = self.heartbeat
+        if hb is not None and hb.armed:
+            self._begin_climb(now_s)
+        else:
+            self._set_phase(Phase.ARM, now_s)
+            self._command("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+
+    def _begin_climb(self, now_s: float) -> None:
+        """MAV_CMD_NAV_TAKEOFF in GUIDED: p7 = the reference start's height above home
+        (the ENU origin is home), p3 = 0 (the autopilot navigates)."""
+        self._climb_alt_m = self.ref_start.pos_enu[2]
+        self._set_phase(Phase.CLIMB, now_s)
+        nan = math.nan
+        self._command(
+            "GUIDED takeoff", MAV_CMD_NAV_TAKEOFF, (nan, nan, 0.0, nan, nan, nan, self._climb_alt_m)
+        )
 
     def _start_transfer(self, st, now_s: float) -> None:
         start = st.pos_enu if st is not None else self.ref_start.pos_enu
@@ -622,12 +726,26 @@ class Session:
         if ph is Phase.WAIT_HEARTBEAT:
             if self.heartbeat is not None:
                 self._set_phase(Phase.CONFIGURE, now_s)
-                self._command(
-                    "SET_MESSAGE_INTERVAL ODOMETRY",
-                    MAV_CMD_SET_MESSAGE_INTERVAL,
-                    (float(MSG_ID_ODOMETRY), 1e6 / self.odometry_rate_hz),
-                )
+                prof = self.profile
+                interval = ap.state_interval_us(prof.name, self.odometry_rate_hz)
+                for msg_id in prof.state_msg_ids:
+                    name = "ODOMETRY" if msg_id == MSG_ID_ODOMETRY else str(msg_id)
+                    self._command(
+                        f"SET_MESSAGE_INTERVAL {name}",
+                        MAV_CMD_SET_MESSAGE_INTERVAL,
+                        (float(msg_id), interval),
+                        required=msg_id in prof.required_state_ids,
+                    )
+                if prof.name == "ardupilot":  # its streams are off by default
+                    self._command(
+                        "SET_MESSAGE_INTERVAL EXTENDED_SYS_STATE",
+                        MAV_CMD_SET_MESSAGE_INTERVAL,
+                        (float(ap.MSG_EXTENDED_SYS_STATE), 2e5),
+                        required=False,
+                    )
                 for msg_id in sp.streams_off_ids:
+                    if msg_id in prof.state_msg_ids:
+                        continue
                     self._command(
                         f"SET_MESSAGE_INTERVAL {msg_id} off",
                         MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -642,6 +760,8 @@ class Session:
         if ph is Phase.CONFIGURE:
             r = self._pump_commands(now_s)
             if r is None or r is False:
+                return
+            if self.profile.name == "ardupilot" and not self._guid_options_set(now_s):
                 return
             # hover thrust parameter
             if self.hover_thrust_norm is None:
@@ -698,11 +818,23 @@ class Session:
                 self._timesync_pending = {ts1}
             self._send(self.mav.timesync_encode(0, ts1))
             self._timesync_sent_at = now_s
+        if ph is Phase.CLIMB:
+            self._pump_commands(now_s)  # the takeoff command; on_tick sees the climb
+            return
         if ph in (Phase.ARM, Phase.SWITCH, Phase.SAFE, Phase.DISARM):
             r = self._pump_commands(now_s)
             if r is not True:
                 return
             hb = self.heartbeat
+            if self.profile.switch_before_arm and ph in (Phase.ARM, Phase.SWITCH):
+                if ph is Phase.SWITCH and hb is not None and hb.in_offboard:
+                    self._after_switch(now_s)
+                elif ph is Phase.ARM and hb is not None and hb.armed:
+                    self._begin_climb(now_s)
+                elif now_s - self._phase_wall_t > max(3.0, sp.heartbeat_timeout_s):
+                    what = "GUIDED accepted but not shown" if ph is Phase.SWITCH else "never armed"
+                    self._finish(ExitCode.COMMAND_FAILED, what, now_s)
+                return
             if ph is Phase.ARM:
                 if hb is not None and hb.armed:
                     self._set_phase(Phase.SWITCH, now_s)

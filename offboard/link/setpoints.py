@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 from offboard.controllers import ControlOutput
+from offboard.link.autopilot import LOCKSTEP_TICK_NAME, ardupilot_thrust_sent, cos_tilt
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import flu_to_frd, q_enu_flu_to_ned_frd, quat_from_euler
 
@@ -111,6 +112,11 @@ class SetpointEncoder:
         self.norm = norm
         self.target_system, self.target_component = target
         self.lockstep = False
+        # ArduCopter (GUID_OPTIONS bit 3): it divides the thrust by cos(target tilt),
+        # so the thrust sent is multiplied by it; for body rates the target tilt is the
+        # current one (``cos_tilt_now``, set per tick from the state)
+        self.ardupilot = False
+        self.cos_tilt_now = 1.0
 
     def encode(self, out: ControlOutput, vehicle_time_usec: int):
         lvl = self.level
@@ -133,6 +139,8 @@ class SetpointEncoder:
         thrust = collective_thrust_norm(out.U[0], self.norm)
         time_boot_ms = (vehicle_time_usec // 1000) & 0xFFFFFFFF
         if lvl == "rates":
+            if self.ardupilot:
+                thrust = ardupilot_thrust_sent(thrust, self.cos_tilt_now)
             r = flu_to_frd(out.rates_cmd_flu)
             return self.mav.set_attitude_target_encode(
                 time_boot_ms,
@@ -146,18 +154,27 @@ class SetpointEncoder:
                 thrust,
             )
         if lvl == "attitude":
+            q = attitude_q_ned_frd(out.x1d_rad)
+            if self.ardupilot:
+                thrust = ardupilot_thrust_sent(thrust, cos_tilt(q))
             return self.mav.set_attitude_target_encode(
                 time_boot_ms,
                 self.target_system,
                 self.target_component,
                 ATT_MASK_ATTITUDE,
-                list(attitude_q_ned_frd(out.x1d_rad)),
+                list(q),
                 0.0,
                 0.0,
                 0.0,
                 thrust,
             )
         raise ValueError(f"unknown output level {lvl!r}")
+
+    def lockstep_tick(self, vehicle_time_usec: int):
+        """A lockstep answer without a setpoint (ArduCopter while its own takeoff
+        flies): NAMED_VALUE_FLOAT "LOCKSTEP" = the state's time [s]."""
+        t_ms = (vehicle_time_usec // 1000) & 0xFFFFFFFF
+        return self.mav.named_value_float_encode(t_ms, LOCKSTEP_TICK_NAME, t_ms * 1e-3)
 
     def idle(self, vehicle_time_usec: int, yaw_rad: float = 0.0):
         """Setpoint for 'rotors at minimum / level, zero thrust' (before arming)."""

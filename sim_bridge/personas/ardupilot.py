@@ -227,7 +227,8 @@ class ArduPilotPersona(Persona):
     name = "ardupilot"
     setpoint_types = SETPOINT_TYPES
     setpoint_ids = SETPOINT_IDS
-    handled_ids = SETPOINT_IDS | {0, 66, 256}  # + HEARTBEAT, REQUEST_DATA_STREAM, SETUP_SIGNING
+    # + HEARTBEAT, REQUEST_DATA_STREAM, SETUP_SIGNING, NAMED_VALUE_FLOAT (lockstep tick)
+    handled_ids = SETPOINT_IDS | {0, 66, 256, 251}
     handshake_ids = HANDSHAKE
     unsigned_allowed_ids = UNSIGNED_ALLOWED
 
@@ -477,6 +478,12 @@ class ArduPilotPersona(Persona):
             sched.set_interval_s(mid, ms * 1e-3 if ms else None, t)
 
     # ------------------------------------------------------------ others
+    def is_lockstep_tick(self, msg: M.MAVLink_message) -> bool:
+        """NAMED_VALUE_FLOAT "LOCKSTEP": a client with no setpoint to give (while the
+        autopilot flies its takeoff) answers the lockstep step with it; ArduCopter
+        would only log it (docs/sim_bridge.md, lockstep)."""
+        return msg.get_type() == "NAMED_VALUE_FLOAT" and _name(msg.name) == "LOCKSTEP"
+
     def handle_other(self, msg: M.MAVLink_message, mtype: str, t: float) -> None:
         s = self.server
         if mtype == "HEARTBEAT":
@@ -504,6 +511,12 @@ class ArduPilotPersona(Persona):
             if msg.target_system not in (0, SYSID):
                 return
             self.new_signing_key = (bytes(msg.secret_key), int(msg.initial_timestamp))
+
+
+def _name(raw: str | bytes) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode(errors="replace")
+    return raw.split("\x00", 1)[0]
 
 
 def _finite(v: float) -> bool:

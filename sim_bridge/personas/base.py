@@ -61,5 +61,9 @@ class Persona:
         """The PARAM_VALUE answering a PARAM_SET (changed or not)."""
         raise NotImplementedError
 
+    def is_lockstep_tick(self, msg: M.MAVLink_message) -> bool:
+        """Lockstep: does ``msg`` answer the step although it is no setpoint?"""
+        return False
+
     def apply_params(self) -> None:
         """A parameter changed: bring the vehicle's live settings up to date."""
