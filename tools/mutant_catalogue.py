@@ -31,6 +31,7 @@ ONBOARD = "sim_bridge/fc/onboard.py"
 OFF_SP = "offboard/link/setpoints.py"
 OFF_TM = "offboard/link/telemetry.py"
 SIM_SP = "sim_bridge/fc/setpoints.py"
+AP_SP = "sim_bridge/fc/ardupilot_setpoints.py"
 SIM_TM = "sim_bridge/link/telemetry.py"
 SERVER = "sim_bridge/link/server.py"
 PX4_PERSONA = "sim_bridge/personas/px4.py"
@@ -947,12 +948,13 @@ CATALOGUE: tuple[Mutant, ...] = (
         "frames",
         "attitude setpoint q sent and read as [x, y, z, w] (both ends)",
         (
-            E(
-                OFF_SP,
-                "list(attitude_q_ned_frd(out.x1d_rad)),",
-                "[*attitude_q_ned_frd(out.x1d_rad)[1:], attitude_q_ned_frd(out.x1d_rad)[0]],",
-            ),
+            E(OFF_SP, "                list(q),", "                [*q[1:], q[0]],"),
             E(SIM_SP, "qv = [float(v) for v in q]", "qv = [float(v) for v in (*q[1:], q[0])]"),
+            E(
+                AP_SP,
+                "qv = tuple(float(v) for v in q)",
+                "qv = tuple(float(v) for v in (*q[1:], q[0]))",
+            ),
         ),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),

@@ -106,7 +106,10 @@ def test_state_noise_is_seeded_and_only_on_the_published_state():
 
 @pytest.mark.parametrize(
     ("persona", "extra"),
-    [("px4", ()), ("ardupilot", ("HEARTBEAT", "REQUEST_DATA_STREAM", "SETUP_SIGNING"))],
+    [
+        ("px4", ()),
+        ("ardupilot", ("HEARTBEAT", "REQUEST_DATA_STREAM", "SETUP_SIGNING", "NAMED_VALUE_FLOAT")),
+    ],
 )
 def test_fast_drop_ids_match_the_handled_message_types(persona, extra):
     from sim_bridge.link.server import SHARED_HANDLED_IDS
