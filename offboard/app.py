@@ -335,16 +335,18 @@ class OffboardApp:
         if sample is None:
             self.stats.no_state += 1
             return
-        if not plan.send:  # ArduCopter flies by itself (its takeoff): no setpoint
-            if lockstep:
-                self._send(self.encoder.lockstep_tick(sample.time_usec))
-            return
         if lockstep:
             age = 0.0
         else:
             local = sess.timesync.vehicle_to_local_s(sample.time_usec * 1e-6)
             age = (wake_s - local) if local is not None else wake_s - self.latest_rx_s
         stale = (not lockstep) and age > self.cfg.scheduler.stale_state_s
+        if not plan.send:  # ArduCopter flies by itself (its takeoff): no setpoint
+            if not stale:
+                self.last_fresh_tick_s = wake_s
+            if lockstep:
+                self._send(self.encoder.lockstep_tick(sample.time_usec))
+            return
         controlled = plan.control and not stale
         out = self.last_out
         if controlled:
