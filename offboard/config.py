@@ -13,16 +13,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from quadcore.config import (
-    REPO_ROOT,
     ConfigError,
     from_mapping,
     load_config,
     resolve_path,
+    shipped_config,
     spec,
     to_dict,
 )
 
-DEFAULT_CONFIG = REPO_ROOT / "configs" / "offboard" / "default.yaml"
+DEFAULT_CONFIG = shipped_config("offboard/default.yaml")
 OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")
 
 
@@ -174,7 +174,8 @@ class OffboardConfig:
 
 
 def load_offboard_config(path: str | Path | None = None) -> OffboardConfig:
-    return load_config(path or DEFAULT_CONFIG, OffboardConfig)
+    """``path`` (resolved by :func:`resolve_path`), or the shipped default."""
+    return load_config(resolve_path(path) if path else DEFAULT_CONFIG, OffboardConfig)
 
 
 def replace_nested(cfg, dotted: str, value: object):
@@ -193,7 +194,7 @@ def replace_nested(cfg, dotted: str, value: object):
 def controller_config_path(cfg: OffboardConfig) -> Path:
     if cfg.controller_config is not None:
         return resolve_path(cfg.controller_config)
-    return REPO_ROOT / "configs" / "controller" / f"{cfg.controller}.yaml"
+    return shipped_config(f"controller/{cfg.controller}.yaml")
 
 
 __all__ = [

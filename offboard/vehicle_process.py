@@ -20,9 +20,9 @@ from typing import IO
 import yaml
 
 from offboard.config import OffboardConfig, resolve_path
-from quadcore.config import load_yaml
+from quadcore.config import load_yaml, shipped_config
 
-DEFAULT_SIM_CONFIG = "configs/sim_bridge/default.yaml"
+DEFAULT_SIM_CONFIG = shipped_config("sim_bridge/default.yaml")
 # lockstep with offboard and the vehicle on CPUs of their own: each polls this long for
 # the other's message before sleeping (a wait is usually 0.1-0.3 ms; a sleeping process
 # takes tens of us to wake)
@@ -34,14 +34,16 @@ def vehicle_command(
 ) -> list[str]:
     """``spin``: the vehicle will have a CPU of its own (lockstep: it may poll)."""
     b = cfg.bundled
-    cmd = [sys.executable, "-m", b.command]
+    # -P: the working directory is not put on sys.path, so the child imports the
+    # sim_bridge beside this offboard (VehicleProcess) even when run from another checkout
+    cmd = [sys.executable, "-P", "-m", b.command]
     sim_cfg = resolve_path(b.config or DEFAULT_SIM_CONFIG)
     if b.start_mode is not None:
         data = load_yaml(sim_cfg)
         data.setdefault("fc", {})["start_mode"] = b.start_mode
         derived = run_dir / "sim_bridge_config.yaml"
         derived.write_text(yaml.safe_dump(data, sort_keys=False))
-        sim_cfg = derived
+        sim_cfg = derived.absolute()
     cmd += ["--config", str(sim_cfg)]
     cmd += ["--udp", str(cfg.link.port), "--bind", cfg.link.bind_address]
     cmd += ["--bind-port", str(b.bind_port), "--gcs-port", str(b.gcs_port)]
@@ -60,7 +62,7 @@ def vehicle_command(
         cmd += ["--loss-prob", repr(b.loss_prob)]
     if cfg.link.signing_key_file is not None:  # the vehicle signs and verifies with it too
         cmd += ["--signing-key-file", str(resolve_path(cfg.link.signing_key_file))]
-    cmd += ["--log", str(run_dir / "vehicle")]
+    cmd += ["--log", str((run_dir / "vehicle").absolute())]
     return cmd
 
 
@@ -84,14 +86,17 @@ class CpuPair:
         self.ours, self.theirs, self._lock, self._allowed = ours, theirs, lock, allowed
 
     @classmethod
-    def claim(cls) -> CpuPair | None:
+    def claim(cls, lock_dir: Path | None = None) -> CpuPair | None:
         """The first free pair of disjoint CPUs this process may use, or None (not
-        Linux, one CPU, every pair taken by other offboard runs)."""
+        Linux, one CPU, every pair taken by other offboard runs). ``lock_dir``
+        holds the pair locks: by default the temp directory, which every offboard
+        run on the machine shares; a test passes its own to be independent of them."""
         if not can_separate_cpus():
             return None
+        directory = Path(tempfile.gettempdir()) if lock_dir is None else lock_dir
         cpus = sorted(os.sched_getaffinity(0))
         for ours, theirs in zip(cpus[0::2], cpus[1::2], strict=False):
-            path = Path(tempfile.gettempdir()) / f"offboard-cpus-{ours}-{theirs}.lock"
+            path = directory / f"offboard-cpus-{ours}-{theirs}.lock"
             try:
                 lock = path.open("ab")
             except OSError:
@@ -123,17 +128,20 @@ class CpuPair:
 
 
 class VehicleProcess:
-    def __init__(self, cmd: list[str], log_path: Path, cwd: Path) -> None:
+    """The child vehicle: runs in this process's working directory (so relative
+    paths, such as the run folder, mean the same to both) and imports the
+    packages from ``import_root``, the folder this offboard was imported from
+    (a checkout that is not installed, or site-packages)."""
+
+    def __init__(self, cmd: list[str], log_path: Path, import_root: Path) -> None:
         self.cmd = cmd
         self.log_path = log_path
         self._log = log_path.open("wb")
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(cwd), env.get("PYTHONPATH", "")]).rstrip(
+        env["PYTHONPATH"] = os.pathsep.join([str(import_root), env.get("PYTHONPATH", "")]).rstrip(
             os.pathsep
         )
-        self.proc = subprocess.Popen(
-            cmd, stdout=self._log, stderr=subprocess.STDOUT, cwd=str(cwd), env=env
-        )
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=env)
 
     def exited(self) -> int | None:
         return self.proc.poll()

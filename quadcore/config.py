@@ -18,6 +18,7 @@ nested schema dataclasses, ``tuple[Schema, ...]`` (a YAML list of mappings) and
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import math
 import types
 import typing
@@ -30,16 +31,56 @@ import yaml
 T = TypeVar("T")
 
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+SHIPPED_PACKAGE = "quadcore.configs"  # configs/ inside an installed wheel (pyproject.toml)
+SHIPPED_PREFIX = "configs"  # a relative path starting here may name a shipped config
+_PACKAGES_ROOT = Path(__file__).resolve().parent.parent
+
+
+def shipped_configs_dir() -> Path:
+    """The folder of the configs the project ships (the repository's ``configs/``).
+
+    In a source checkout (tests, ``python -m`` from the repository, the editable
+    install) it is the checkout's own ``configs/`` beside these packages, so each
+    worktree reads its own files; in an installed wheel it is the package data
+    ``quadcore.configs`` (pyproject.toml maps ``configs/`` there), found with
+    importlib.resources. A checkout is recognised by its pyproject.toml."""
+    if (_PACKAGES_ROOT / "pyproject.toml").is_file() and (_PACKAGES_ROOT / "configs").is_dir():
+        return _PACKAGES_ROOT / "configs"
+    try:
+        root = importlib.resources.files(SHIPPED_PACKAGE)
+    except ModuleNotFoundError as exc:
+        raise ConfigError(
+            f"the shipped configs ({SHIPPED_PACKAGE}) are not installed: reinstall the package"
+        ) from exc
+    if not isinstance(root, Path):  # e.g. a zipped install: the vehicle child needs real files
+        raise ConfigError(f"the shipped configs are not plain files on disk ({root})")
+    return root
+
+
+def shipped_config(name: str | Path) -> Path:
+    """A shipped config by its path under ``configs/``, e.g. ``vehicle/px4_quad_x.yaml``."""
+    return shipped_configs_dir() / name
 
 
 def resolve_path(path: str | Path) -> Path:
-    """A config path as given if it exists (or is absolute), else relative to the
-    repository, so the shipped defaults work from any working directory."""
+    """The absolute path a config path (from the command line or a config file) names.
+
+    1. An absolute path, or a relative one that exists from the current working
+       directory, is the user's own file (so a copy edited in ``./configs/`` wins).
+    2. Otherwise a relative path under ``configs/`` (``configs/vehicle/px4_quad_x.yaml``)
+       names the shipped config of that name (:func:`shipped_configs_dir`): this is
+       how the defaults, which are written that way, work from any folder.
+    3. Anything else stays the user's path relative to the working directory, so
+       reading it fails with an error that names it.
+
+    The result is absolute: it means the same file to a child process with
+    another working directory (the bundled vehicle)."""
     p = Path(path)
     if p.is_absolute() or p.exists():
-        return p
-    return REPO_ROOT / p
+        return p.absolute()
+    if len(p.parts) > 1 and p.parts[0] == SHIPPED_PREFIX:
+        return shipped_config(Path(*p.parts[1:]))
+    return p.absolute()
 
 
 class ConfigError(ValueError):

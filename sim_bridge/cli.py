@@ -12,11 +12,11 @@ import sys
 import traceback
 from typing import Any
 
-from quadcore.config import ConfigError, from_mapping, load_yaml, resolve_path
+from quadcore.config import ConfigError, from_mapping, load_yaml, resolve_path, shipped_config
 from quadcore.signing import SigningKeyError
 from sim_bridge.config import SimBridgeConfig
 
-DEFAULT_CONFIG = "configs/sim_bridge/default.yaml"
+DEFAULT_CONFIG = shipped_config("sim_bridge/default.yaml")
 
 # (flag, dotted config key(s), type, help)
 OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(sysid 1, compid 1). Settings come from --config; each option below "
         "overrides one key of it. Runs until SIGINT/SIGTERM.",
     )
-    ap.add_argument("--config", default=DEFAULT_CONFIG, help=f"sim_bridge YAML ({DEFAULT_CONFIG})")
+    ap.add_argument("--config", default=DEFAULT_CONFIG, help="sim_bridge YAML (shipped default)")
     for flag, _keys, tp, help_text in OVERRIDES:
         ap.add_argument(flag, type=tp, default=None, help=help_text)
     ap.add_argument("--start", choices=("hover", "landed", "scenario"), default=None,

@@ -6,12 +6,14 @@ import dataclasses
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from offboard.config import load_offboard_config
 from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, can_separate_cpus, vehicle_command
 from quadcore.config import resolve_path
+from tests.helpers import REPO
 
 SCENARIO = resolve_path("configs/scenario/paper_helix.yaml")
 
@@ -27,16 +29,47 @@ def test_lockstep_command_polls_only_with_cpus_of_its_own(tmp_path):
     assert "--lockstep" not in cmd and "--lockstep-spin-s" not in cmd
 
 
-@pytest.mark.skipif(not can_separate_cpus(), reason="needs Linux and >= 2 usable CPUs")
-def test_cpu_pair_pins_both_processes_and_is_never_shared():
+def test_every_path_given_to_the_vehicle_is_absolute(tmp_path, monkeypatch):
+    """A relative run folder and a user's relative scenario reach the child as
+    absolute paths, so they name the same files whatever its working directory."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my_scenario.yaml").write_text(SCENARIO.read_text())
+    base = load_offboard_config()
+    cfg = dataclasses.replace(
+        base,
+        scenario_config="my_scenario.yaml",
+        bundled=dataclasses.replace(base.bundled, start_mode="offboard"),  # a derived config
+    )
+    (tmp_path / "runs/r1").mkdir(parents=True)
+    cmd = vehicle_command(cfg, resolve_path(cfg.scenario_config), 250.0, Path("runs/r1"))
+    paths = {flag: Path(cmd[cmd.index(flag) + 1]) for flag in ("--config", "--scenario",
+                                                               "--vehicle", "--log")}  # fmt: skip
+    assert all(p.is_absolute() for p in paths.values()), paths
+    assert paths["--scenario"] == tmp_path / "my_scenario.yaml"
+    assert paths["--log"] == tmp_path / "runs/r1/vehicle"
+    assert paths["--config"] == tmp_path / "runs/r1/sim_bridge_config.yaml"
+
+
+needs_two_cpus = pytest.mark.skipif(not can_separate_cpus(), reason="needs Linux and >= 2 CPUs")
+
+# holds the first pair in LOCK_DIR until its stdin closes
+HOLDER = (
+    "import sys; from pathlib import Path; from offboard.vehicle_process import CpuPair; "
+    "p = CpuPair.claim(Path(sys.argv[1])); print(p.ours, p.theirs, flush=True); sys.stdin.read()"
+)
+
+
+@needs_two_cpus
+def test_cpu_pair_pins_both_processes_and_is_never_shared(tmp_path):
+    # its own lock directory: other offboard runs on this machine do not take its pairs
     before = os.sched_getaffinity(0)
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
-    pair = CpuPair.claim()
+    pair = CpuPair.claim(tmp_path)
     try:
         assert pair is not None and pair.ours != pair.theirs
         assert {pair.ours, pair.theirs} <= before
         # a second claim (another offboard run) gets a disjoint pair or none at all
-        other = CpuPair.claim()
+        other = CpuPair.claim(tmp_path)
         if other is not None:
             assert {other.ours, other.theirs}.isdisjoint({pair.ours, pair.theirs})
             other.release()
@@ -49,6 +82,29 @@ def test_cpu_pair_pins_both_processes_and_is_never_shared():
         if pair is not None:
             pair.release()
     assert os.sched_getaffinity(0) == before  # released: all CPUs again
-    again = CpuPair.claim()  # and the pair is free again
+    again = CpuPair.claim(tmp_path)  # and the pair is free again
     assert again is not None
     again.release()
+
+
+@needs_two_cpus
+def test_a_pair_held_by_another_process_is_not_claimed(tmp_path):
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(tmp_path)], cwd=REPO, text=True,
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        held = {int(c) for c in holder.stdout.readline().split()}
+        assert len(held) == 2
+        mine = CpuPair.claim(tmp_path)
+        if mine is not None:  # more than two CPUs: another pair
+            assert {mine.ours, mine.theirs}.isdisjoint(held)
+            mine.release()
+        else:
+            assert len(os.sched_getaffinity(0)) < 4  # no second pair to take
+    finally:
+        holder.stdin.close()
+        holder.wait(10)
+    mine = CpuPair.claim(tmp_path)  # the holder exited: its pair is free
+    assert mine is not None and {mine.ours, mine.theirs} == held
+    mine.release()
