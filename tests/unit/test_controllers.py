@@ -86,36 +86,47 @@ def test_no_nan_or_inf_for_any_finite_state(kind, steps):
         assert all(lo <= w <= hi for w in out.rotor_speeds_rad_s)
 
 
-moderate = st.floats(-3.0, 3.0)
+def _thrust_vector_acc(U1: float, phi: float, theta: float, psi: float) -> tuple[float, float]:
+    """Eq 1's horizontal rows: the acceleration of thrust U1 at attitude (phi, theta, psi)
+    per unit mass."""
+    s, c = math.sin, math.cos
+    return (
+        (s(phi) * s(psi) + c(phi) * s(theta) * c(psi)) * U1,
+        (-s(phi) * c(psi) + c(phi) * s(theta) * s(psi)) * U1,
+    )
 
 
 @pytest.mark.parametrize("kind", KINDS)
 @given(
-    pos=st.tuples(moderate, moderate, moderate),
-    vel=st.tuples(moderate, moderate, moderate),
+    pos=st.tuples(*[st.floats(-50.0, 50.0)] * 3),
+    vel=st.tuples(*[st.floats(-5.0, 5.0)] * 3),
     eul=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-3.1, 3.1)),
+    tilt_frac=st.tuples(st.floats(-0.95, 0.95), st.floats(-0.95, 0.95)),
+    thrust_frac=st.floats(0.02, 0.98),
 )
 @settings(max_examples=100, deadline=None)
-def test_thrust_vector_delivers_commanded_acceleration(kind, pos, vel, eul):
-    """Eqs 37/39: with U1 and the desired attitude, eq 1 gives the horizontal
-    acceleration the law asked for (whenever no tilt clamp is active)."""
-    ctrl = make_controller(VEHICLE, PARAMS[kind])
-    ref = RefSample((0.0, 0.0, 2.0), (0.2, -0.1, 0.0), (0.1, 0.2, 0.0), eul[2], 0.0)
-    out = ctrl.step(state(pos, vel, eul), ref, DT)
-    phi_d, theta_d, _ = out.x1d_rad
-    lim = PARAMS[kind].limits
-    if max(abs(phi_d), abs(theta_d)) > lim.tilt_max_rad - 1e-6:
-        return  # clamped: the acceleration is limited on purpose (tested below)
-    if not lim.thrust_min_N < out.U[0] < lim.thrust_max_N:
-        return
-    U1, m, psi = out.U[0], VEHICLE.mass_kg, eul[2]
-    s, c = math.sin, math.cos
-    ax = (s(phi_d) * s(psi) + c(phi_d) * s(theta_d) * c(psi)) * U1 / m
-    ay = (-s(phi_d) * c(psi) + c(phi_d) * s(theta_d) * s(psi)) * U1 / m
-    assert (ax, ay) == pytest.approx(out.diag["a_cmd"][:2], abs=1e-9)
+def test_thrust_vector_delivers_commanded_acceleration(kind, pos, vel, eul, tilt_frac, thrust_frac):
+    """Eqs 37/39: with U1 and the desired attitude, eq 1 gives the acceleration the law
+    asked for. Every example is inside the unclamped domain by construction: the
+    vehicle is on the reference (so the law asks exactly the reference acceleration)
+    and that acceleration is what eq 1 gives for a thrust and a tilt drawn inside
+    their limits (the clamped case is tested below)."""
+    lim, m, g = PARAMS[kind].limits, VEHICLE.mass_kg, VEHICLE.gravity_m_s2
+    phi, theta, psi = eul
+    phi_d, theta_d = (f * lim.tilt_max_rad for f in tilt_frac)
+    U1_d = lim.thrust_min_N + thrust_frac * (lim.thrust_max_N - lim.thrust_min_N)
+    ax, ay = (a / m for a in _thrust_vector_acc(U1_d, phi_d, theta_d, psi))
     # the z row uses the current attitude (ERRATA 2): c_phi c_theta U1 / m - g = a_z
-    az = c(eul[0]) * c(eul[1]) * U1 / m - VEHICLE.gravity_m_s2
-    assert az == pytest.approx(out.diag["a_cmd"][2], abs=1e-9)
+    az = math.cos(phi) * math.cos(theta) * U1_d / m - g
+    ctrl = make_controller(VEHICLE, PARAMS[kind])
+    out = ctrl.step(state(pos, vel, eul), RefSample(pos, vel, (ax, ay, az), psi, 0.0), DT)
+    assert out.diag["a_cmd"] == pytest.approx((ax, ay, az), abs=1e-9)
+    # unclamped, so the law's thrust and tilt are the unique ones that deliver it
+    assert out.U[0] == pytest.approx(U1_d, rel=1e-9)
+    assert out.x1d_rad[:2] == pytest.approx((phi_d, theta_d), abs=1e-9)
+    got = _thrust_vector_acc(out.U[0], out.x1d_rad[0], out.x1d_rad[1], psi)
+    assert (got[0] / m, got[1] / m) == pytest.approx((ax, ay), abs=1e-9)
+    assert math.cos(phi) * math.cos(theta) * out.U[0] / m - g == pytest.approx(az, abs=1e-9)
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -55,16 +56,65 @@ def test_position_target_axes_and_frame():
     assert sp.from_position_target_local_ned(1, 0x0DFF, (0, 0, 0), (0, 0, 0), 0, 0, s) is None
 
 
-@given(st.integers(0, 255), st.lists(anyf, min_size=4, max_size=4),
+def _clamp(v: float, lim: float) -> float:
+    return min(max(v, -lim), lim)
+
+
+finite32 = st.floats(allow_nan=False, allow_infinity=False, width=32)
+# a direction in R^4 (not near 0) and a norm inside the accepted (0.9, 1.1): a
+# quaternion the vehicle must accept and normalise
+direction = st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda v: math.hypot(*v) > 0.1)
+near_unit_q = st.builds(
+    lambda d, n: [x * n / math.hypot(*d) for x in d], direction, st.floats(0.905, 1.095)
+)
+ATTITUDE_MASKS = st.integers(0, 255).map(lambda m: m & ~(sp.ATT_IGNORE_ATTITUDE | 64))
+RATE_MASKS = st.sampled_from([0, 8, 16, 24, 32, 40, 48, 56]).map(lambda m: m | 128)
+
+
+@given(ATTITUDE_MASKS, near_unit_q, st.tuples(finite32, finite32, finite32), finite32)
+def test_every_valid_attitude_target_is_accepted_normalised_and_clamped(mask, q, rates, thrust):
+    """Attitude mode (bits 64 and 128 clear), finite values, |q| in (0.9, 1.1): accepted
+    as the unit quaternion along q, thrust and yaw-rate feed-forward clamped."""
+    s = sp.SetpointStats()
+    out = sp.from_attitude_target(mask, q, rates, thrust, RATES, s)
+    assert isinstance(out, sp.AttitudeSetpoint) and s.accepted == 1 and not s.dropped
+    n = math.sqrt(sum(v * v for v in q))
+    assert out.q_ned_frd == pytest.approx([v / n for v in q], abs=1e-12)
+    assert abs(math.sqrt(sum(v * v for v in out.q_ned_frd)) - 1.0) < 1e-9
+    assert out.thrust_norm == min(max(thrust, 0.0), 1.0)
+    yaw_ff = 0.0 if mask & sp.ATT_IGNORE_YAW_RATE else _clamp(rates[2], RATES[2])
+    assert out.yaw_rate_ff_rad_s == yaw_ff
+
+
+@given(RATE_MASKS, st.lists(anyf, min_size=4, max_size=4),
+       st.tuples(finite32, finite32, finite32), finite32)  # fmt: skip
+def test_every_valid_rates_target_is_accepted_and_clamped(mask, q, rates, thrust):
+    """Rates mode (bit 128 set, rate bits clear): the quaternion is ignored, whatever
+    it holds; each rate is clamped to its limit, thrust to [0, 1]."""
+    s = sp.SetpointStats()
+    out = sp.from_attitude_target(mask, q, rates, thrust, RATES, s)
+    assert isinstance(out, sp.RatesSetpoint) and s.accepted == 1 and not s.dropped
+    assert out.omega_frd_rad_s == tuple(_clamp(w, lim) for w, lim in zip(rates, RATES, strict=True))
+    assert out.thrust_norm == min(max(thrust, 0.0), 1.0)
+
+
+@given(st.one_of(ATTITUDE_MASKS, RATE_MASKS, st.integers(0, 255)),
+       st.one_of(near_unit_q, st.lists(anyf, min_size=4, max_size=4)),
        st.tuples(anyf, anyf, anyf), anyf)  # fmt: skip
-def test_attitude_target_output_always_finite_and_in_range(mask, q, rates, thrust):
-    out = sp.from_attitude_target(mask, q, rates, thrust, RATES, sp.SetpointStats())
+def test_any_attitude_target_is_accepted_in_range_or_dropped_and_counted(mask, q, rates, thrust):
+    """Hostile input (any mask, NaN, inf, any norm): each message is either accepted,
+    finite and in range, or dropped, and counted exactly once either way."""
+    s = sp.SetpointStats()
+    out = sp.from_attitude_target(mask, q, rates, thrust, RATES, s)
+    assert s.accepted + sum(s.dropped.values()) == 1
     if out is None:
+        assert s.accepted == 0
         return
-    assert 0.0 <= out.thrust_norm <= 1.0
+    assert s.accepted == 1 and 0.0 <= out.thrust_norm <= 1.0
     if isinstance(out, sp.AttitudeSetpoint):
         assert all(math.isfinite(v) for v in out.q_ned_frd)
         assert abs(math.sqrt(sum(v * v for v in out.q_ned_frd)) - 1.0) < 1e-9
+        assert abs(out.yaw_rate_ff_rad_s) <= RATES[2]
     else:
         assert all(abs(w) <= lim for w, lim in zip(out.omega_frd_rad_s, RATES, strict=True))
 
