@@ -237,14 +237,33 @@ def test_ibs_differentiates_x1d_by_backward_difference():
     assert b.diag["dx1d"][:2] == pytest.approx(expect)
 
 
+def _rk4(f, x0: float, t_end: float, n: int) -> float:
+    """x(t_end) of x' = f(x), x(0) = x0, by n classical Runge-Kutta steps."""
+    x, h = x0, t_end / n
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + h / 2 * k1)
+        k3 = f(x + h / 2 * k2)
+        k4 = f(x + h * k3)
+        x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
 @given(k=st.floats(0.1, 500.0), dt=st.floats(1e-4, 0.05), x0=st.floats(-5, 5), u=st.floats(-5, 5))
 @settings(max_examples=100, deadline=None)
 def test_lag_discretisation_is_exact(k, dt, x0, u):
-    exact = u + (x0 - u) * math.exp(-k * dt)
-    assert u + lag_factor(k, dt) * (x0 - u) == pytest.approx(exact, rel=1e-12, abs=1e-12)
-    # x' = -k x + w, w held: x(dt) = x0 e^{-k dt} + w (1 - e^{-k dt}) / k
+    """The discrete first-order lag equals the ODE's solution over dt with the input
+    held, against an independent reference: a fine RK4 integration (k h <= 0.005 per
+    step: local error ~2e-14, so ~1e-10 over the interval; a Tustin or Euler
+    discretisation is off by (k dt)^3 / 12 or (k dt)^2 / 2 and fails)."""
+    n = max(50, math.ceil(k * dt / 0.005))
+    # x' = -k (x - u): the lag towards u (the ESC model, the command filter)
+    ref = _rk4(lambda x: -k * (x - u), x0, dt, n)
+    assert u + lag_factor(k, dt) * (x0 - u) == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    # x' = -k x + w, w held: the input-gain form
+    ref = _rk4(lambda x: -k * x + u, x0, dt, n)
     assert lag_factor(k, dt) * x0 + lag_input_gain(k, dt) * u == pytest.approx(
-        x0 * math.exp(-k * dt) + u * (1 - math.exp(-k * dt)) / k, rel=1e-9, abs=1e-12
+        ref, rel=1e-9, abs=1e-12
     )
 
 
