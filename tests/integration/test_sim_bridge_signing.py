@@ -37,7 +37,8 @@ def _arm(value: int) -> M.MAVLink_message:
 
 
 def _raw_ack(raw: socket.socket, timeout: float = 2.0):  # noqa: ANN202
-    """The next COMMAND_ACK sent to ``raw`` (replies go to the requester only)."""
+    """The next COMMAND_ACK sent to ``raw``: the vehicle answers a command to the
+    address it came from only (a client on another socket never sees it)."""
     parser = M.MAVLink(None)
     parser.robust_parsing = True
     raw.settimeout(0.1)
@@ -93,10 +94,11 @@ def test_signed_link_accepts_signed_and_drops_unsigned_wrong_key_and_replayed(tm
             wrong = _mav(hashlib.sha256(b"wrong").digest(), 67)
             for _ in range(4):
                 raw.sendto(_arm(1).pack(wrong), target)
-            time.sleep(0.3)
+            # the vehicle answers a command on the socket that sent it (step 4 shows
+            # an ACK arriving there), never on c's: no answer here, and no arming
+            assert _raw_ack(raw, 0.5) is None
             c.drain()
             assert not _armed(c)
-            assert not c.seen("COMMAND_ACK")
             # 4. replay: a signed ARM is captured on the wire (here: made by a key holder,
             #    sysid 68), delivered once (accepted), then replayed after a DISARM
             holder = _mav(KEY, 68)
@@ -114,7 +116,6 @@ def test_signed_link_accepts_signed_and_drops_unsigned_wrong_key_and_replayed(tm
             raw.sendto(captured, target)  # the replay
             assert _raw_ack(raw, 0.5) is None
             assert not _armed(c)
-            assert not c.seen("COMMAND_ACK")
         assert c.conn.mav.signing.badsig_count == 0  # everything the vehicle sent verified
         assert sim.stop() == 0
     finally:
