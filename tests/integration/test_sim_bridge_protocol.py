@@ -128,10 +128,13 @@ def test_request_message_and_set_message_interval(vehicle_and_client):
     assert home is not None and home.latitude != 0
     assert c.command_long(M.MAV_CMD_REQUEST_MESSAGE, 9999).result == M.MAV_RESULT_DENIED
 
-    def rate(msg_type: str, seconds: float = 1.0) -> float:
+    def count(msg_type: str, seconds: float) -> int:
         c.collect(0.2)
         c.drain()
-        return len(c.collect(seconds, msg_type)) / seconds
+        return len(c.collect(seconds, msg_type))
+
+    def rate(msg_type: str, seconds: float = 1.0) -> float:
+        return count(msg_type, seconds) / seconds
 
     assert 20 <= rate("ODOMETRY") <= 40  # default 30 Hz
     ack = c.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, 331, 4000)  # 250 Hz
@@ -142,7 +145,9 @@ def test_request_message_and_set_message_interval(vehicle_and_client):
     c.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, 331, 0)
     assert 20 <= rate("ODOMETRY") <= 40
     c.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, 245, 1_000_000)  # EXTENDED_SYS_STATE 1 Hz
-    assert rate("EXTENDED_SYS_STATE", 2.1) <= 1.5
+    # 1 Hz: 3 or 4 in 3.1 s (2 if one is late); the default 5 Hz gives ~15, a stopped
+    # stream 0, and both fail
+    assert 2 <= count("EXTENDED_SYS_STATE", 3.1) <= 4
 
 
 def test_state_messages_stamped_with_sample_time(vehicle_and_client):
