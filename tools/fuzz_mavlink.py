@@ -42,7 +42,10 @@ sim_bridge process (airborne, logging) on free loopback ports, sends the frames 
 every 0.25 s with COMMAND_LONG REQUEST_MESSAGE(AUTOPILOT_VERSION) and watches the
 vehicle's HEARTBEATs and state. It checks: the process is alive and exits 0 on
 SIGINT, nothing on stderr but the stats line, no handler errors, every probe ACKed,
-heartbeat gaps <= 1.5 s, published and logged (truth.csv) state finite. It prints a
+heartbeat gaps <= 1.5 s of vehicle time (the newest state stamp before each; the
+wall-clock gap, which also holds how far a loaded machine let the vehicle fall
+behind real time, is reported as ``heartbeat_gap_wall_max_s``), one heartbeat per
+second of vehicle time, published and logged (truth.csv) state finite. It prints a
 JSON summary and exits 0 if all checks passed, else 1. ``run_vehicle_fuzz()`` is the
 same as a function (the test suite uses it with a few thousand frames).
 """
@@ -357,6 +360,17 @@ def _finite_state(m: M.MAVLink_message) -> bool:
     return all(math.isfinite(v) for v in vals)
 
 
+# state streams stamped with the vehicle's boot time (field, to seconds): the monitor's
+# view of the vehicle clock (several, as the fuzz may turn single streams off)
+VEHICLE_CLOCK = {
+    "ATTITUDE": ("time_boot_ms", 1e-3),  # 100 Hz by default
+    "ATTITUDE_QUATERNION": ("time_boot_ms", 1e-3),
+    "LOCAL_POSITION_NED": ("time_boot_ms", 1e-3),
+    "GLOBAL_POSITION_INT": ("time_boot_ms", 1e-3),
+    "ODOMETRY": ("time_usec", 1e-6),
+}
+
+
 def run_vehicle_fuzz(
     frames: int,
     seed: int = 1,
@@ -401,14 +415,16 @@ def run_vehicle_fuzz(
         sg.timestamp = int((time.time() - 1420070400) * 100_000)
     res: dict = {"frames": frames, "seed": seed, "failures": []}
     fail = res["failures"].append
-    hb_times: list[float] = []
+    hb_times: list[float] = []  # wall clock (monotonic) at arrival
+    hb_vehicle_s: list[float] = []  # vehicle time: the newest ATTITUDE time before it
+    vehicle_s: float | None = None
     probes_sent, probe_ack_lat = 0, []
     probe_pending: float | None = None
     nonfinite = 0
     kinds: dict[str, int] = {}
 
     def poll(timeout: float) -> None:
-        nonlocal probe_pending, nonfinite
+        nonlocal probe_pending, nonfinite, vehicle_s
         end = time.monotonic() + timeout
         while True:
             r, _, _ = select.select([mon], [], [], max(0.0, end - time.monotonic()))
@@ -426,7 +442,14 @@ def run_vehicle_fuzz(
                         continue
                     if t == "HEARTBEAT":
                         hb_times.append(now)
-                    elif t == "COMMAND_ACK" and m.command == 512 and m.target_system == 255:
+                        if vehicle_s is not None:
+                            hb_vehicle_s.append(vehicle_s)
+                        continue
+                    if t in VEHICLE_CLOCK:  # the newest vehicle time seen
+                        field, scale = VEHICLE_CLOCK[t]
+                        stamp = getattr(m, field) * scale
+                        vehicle_s = stamp if vehicle_s is None else max(vehicle_s, stamp)
+                    if t == "COMMAND_ACK" and m.command == 512 and m.target_system == 255:
                         if probe_pending is not None:
                             probe_ack_lat.append(now - probe_pending)
                             probe_pending = None
@@ -494,12 +517,20 @@ def run_vehicle_fuzz(
                 fail("last probe not answered within 2 s")
         if not hb_times:
             hb_times.append(t0)  # none at all: the gap runs from the start of the storm
+        # Heartbeats are due every second of vehicle time: the gap is judged in the
+        # vehicle's time (a frame that stopped them would show there), not on the
+        # wall clock, where it also holds how far a loaded machine let the vehicle
+        # fall behind real time (reported, and the lateness; a benchmark matter).
         gaps = [b - a for a, b in zip(hb_times, hb_times[1:], strict=False)]
         gaps.append(time.monotonic() - hb_times[-1])
         res["heartbeats"] = len(hb_times)
-        res["heartbeat_gap_max_s"] = round(max(gaps), 3)
-        if max(gaps) > 1.5:
-            fail(f"heartbeat gap {max(gaps):.2f} s > 1.5 s")
+        res["heartbeat_gap_wall_max_s"] = round(max(gaps), 3)
+        if vehicle_s is not None:
+            hb_vehicle_s.append(vehicle_s)  # up to the newest state: no heartbeat since?
+        vgaps = [b - a for a, b in zip(hb_vehicle_s, hb_vehicle_s[1:], strict=False)]
+        res["heartbeat_gap_max_s"] = round(max(vgaps), 3) if vgaps else None
+        if not vgaps or max(vgaps) > 1.5:
+            fail(f"heartbeat gap {res['heartbeat_gap_max_s']} s (vehicle time) > 1.5 s")
         res["probes"] = probes_sent
         res["probes_answered"] = len(probe_ack_lat)
         res["probe_ack_latency_max_ms"] = (
@@ -543,6 +574,8 @@ def run_vehicle_fuzz(
         }
         if st["server"]["handler_errors"]:
             fail(f"{st['server']['handler_errors']} handler errors")
+        if st["sim_time_s"] - len(hb_times) > 2.0:  # 1 Hz of vehicle time, whatever was seen
+            fail(f"{len(hb_times)} heartbeats in {st['sim_time_s']:.1f} s of vehicle time")
     else:
         fail("no stats line")
     truth = Path(log_dir) / "truth.csv"
