@@ -77,8 +77,9 @@ def test_the_wheel_lists_every_package_and_ships_every_config():
         for top in ("offboard", "quadcore", "sim_bridge")
         for init in (REPO / top).rglob("__init__.py")
     }
-    assert set(tool["packages"]) == found | {"quadcore.configs"}
+    configs = REPO / "configs"
+    data = {f"quadcore.configs.{d.name}" for d in configs.iterdir() if list(d.glob("*.yaml"))}
+    assert set(tool["packages"]) == found | {"quadcore.configs"} | data
     assert tool["package-dir"] == {"quadcore.configs": "configs"}
     (glob,) = tool["package-data"]["quadcore.configs"]
-    configs = REPO / "configs"
     assert set(configs.glob(glob)) == set(configs.rglob("*.yaml")) != set()
