@@ -30,13 +30,15 @@ def assert_complete_logs(r: Result, exit_code: int) -> None:
 
 def test_no_vehicle_is_exit_3_naming_the_port(tmp_path):
     port = free_udp_port()
-    t0 = time.monotonic()
     r = run_offboard(
         "--vehicle", "external", "--heartbeat-timeout-s", "1.5", port=port,
         log_dir=tmp_path / "runs",
     )  # fmt: skip
     assert r.rc == 3, r
-    assert time.monotonic() - t0 < 10.0
+    # it gave up after the timeout, on its own clock (the event stamps: the process's
+    # start-up, seconds on a loaded machine, is not part of the wait)
+    stamps = [float(line.split()[0]) for line in r.events.splitlines() if line.strip()]
+    assert 1.5 <= stamps[-1] - stamps[0] < 5.0, r.events
     assert f"127.0.0.1:{port}" in r.stderr and f"sim_bridge --udp {port}" in r.stderr
     assert_complete_logs(r, 3)
 

@@ -57,7 +57,7 @@ def test_flood_from_another_system_while_offboard_flies(tmp_path):
     )
     # the flood really reached offboard's decoder (heartbeats + setpoints of sysid 66)
     assert s["link"]["received_messages"] > 0.5 * flood["sent"], s["link"]
-    assert abs(t["achieved_rate_hz"] - 250.0) < 12.5, t
+    assert abs(t["deadline_rate_hz"] - 250.0) < 5.0, t  # absolute deadlines (served: bench)
     assert t["stale_ticks"] == 0, t
     assert 3.9 < s["flight_time_s"] <= 4.0
     assert s["tracking_rmse_m"] < 0.3 and s["tracking_max_error_m"] < 0.6, s

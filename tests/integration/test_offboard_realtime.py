@@ -25,12 +25,13 @@ def test_short_real_time_flight(tmp_path):
     assert r.rc == 0, r
     s = r.summary
     t = s["timing"]
-    # Behaviour, not performance (a shared 2-core CI machine): the loop runs at
-    # its rate (absolute deadlines; 5 % leaves room for a busy machine, a loop
-    # paced by sleep(period) plus work would already lose more), the state it
-    # uses is recent (TIMESYNC-mapped age below 5 periods = the stale bound,
-    # 20 ms), and the helix is tracked as in lockstep (bounds 2x).
-    assert abs(t["achieved_rate_hz"] - 250.0) < 12.5, t
+    # Behaviour, not performance (a shared 2-core CI machine): the loop keeps its
+    # absolute deadlines (ticks served + deadlines skipped = 250 per second of wall
+    # clock, whatever the load; a loop paced by sleep(period) plus work falls
+    # behind and skips none; the served rate itself is a benchmark figure), the
+    # state it uses is recent (TIMESYNC-mapped age below 5 periods = the stale
+    # bound, 20 ms), and the helix is tracked as in lockstep (bounds 2x).
+    assert abs(t["deadline_rate_hz"] - 250.0) < 5.0, t
     assert t["state_age_p50_ms"] < 20.0, t
     assert s["timesync_rtt_ms"] is not None and s["timesync_rtt_ms"] < 50.0
     assert 3.9 < s["flight_time_s"] <= 4.0
