@@ -124,7 +124,9 @@ def rejected(tmp_path_factory):
         ), log_dir)  # fmt: skip
     out = {}
     for key, (p, log_dir) in procs.items():
-        _o, err = p.communicate(timeout=60)
+        # a hang guard, not a speed bound: ~28 interpreters start at once (about 1 s of
+        # CPU each for the imports; one alone took 6 s of wall clock at load 10)
+        _o, err = p.communicate(timeout=300)
         out[key] = (p.returncode, err, log_dir)
     return out
 
