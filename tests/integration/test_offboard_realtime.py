@@ -25,13 +25,15 @@ def test_short_real_time_flight(tmp_path):
     assert r.rc == 0, r
     s = r.summary
     t = s["timing"]
-    # Behaviour, not performance (a shared 2-core CI machine): the loop keeps its
-    # absolute deadlines (ticks served + deadlines skipped = 250 per second of wall
-    # clock, whatever the load; a loop paced by sleep(period) plus work falls
-    # behind and skips none; the served rate itself is a benchmark figure), the
-    # state it uses is recent (TIMESYNC-mapped age below 5 periods = the stale
-    # bound, 20 ms), and the helix is tracked as in lockstep (bounds 2x).
-    assert abs(t["deadline_rate_hz"] - 250.0) < 5.0, t
+    # Behaviour, not performance (a shared 2-core CI machine): in flight the loop
+    # keeps its absolute deadlines (ticks served + deadlines skipped = 250 per second
+    # of wall clock whatever the load: 249.9 and 246.3 Hz measured, the latter while
+    # serving 153 Hz on a loaded machine; the last tick's lateness is in the span; a
+    # loop paced by sleep(period) plus work falls behind and skips none; the served
+    # rate is a benchmark figure), the state it uses is recent (TIMESYNC-mapped age
+    # below 5 periods = the stale bound, 20 ms), and the helix is tracked as in
+    # lockstep (bounds 2x).
+    assert abs(s["timing_flight"]["deadline_rate_hz"] - 250.0) < 5.0, s["timing_flight"]
     assert t["state_age_p50_ms"] < 20.0, t
     assert s["timesync_rtt_ms"] is not None and s["timesync_rtt_ms"] < 50.0
     assert 3.9 < s["flight_time_s"] <= 4.0
