@@ -32,13 +32,15 @@ def assert_complete_logs(r: Result, exit_code: int) -> None:
 
 def test_no_vehicle_is_exit_3_naming_the_port(tmp_path):
     port = free_udp_port()
-    t0 = time.monotonic()
     r = run_offboard(
         "--vehicle", "external", "--heartbeat-timeout-s", "1.5", port=port,
         log_dir=tmp_path / "runs",
     )  # fmt: skip
     assert r.rc == 3, r
-    assert time.monotonic() - t0 < 10.0
+    # it gave up after the timeout, on its own clock (the event stamps: the process's
+    # start-up, seconds on a loaded machine, is not part of the wait)
+    stamps = [float(line.split()[0]) for line in r.events.splitlines() if line.strip()]
+    assert 1.5 <= stamps[-1] - stamps[0] < 5.0, r.events
     assert f"127.0.0.1:{port}" in r.stderr and f"sim_bridge --udp {port}" in r.stderr
     assert_complete_logs(r, 3)
 
@@ -124,7 +126,9 @@ def rejected(tmp_path_factory):
         ), log_dir)  # fmt: skip
     out = {}
     for key, (p, log_dir) in procs.items():
-        _o, err = p.communicate(timeout=60)
+        # a hang guard, not a speed bound: ~28 interpreters start at once (about 1 s of
+        # CPU each for the imports; one alone took 6 s of wall clock at load 10)
+        _o, err = p.communicate(timeout=300)
         out[key] = (p.returncode, err, log_dir)
     return out
 

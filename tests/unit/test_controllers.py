@@ -88,36 +88,47 @@ def test_no_nan_or_inf_for_any_finite_state(kind, steps):
         assert all(lo <= w <= hi for w in out.rotor_speeds_rad_s)
 
 
-moderate = st.floats(-3.0, 3.0)
+def _thrust_vector_acc(U1: float, phi: float, theta: float, psi: float) -> tuple[float, float]:
+    """Eq 1's horizontal rows: the acceleration of thrust U1 at attitude (phi, theta, psi)
+    per unit mass."""
+    s, c = math.sin, math.cos
+    return (
+        (s(phi) * s(psi) + c(phi) * s(theta) * c(psi)) * U1,
+        (-s(phi) * c(psi) + c(phi) * s(theta) * s(psi)) * U1,
+    )
 
 
 @pytest.mark.parametrize("kind", KINDS)
 @given(
-    pos=st.tuples(moderate, moderate, moderate),
-    vel=st.tuples(moderate, moderate, moderate),
+    pos=st.tuples(*[st.floats(-50.0, 50.0)] * 3),
+    vel=st.tuples(*[st.floats(-5.0, 5.0)] * 3),
     eul=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-3.1, 3.1)),
+    tilt_frac=st.tuples(st.floats(-0.95, 0.95), st.floats(-0.95, 0.95)),
+    thrust_frac=st.floats(0.02, 0.98),
 )
 @settings(max_examples=100, deadline=None)
-def test_thrust_vector_delivers_commanded_acceleration(kind, pos, vel, eul):
-    """Eqs 37/39: with U1 and the desired attitude, eq 1 gives the horizontal
-    acceleration the law asked for (whenever no tilt clamp is active)."""
-    ctrl = make_controller(VEHICLE, PARAMS[kind])
-    ref = RefSample((0.0, 0.0, 2.0), (0.2, -0.1, 0.0), (0.1, 0.2, 0.0), eul[2], 0.0)
-    out = ctrl.step(state(pos, vel, eul), ref, DT)
-    phi_d, theta_d, _ = out.x1d_rad
-    lim = PARAMS[kind].limits
-    if max(abs(phi_d), abs(theta_d)) > lim.tilt_max_rad - 1e-6:
-        return  # clamped: the acceleration is limited on purpose (tested below)
-    if not lim.thrust_min_N < out.U[0] < lim.thrust_max_N:
-        return
-    U1, m, psi = out.U[0], VEHICLE.mass_kg, eul[2]
-    s, c = math.sin, math.cos
-    ax = (s(phi_d) * s(psi) + c(phi_d) * s(theta_d) * c(psi)) * U1 / m
-    ay = (-s(phi_d) * c(psi) + c(phi_d) * s(theta_d) * s(psi)) * U1 / m
-    assert (ax, ay) == pytest.approx(out.diag["a_cmd"][:2], abs=1e-9)
+def test_thrust_vector_delivers_commanded_acceleration(kind, pos, vel, eul, tilt_frac, thrust_frac):
+    """Eqs 37/39: with U1 and the desired attitude, eq 1 gives the acceleration the law
+    asked for. Every example is inside the unclamped domain by construction: the
+    vehicle is on the reference (so the law asks exactly the reference acceleration)
+    and that acceleration is what eq 1 gives for a thrust and a tilt drawn inside
+    their limits (the clamped case is tested below)."""
+    lim, m, g = PARAMS[kind].limits, VEHICLE.mass_kg, VEHICLE.gravity_m_s2
+    phi, theta, psi = eul
+    phi_d, theta_d = (f * lim.tilt_max_rad for f in tilt_frac)
+    U1_d = lim.thrust_min_N + thrust_frac * (lim.thrust_max_N - lim.thrust_min_N)
+    ax, ay = (a / m for a in _thrust_vector_acc(U1_d, phi_d, theta_d, psi))
     # the z row uses the current attitude (ERRATA 2): c_phi c_theta U1 / m - g = a_z
-    az = c(eul[0]) * c(eul[1]) * U1 / m - VEHICLE.gravity_m_s2
-    assert az == pytest.approx(out.diag["a_cmd"][2], abs=1e-9)
+    az = math.cos(phi) * math.cos(theta) * U1_d / m - g
+    ctrl = make_controller(VEHICLE, PARAMS[kind])
+    out = ctrl.step(state(pos, vel, eul), RefSample(pos, vel, (ax, ay, az), psi, 0.0), DT)
+    assert out.diag["a_cmd"] == pytest.approx((ax, ay, az), abs=1e-9)
+    # unclamped, so the law's thrust and tilt are the unique ones that deliver it
+    assert out.U[0] == pytest.approx(U1_d, rel=1e-9)
+    assert out.x1d_rad[:2] == pytest.approx((phi_d, theta_d), abs=1e-9)
+    got = _thrust_vector_acc(out.U[0], out.x1d_rad[0], out.x1d_rad[1], psi)
+    assert (got[0] / m, got[1] / m) == pytest.approx((ax, ay), abs=1e-9)
+    assert math.cos(phi) * math.cos(theta) * out.U[0] / m - g == pytest.approx(az, abs=1e-9)
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -228,14 +239,33 @@ def test_ibs_differentiates_x1d_by_backward_difference():
     assert b.diag["dx1d"][:2] == pytest.approx(expect)
 
 
+def _rk4(f, x0: float, t_end: float, n: int) -> float:
+    """x(t_end) of x' = f(x), x(0) = x0, by n classical Runge-Kutta steps."""
+    x, h = x0, t_end / n
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + h / 2 * k1)
+        k3 = f(x + h / 2 * k2)
+        k4 = f(x + h * k3)
+        x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
 @given(k=st.floats(0.1, 500.0), dt=st.floats(1e-4, 0.05), x0=st.floats(-5, 5), u=st.floats(-5, 5))
 @settings(max_examples=100, deadline=None)
 def test_lag_discretisation_is_exact(k, dt, x0, u):
-    exact = u + (x0 - u) * math.exp(-k * dt)
-    assert u + lag_factor(k, dt) * (x0 - u) == pytest.approx(exact, rel=1e-12, abs=1e-12)
-    # x' = -k x + w, w held: x(dt) = x0 e^{-k dt} + w (1 - e^{-k dt}) / k
+    """The discrete first-order lag equals the ODE's solution over dt with the input
+    held, against an independent reference: a fine RK4 integration (k h <= 0.005 per
+    step: local error ~2e-14, so ~1e-10 over the interval; a Tustin or Euler
+    discretisation is off by (k dt)^3 / 12 or (k dt)^2 / 2 and fails)."""
+    n = max(50, math.ceil(k * dt / 0.005))
+    # x' = -k (x - u): the lag towards u (the ESC model, the command filter)
+    ref = _rk4(lambda x: -k * (x - u), x0, dt, n)
+    assert u + lag_factor(k, dt) * (x0 - u) == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    # x' = -k x + w, w held: the input-gain form
+    ref = _rk4(lambda x: -k * x + u, x0, dt, n)
     assert lag_factor(k, dt) * x0 + lag_input_gain(k, dt) * u == pytest.approx(
-        x0 * math.exp(-k * dt) + u * (1 - math.exp(-k * dt)) / k, rel=1e-9, abs=1e-12
+        ref, rel=1e-9, abs=1e-12
     )
 
 
