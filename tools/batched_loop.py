@@ -1,0 +1,781 @@
+"""The batched in-process closed loop: B runs of tools/closed_loop.py at once.
+
+:func:`run_batched` takes B :class:`~tools.closed_loop.RunSetup` (the arguments
+of ``run_closed_loop``) and advances them together, each with its own true
+and nominal vehicle, gains, disturbances, start state, latency, jitter and
+noise, as numpy arrays whose last axis is the run. It computes what the
+scalar path computes, float for float where the operations allow
+(tests/unit/test_batched_loop.py: the same seeds agree to 1e-9 m over the
+20 s paper scenario, diverging runs diverge at the same tick).
+
+Why numpy and not a compiled kernel: see docs/sweeps.md ("The batched
+simulator"); in short, numpy over the batch meets the throughput target
+with no compile step or extra dependency, and its element-wise operations
+are the scalar path's IEEE operations in the same order.
+
+What the runs of one batch must share (checked, ValueError otherwise): the
+controller kind, the physics and control rates, the duration, the reference,
+and the kinds of the disturbance profiles (values and times may differ;
+Gauss-Markov profiles draw from Python's ``random`` one sample at a time
+and are not batched: use the scalar path).
+
+Which scalar function each block mirrors (same operations, same order; a
+change there must be made here too):
+
+==========================  ===============================================  =========
+block here                  scalar original                                  equations
+==========================  ===============================================  =========
+``_plant_step``             sim_bridge/dynamics/plant.py QuadrotorPlant.step  1, 2, 5
+``_wrench``                 QuadrotorPlant._wrench (mixer rows, Omega_T)     2, 4
+``_derivative``             QuadrotorPlant._rigid (RK4 stages of ``step``)   1, 2, q-dot
+``_disturbance``            sim_bridge/disturbances.py Disturbances.sample   1 (F_d)
+``_observe``                tools/closed_loop.py observe, rotations           3
+                            euler_from_quat, Mixer.signed_speed_sum
+``_trig``                   offboard/controllers/common.py trig_of           3, 7
+``_translational``          TranslationalLaw.compute / _axis_law / advance   25-40
+``_g0_mul`` ``_g0_t_mul``   common.g0_mul, g0_t_mul, g0_inv_mul              3, 7
+``_g0_inv_mul``
+``_moments``                common.RotationalModel.moments                   7, 8, 22, 53
+``_ibs``                    offboard/controllers/ibs.py _rotational          9-22
+``_ibs_cf``                 offboard/controllers/ibs_cf.py _rotational       41-54
+``_rotor_speeds``           quadcore/airframe.py Mixer.rotor_speeds          4 (inverse)
+``_step_controller``        common.Cascade.step and _fallback                (cascade)
+``run_batched`` loop        tools/closed_loop.py run_closed_loop, the        (ZOH)
+                            command_schedule of latency and jitter
+==========================  ===============================================  =========
+
+Three functions are taken from libm through Python's ``math`` (element by
+element) because numpy's own tan, arcsin and arctan2 differ from it in the
+last bit for some arguments; sin, cos and sqrt are numpy's (the same floats
+here; tested).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+
+from offboard.controllers.filters import lag_factor, lag_input_gain, td_transition
+from offboard.reference import make_trajectory
+from quadcore.airframe import Mixer
+from quadcore.scenario import ScenarioSpec
+from sim_bridge.dynamics.plant import QuadrotorPlant
+from tools.closed_loop import (
+    DIVERGED_ERROR_M,
+    DIVERGED_ROLL_RAD,
+    N_NOISE,
+    RunLog,
+    RunSetup,
+    command_schedule,
+    impairment_rng,
+    initial_state,
+    loop_timing,
+)
+
+NOISE_BLOCK_TICKS = 256  # sensor noise is drawn per run in blocks of this many ticks
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+@functools.lru_cache(maxsize=256)
+def _td_transition(F1: float, F2: float, dt: float) -> tuple[float, float, float, float]:
+    """filters.td_transition, once per distinct (F1, F2, dt) of a batch (scipy's expm)."""
+    return td_transition(F1, F2, dt)
+
+
+@functools.lru_cache(maxsize=256)
+def _plant(vehicle) -> QuadrotorPlant:
+    return QuadrotorPlant(vehicle)
+
+
+@functools.lru_cache(maxsize=256)
+def _mixer(vehicle) -> Mixer:
+    return Mixer(vehicle)
+
+
+def _libm(fn, *args: np.ndarray) -> np.ndarray:
+    """fn (a ``math`` function) element by element: libm's floats, as the scalar path."""
+    shape = args[0].shape
+    flat = [a.ravel().tolist() for a in args]
+    return np.array(list(map(fn, *flat)), dtype=float).reshape(shape)
+
+
+def _wrap_pi(a: np.ndarray) -> np.ndarray:
+    """quadcore.rotations.wrap_pi: Python's float % and np.mod agree (tested)."""
+    return np.mod(a + _PI, _TWO_PI) - _PI
+
+
+def _clamp(v: np.ndarray, lo, hi) -> np.ndarray:
+    """``lo if v < lo else hi if v > hi else v`` (NaN passes, as in the scalar code)."""
+    return np.minimum(np.maximum(v, lo), hi)
+
+
+# ------------------------------------------------------------------ per-run constants
+def _col(values) -> np.ndarray:
+    return np.array(values, dtype=float)
+
+
+def _plant_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace:
+    """QuadrotorPlant.__init__'s constants of each run's true vehicle, shape (..., B)."""
+    plants = [_plant(s.vehicle) for s in setups]
+    vs = [s.vehicle for s in setups]
+    Ix = _col([v.inertia_kg_m2.x for v in vs])
+    Iy = _col([v.inertia_kg_m2.y for v in vs])
+    Iz = _col([v.inertia_kg_m2.z for v in vs])
+    Ipz = _col([v.rotor_inertia_kg_m2 for v in vs])
+    km = [v.esc_gain_1_s for v in vs]
+    return SimpleNamespace(
+        m_inv=_col([1.0 / v.mass_kg for v in vs]),
+        g=_col([v.gravity_m_s2 for v in vs]),
+        # eq 2's inertia differences, as QuadrotorPlant (_Iy_Iz, _Iz_Ix, _Ix_Iy)
+        I_diff=np.stack([Iy - Iz, Iz - Ix, Ix - Iy]),
+        Ipz_signed=np.stack([-Ipz, Ipz, np.zeros_like(Ipz)]),  # -Ipz q OT, +Ipz p OT, none
+        I=np.stack([Ix, Iy, Iz]),
+        w_lo=_col([v.rotor_speed_min_rad_s for v in vs]),
+        w_hi=_col([v.rotor_speed_max_rad_s for v in vs]),
+        ideal=np.array([k is None for k in km]),
+        # eq 5's exact decay over dt/2 and dt, as QuadrotorPlant.step caches them
+        esc_half=_col([0.0 if k is None else math.exp(-k * dt / 2) for k in km]),
+        esc_full=_col([0.0 if k is None else math.exp(-k * dt) for k in km]),
+        M=np.array([p.mixer.matrix for p in plants]).transpose(1, 2, 0),  # (row, rotor, B)
+        spin=np.array([p.mixer.spin for p in plants]).T,  # (rotor, B)
+        any_ideal=any(k is None for k in km),
+        scratch_z=np.empty((11, len(vs))),
+        scratch_k=[np.empty((13, len(vs))) for _ in range(4)],
+    )
+
+
+def _controller_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace:
+    """The constants of each run's controller (built on its nominal vehicle)."""
+    noms = [s.nominal_vehicle or s.vehicle for s in setups]
+    ps = [s.controller_params for s in setups]
+    mixers = [_mixer(v) for v in noms]
+    I = np.array([[v.inertia_kg_m2.x, v.inertia_kg_m2.y, v.inertia_kg_m2.z] for v in noms]).T
+    Ipz = _col([v.rotor_inertia_kg_m2 for v in noms])
+
+    def gain(name: str) -> np.ndarray:
+        return np.array([getattr(p.gains, name) for p in ps], dtype=float).T  # (3, B)
+
+    def limit(name: str) -> np.ndarray:
+        return _col([getattr(p.limits, name) for p in ps])
+
+    sq_lo = _col([m.w_min**2 for m in mixers])
+    sq_hi = _col([m.w_max**2 for m in mixers])
+    tol = 1e-12 * sq_hi  # Mixer.__init__: round-off is not saturation
+    c = SimpleNamespace(
+        kind=ps[0].kind,
+        m=_col([v.mass_kg for v in noms]),
+        g=_col([v.gravity_m_s2 for v in noms]),
+        L1=gain("Lambda1_1_s2"),
+        A1=gain("A1_1_s"),
+        A2=gain("A2_1_s"),
+        L2=gain("Lambda2_1_s2"),
+        A3=gain("A3_1_s"),
+        A4=gain("A4_1_s"),
+        pitch_max=limit("g0_pitch_max_rad"),
+        thrust_min=limit("thrust_min_N"),
+        thrust_max=limit("thrust_max_N"),
+        att_int_max=limit("attitude_integral_max_rad_s"),
+        pos_int_max=limit("position_integral_max_m_s"),
+        sin_tilt_max=_col([math.sin(p.limits.tilt_max_rad) for p in ps]),
+        cos_tilt_max=_col([math.cos(p.limits.tilt_max_rad) for p in ps]),
+        # RotationalModel: f1's coefficients (eq 8) and g1^-1 = diag(I)
+        I=I,
+        cf1=(I[1] - I[2]) / I[0],
+        cf2=Ipz / I[0],
+        cf3=(I[2] - I[0]) / I[1],
+        cf4=Ipz / I[1],
+        cf5=(I[0] - I[1]) / I[2],
+        inv=np.array([m.inverse for m in mixers]).transpose(1, 2, 0),  # (rotor, U row, B)
+        share=_col([m.inverse[0][0] for m in mixers]),  # the collective's share per rotor
+        sq_lo=sq_lo,
+        sq_hi=sq_hi,
+        sq_lo_tol=sq_lo - tol,
+        sq_hi_tol=sq_hi + tol,
+    )
+    if c.kind == "ibs_cf":  # IBSCFController._discretise
+        c.cf_f = np.array([[lag_factor(g, dt) for g in p.command_filter.Gamma_1_s] for p in ps]).T
+        c.Gamma = np.array([p.command_filter.Gamma_1_s for p in ps], dtype=float).T
+        c.eps_f = np.array([[lag_factor(a, dt) for a in p.gains.A1_1_s] for p in ps]).T
+        c.eps_g = np.array([[lag_input_gain(a, dt) for a in p.gains.A1_1_s] for p in ps]).T
+        td = np.array(
+            [
+                [
+                    _td_transition(f1, f2, dt)
+                    for f1, f2 in zip(
+                        p.tracking_differentiator.F1_1_s2,
+                        p.tracking_differentiator.F2_1_s,
+                        strict=True,
+                    )
+                ]
+                for p in ps
+            ]
+        )  # (B, axis, 4)
+        c.td = td.transpose(2, 1, 0)  # (a11 a12 a21 a22, axis, B)
+    return c
+
+
+# ------------------------------------------------------------------------- the plant
+def _wrench(P: SimpleNamespace, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """QuadrotorPlant._wrench: U (4, B) = rows . w^2 (eq 4), Omega_T (B,) (eq 2)."""
+    prod = P.M * (w * w)[None]
+    U = prod[:, 0] + prod[:, 1] + prod[:, 2] + prod[:, 3]
+    o = P.spin * w
+    return U, o[0] + o[1] + o[2] + o[3]
+
+
+# The products of eq 1 and of the quaternion kinematics (q_dot = 1/2 q (x) [0, omega])
+# as two gathers from z = [q, -q, omega] (11 rows) and one multiplication:
+# rows 0-5 give eq 1's 2 (qx qz + qw qy), 2 (qy qz - qw qx), 2 (qx^2 + qy^2) as
+# a + b; rows 6-17 give q_dot = 1/2 ((A1 B1 + A2 B2) + A3 B3) per component, the
+# signs carried by the -q rows (exact: (-a) b = -(a b), x + (-y) = x - y).
+_Z_A = np.array([1, 2, 1, 0, 4, 2, 5, 0, 0, 0, 6, 2, 5, 1, 7, 7, 3, 6])
+_Z_B = np.array([3, 3, 1, 2, 1, 2, 8, 8, 9, 10, 9, 10, 10, 9, 10, 9, 8, 8])
+_OM_A = np.array([1, 0, 0])  # eq 2: (I_diff q r - Ipz q OT), (... p r + Ipz p OT), (... p q)
+_OM_B = np.array([2, 2, 1])
+
+
+def _derivative(
+    P: SimpleNamespace,
+    y: np.ndarray,
+    U: np.ndarray,
+    OT: np.ndarray,
+    d: np.ndarray,
+    z: np.ndarray,
+    k: np.ndarray,
+) -> np.ndarray:
+    """QuadrotorPlant._rigid: the (13, B) derivative of the rigid-body states at y,
+    written into k (z: an (11, B) scratch buffer)."""
+    z[0:4] = y[6:10]
+    np.negative(y[6:10], out=z[4:8])
+    z[8:11] = y[10:13]
+    prod = z.take(_Z_A, axis=0) * z.take(_Z_B, axis=0)
+    f = U[0] * P.m_inv
+    acc = 2.0 * (prod[0:3] + prod[3:6])
+    acc[2] = 1.0 - acc[2]
+    acc *= f
+    acc[2] -= P.g
+    np.add(acc, d[0:3], out=k[3:6])  # eq 1
+    np.multiply(0.5, prod[6:10] + prod[10:14] + prod[14:18], out=k[6:10])
+    om = y[10:13]
+    om_a = om.take(_OM_A, axis=0)
+    # eq 2: ((I_diff q r - Ipz q OT) + U2 + tau_x) / Ix, and the p, r rows alike
+    dom = P.I_diff * om_a * om.take(_OM_B, axis=0) + P.Ipz_signed * om_a * OT
+    dom += U[1:4]
+    dom += d[3:6]
+    np.divide(dom, P.I, out=k[10:13])
+    k[0:3] = y[3:6]
+    return k
+
+
+def _plant_step(
+    P: SimpleNamespace,
+    y: np.ndarray,
+    w: np.ndarray,
+    cmd: np.ndarray,
+    dt: float,
+    d: np.ndarray,
+    wrench_w: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """QuadrotorPlant.step for each run: (13, B) rigid-body states and (4, B) rotor
+    speeds -> the same after dt, command (4, B) and disturbance (6, B) held.
+    ``wrench_w`` is ``_wrench(P, w)`` if known (the last step's third return)."""
+    c = np.minimum(np.maximum(cmd, P.w_lo), P.w_hi)  # clipped to the rotor limits (NaN passes)
+    dw = w - c
+    w_a = w
+    w_b = c + dw * P.esc_half  # eq 5, exact: w(t + dt/2)
+    w_c = c + dw * P.esc_full  # eq 5, exact: w(t + dt)
+    if P.any_ideal:  # ideal ESC: the rotor speeds are the command over the whole step
+        ideal = P.ideal
+        w_a, w_b, w_c = np.where(ideal, c, w_a), np.where(ideal, c, w_b), np.where(ideal, c, w_c)
+    Ua, OTa = wrench_w if wrench_w is not None and not P.any_ideal else _wrench(P, w_a)
+    Ub, OTb = _wrench(P, w_b)
+    Uc, OTc = _wrench(P, w_c)
+    h = 0.5 * dt
+    z, (b1, b2, b3, b4) = P.scratch_z, P.scratch_k
+    k1 = _derivative(P, y, Ua, OTa, d, z, b1)
+    k2 = _derivative(P, y + h * k1, Ub, OTb, d, z, b2)
+    k3 = _derivative(P, y + h * k2, Ub, OTb, d, z, b3)
+    k4 = _derivative(P, y + dt * k3, Uc, OTc, d, z, b4)
+    out = y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    q = out[6:10]
+    qq = q * q
+    n = 1.0 / np.sqrt(qq[0] + qq[1] + qq[2] + qq[3])  # renormalise
+    q *= n
+    return out, w_c, (Uc, OTc)
+
+
+# ------------------------------------------------------------------- disturbances
+def _disturbance_params(setups: Sequence[RunSetup]) -> list[tuple]:
+    """Per profile of the (shared) profile list: (kind, start (B,), end (B,) or None,
+    vector (6, B), 2 pi f (B,), phase (B,)), as Disturbances.__init__ prepares them."""
+    lists = [s.scenario.disturbances for s in setups]
+    kinds = [tuple(d.kind for d in ds) for ds in lists]
+    if len(set(kinds)) != 1:
+        raise ValueError("the runs of a batch must have the same disturbance profile kinds")
+    if "gauss_markov" in kinds[0]:
+        raise ValueError("Gauss-Markov disturbances are not batched: use the scalar path")
+    profiles = []
+    for i, kind in enumerate(kinds[0]):
+        specs = [ds[i] for ds in lists]
+        ends = [sp.end_s for sp in specs]
+        if any(e is None for e in ends) and not all(e is None for e in ends):
+            raise ValueError("the runs of a batch must all have, or all lack, end_s")
+        vec = np.array([(*sp.accel_m_s2, *sp.torque_N_m) for sp in specs], dtype=float).T
+        if kind in ("constant", "step"):
+            vec = 1.0 * vec
+        profiles.append(
+            (
+                kind,
+                _col([sp.start_s for sp in specs]),
+                None if ends[0] is None else _col(ends),
+                vec,
+                _col([2.0 * math.pi * sp.frequency_hz for sp in specs]),
+                _col([sp.phase_rad for sp in specs]),
+            )
+        )
+    return profiles
+
+
+class _BatchDisturbances:
+    """Disturbances.sample(t) of each run: the active profiles added in order. As
+    there, a sum of constant/step profiles is kept until t reaches the next start or
+    end time of any run (t does not decrease here)."""
+
+    def __init__(self, profiles: list[tuple], B: int) -> None:
+        self.profiles, self.B = profiles, B
+        piecewise = all(p[0] != "sine" for p in profiles)
+        times = [p[1] for p in profiles] + [p[2] for p in profiles if p[2] is not None]
+        self._breaks = np.unique(np.concatenate(times)) if piecewise and times else None
+        self._valid_until = -math.inf
+        self._out = np.zeros((6, B))
+        if piecewise and not times:
+            self._valid_until = math.inf
+
+    def sample(self, t: float) -> np.ndarray:
+        if t < self._valid_until:
+            return self._out
+        out = _disturbance(self.profiles, t, self.B)
+        if self._breaks is not None:
+            later = self._breaks[self._breaks > t]
+            self._valid_until = float(later[0]) if later.size else math.inf
+            self._out = out
+        return out
+
+
+def _disturbance(profiles: list[tuple], t: float, B: int) -> np.ndarray:
+    """The sum of the profiles active at t, per run."""
+    out = np.zeros((6, B))
+    for kind, start, end, vec, two_pi_f, phase in profiles:
+        active = t >= start if end is None else (t >= start) & (t < end)
+        if not active.any():
+            continue
+        if kind == "sine":
+            v = np.sin(two_pi_f * (t - start) + phase) * vec
+        else:
+            v = vec
+        out = np.where(active, out + v, out)
+    return out
+
+
+# ----------------------------------------------------------------- the controllers
+def _observe(y: np.ndarray, w: np.ndarray, spin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """closed_loop.observe: Euler angles (3, B) of the attitude, Omega_T (B,)."""
+    qw, qx, qy, qz = y[6], y[7], y[8], y[9]
+    phi = _libm(math.atan2, 2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    s = 2.0 * (qw * qy - qz * qx)
+    theta = _libm(math.asin, _clamp(s, -1.0, 1.0))
+    psi = _libm(math.atan2, 2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    o = spin * w
+    return np.stack([phi, theta, psi]), o[0] + o[1] + o[2] + o[3]
+
+
+def _trig(euler: np.ndarray, pitch_max: np.ndarray) -> SimpleNamespace:
+    """common.trig_of."""
+    th = _clamp(euler[1], -pitch_max, pitch_max)
+    sc = np.sin(euler), np.cos(euler)
+    return SimpleNamespace(
+        sphi=sc[0][0], cphi=sc[1][0], sth=sc[0][1], cth=sc[1][1], spsi=sc[0][2], cpsi=sc[1][2],
+        tt=_libm(math.tan, th), ict=1.0 / np.cos(th),
+    )  # fmt: skip
+
+
+def _g0_mul(t: SimpleNamespace, v: np.ndarray) -> np.ndarray:
+    """common.g0_mul: g0 v (eq 3)."""
+    return np.stack([
+        v[0] + t.sphi * t.tt * v[1] + t.cphi * t.tt * v[2],
+        t.cphi * v[1] - t.sphi * v[2],
+        t.sphi * t.ict * v[1] + t.cphi * t.ict * v[2],
+    ])  # fmt: skip
+
+
+def _g0_t_mul(t: SimpleNamespace, v: np.ndarray) -> np.ndarray:
+    """common.g0_t_mul: g0^T v (eqs 22, 53)."""
+    return np.stack([
+        v[0],
+        t.sphi * t.tt * v[0] + t.cphi * v[1] + t.sphi * t.ict * v[2],
+        t.cphi * t.tt * v[0] - t.sphi * v[1] + t.cphi * t.ict * v[2],
+    ])  # fmt: skip
+
+
+def _g0_inv_mul(t: SimpleNamespace, v: np.ndarray) -> np.ndarray:
+    """common.g0_inv_mul: g0^-1 v (eqs 13, 46)."""
+    return np.stack([
+        v[0] - t.sth * v[2],
+        t.cphi * v[1] + t.sphi * t.cth * v[2],
+        -t.sphi * v[1] + t.cphi * t.cth * v[2],
+    ])  # fmt: skip
+
+
+def _integrate_clamped(xi: np.ndarray, z: np.ndarray, dt: float, lim: np.ndarray) -> np.ndarray:
+    """common.integrate_clamped: xi + z dt, clamped to +-lim (anti-windup)."""
+    return _clamp(xi + z * dt, -lim, lim)
+
+
+def _moments(C, omega, Omega_T, g0t_z, rate_dot, z2) -> np.ndarray:
+    """RotationalModel.moments: g1^-1 (-f1 + g0^T z + rate-dot + A2 z2) (eqs 22, 53)."""
+    p, q, r = omega
+    f1 = np.stack([
+        C.cf1 * q * r - C.cf2 * q * Omega_T,
+        C.cf3 * p * r + C.cf4 * p * Omega_T,
+        C.cf5 * p * q,
+    ])  # fmt: skip
+    return C.I * (-f1 + g0t_z + rate_dot + C.A2 * z2)
+
+
+def _translational(C, xi2, x3, x4, t, x3d, dx3d, ddx3d):
+    """TranslationalLaw.compute (with _axis_law per axis): -> U1, phi_d, theta_d, z3."""
+    z3 = x3d - x3  # eq 25
+    v3 = C.L2 * xi2 + dx3d + C.A3 * z3  # eq 28
+    z4 = v3 - x4  # eq 32
+    dv3 = ddx3d + C.A3 * (dx3d - x4) + C.L2 * z3  # eq 40
+    a = z3 + dv3 + C.A4 * z4  # eq 37
+    tilt_cos = t.cphi * t.cth
+    tilt_cos = np.where(tilt_cos < C.cos_tilt_max, C.cos_tilt_max, tilt_cos)
+    U1 = _clamp(C.m * (a[2] + C.g) / tilt_cos, C.thrust_min, C.thrust_max)
+    k = C.m / U1
+    smax = C.sin_tilt_max
+    v41 = k * (t.spsi * a[0] - t.cpsi * a[1])  # = sin(phi_d)
+    phi_d = _libm(math.asin, _clamp(v41, -smax, smax))  # eq 39
+    v42 = k * (t.cpsi * a[0] + t.spsi * a[1]) / np.cos(phi_d)  # = sin(theta_d)
+    theta_d = _libm(math.asin, _clamp(v42, -smax, smax))  # eq 39
+    return U1, phi_d, theta_d, z3
+
+
+def _ibs(C, S, euler, omega, Omega_T, t, x1d, dpsi_d, dt):
+    """ibs.py IBSController._rotational -> (U2..U4 (3, B), v1, the new state)."""
+    prev = S.has_prev
+    dx1d = np.stack([
+        np.where(prev, (x1d[0] - S.x1d_prev[0]) / dt, 0.0),
+        np.where(prev, (x1d[1] - S.x1d_prev[1]) / dt, 0.0),
+        np.full_like(x1d[0], dpsi_d),
+    ])  # fmt: skip
+    z1 = np.stack([x1d[0] - euler[0], x1d[1] - euler[1], _wrap_pi(x1d[2] - euler[2])])  # eq 10
+    v1 = _g0_inv_mul(t, C.L1 * S.xi1 + dx1d + C.A1 * z1)  # eq 13
+    z2 = v1 - omega  # eq 17
+    dv1 = np.where(prev, (v1 - S.v1_prev) / dt, 0.0)
+    U234 = _moments(C, omega, Omega_T, _g0_t_mul(t, z1), dv1, z2)  # eq 22
+    new = SimpleNamespace(
+        xi1=_integrate_clamped(S.xi1, z1, dt, C.att_int_max),
+        x1d_prev=x1d,
+        v1_prev=v1,
+        has_prev=np.ones_like(prev),
+    )
+    return U234, v1, new
+
+
+def _ibs_cf(C, S, euler, omega, Omega_T, t, x1d, dpsi_d, dt):
+    """ibs_cf.py IBSCFController._rotational -> (U2..U4, v1f, the new state)."""
+    started = S.started
+    alpha1 = np.where(started, S.alpha1, x1d)  # eq 42: x1f^d = alpha1
+    al2 = S.alpha2  # eq 42: x1f^d-dot = alpha2
+    z1 = np.stack(
+        [alpha1[0] - euler[0], alpha1[1] - euler[1], _wrap_pi(alpha1[2] - euler[2])]
+    )  # eq 44
+    xi1 = S.xi1
+    v1 = _g0_inv_mul(t, C.L1 * xi1 + al2 + C.A1 * z1)  # eq 46
+    v1f = np.where(started, S.v1f, v1)
+    z2 = v1f - omega  # eq 48
+    eps = S.eps
+    zbar1 = z1 - eps  # eq 50
+    dv = v1 - v1f
+    dv1f = C.Gamma * dv  # eq 41: v1f-dot
+    U234 = _moments(C, omega, Omega_T, _g0_t_mul(t, zbar1), dv1f, z2)  # eq 53
+    # the filters over [t_k, t_k+1) (exact ZOH, filters.py)
+    v1f_next = v1 - C.cf_f * dv  # eq 41
+    eps_next = C.eps_f * eps + C.eps_g * (_g0_mul(t, dv) - C.L1 * xi1)  # eq 53
+    e = np.stack([alpha1[0] - x1d[0], alpha1[1] - x1d[1], _wrap_pi(alpha1[2] - x1d[2])])
+    a11, a12, a21, a22 = C.td  # eq 43, per axis
+    new = SimpleNamespace(
+        xi1=_integrate_clamped(xi1, z1, dt, C.att_int_max),
+        alpha1=x1d + a11 * e + a12 * al2,
+        alpha2=a21 * e + a22 * al2,
+        v1f=v1f_next,
+        eps=eps_next,
+        started=np.ones_like(started),
+    )
+    return U234, v1f, new
+
+
+def _rotor_speeds(C, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mixer.rotor_speeds: (4, B) U -> (4, B) rotor speeds, (B,) saturated."""
+    lo, hi, inv = C.sq_lo, C.sq_hi, C.inv
+    prod = inv * U[None]
+    s = prod[:, 0] + prod[:, 1] + prod[:, 2] + prod[:, 3]
+    fits = np.all((C.sq_lo_tol <= s) & (s <= C.sq_hi_tol), axis=0)
+    w_fit = np.sqrt(_clamp(s, lo, hi))
+    if fits.all():
+        return w_fit, ~fits
+    rp = inv[:, 1] * U[1] + inv[:, 2] * U[2]
+    yw = inv[:, 3] * U[3]
+    finite = np.isfinite((rp[0] + rp[1] + rp[2] + rp[3]) + (yw[0] + yw[1] + yw[2] + yw[3]) + U[0])
+    # beyond float range: the collective alone (or nothing)
+    c_inf = np.where(
+        np.isfinite(U[0]), np.sqrt(np.minimum(np.maximum(C.share * U[0], lo), hi)), 0.0
+    )
+    span = hi - lo
+    rp_range = rp.max(axis=0) - rp.min(axis=0)
+    rp = np.where(rp_range > span, rp * (span / rp_range), rp)  # 1. roll/pitch alone
+    c = C.share * U[0]  # 2. the collective closest to the request
+    c = np.minimum(np.maximum(c, lo - rp.min(axis=0)), hi - rp.max(axis=0))
+    k = np.ones_like(c)  # 3. the largest yaw fraction in [0, 1]
+    for i in range(4):
+        r, y = rp[i], yw[i]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = np.where(y > 0.0, np.minimum(k, (hi - c - r) / y), k)
+            k = np.where(y < 0.0, np.minimum(k, (lo - c - r) / y), k)
+    k = np.maximum(k, 0.0)
+    w_sat = np.sqrt(np.minimum(np.maximum(c + rp + k * yw, lo), hi))
+    w_sat = np.where(finite, w_sat, c_inf)
+    return np.where(fits, w_fit, w_sat), ~fits
+
+
+def _step_controller(C, S, xi2, pos, vel, euler, omega, Omega_T, ref, dt):
+    """Cascade.step (and _fallback) of each run: -> U (4, B), x1d (3, B), rotor
+    speeds (4, B), saturated (B,), the next state and xi2."""
+    t = _trig(euler, C.pitch_max)
+    x3d, dx3d, ddx3d = (np.array(v, dtype=float)[:, None] for v in ref[:3])
+    U1, phi_d, theta_d, z3 = _translational(C, xi2, pos, vel, t, x3d, dx3d, ddx3d)
+    x1d = np.stack([phi_d, theta_d, np.full_like(phi_d, ref.yaw_rad)])
+    law = _ibs if C.kind == "ibs" else _ibs_cf
+    U234, rates, new = law(C, S, euler, omega, Omega_T, t, x1d, ref.yaw_rate_rad_s, dt)
+    ok = np.isfinite(
+        U1 + U234[0] + U234[1] + U234[2] + rates[0] + rates[1] + rates[2] + phi_d + theta_d
+    )
+    U = np.stack([U1, U234[0], U234[1], U234[2]])
+    if not ok.all():  # _fallback: hover thrust, level, the state untouched
+        hover = np.stack([C.m * C.g, *np.zeros((3, U1.size))])
+        U = np.where(ok, U, hover)
+        x1d = np.where(ok, x1d, np.stack([0.0 * U1, 0.0 * U1, np.full_like(U1, ref.yaw_rad)]))
+        new = SimpleNamespace(**{k: np.where(ok, v, getattr(S, k)) for k, v in vars(new).items()})
+    xi2_next = np.where(ok, _integrate_clamped(xi2, z3, dt, C.pos_int_max), xi2)
+    w, sat = _rotor_speeds(C, U)
+    return U, x1d, w, sat, new, xi2_next
+
+
+def _initial_controller_state(kind: str, B: int) -> SimpleNamespace:
+    z = np.zeros((3, B))
+    if kind == "ibs":
+        return SimpleNamespace(xi1=z, x1d_prev=z, v1_prev=z, has_prev=np.zeros(B, dtype=bool))
+    return SimpleNamespace(xi1=z, alpha1=z, alpha2=z, v1f=z, eps=z, started=np.zeros(B, bool))
+
+
+# ---------------------------------------------------------------------- the loop
+@dataclass
+class BatchLog:
+    """Per control tick arrays of B runs (the columns of tools/closed_loop.RunLog;
+    run axis last). Run b has ``n_rows[b]`` valid rows (fewer if it diverged)."""
+
+    t: np.ndarray  # (N,)
+    ref_pos_enu: np.ndarray  # (N, 3)
+    ref_vel_enu: np.ndarray
+    pos_enu: np.ndarray  # (N, 3, B)
+    vel_enu: np.ndarray
+    euler_rad: np.ndarray
+    omega_flu: np.ndarray
+    U_cmd: np.ndarray  # (N, 4, B)
+    U_applied: np.ndarray
+    x1d_rad: np.ndarray  # (N, 3, B)
+    rotor_cmd_rad_s: np.ndarray  # (N, 4, B)
+    rotor_saturated: np.ndarray  # (N, B)
+    n_rows: np.ndarray  # (B,)
+    diverged_at_s: np.ndarray  # (B,), NaN: did not diverge
+
+    def run_log(self, b: int) -> RunLog:
+        """Run b as the scalar path's RunLog (only its valid rows)."""
+        n = int(self.n_rows[b])
+        at = float(self.diverged_at_s[b])
+        return RunLog(
+            t=self.t[:n].copy(),
+            pos_enu=self.pos_enu[:n, :, b].copy(),
+            vel_enu=self.vel_enu[:n, :, b].copy(),
+            euler_rad=self.euler_rad[:n, :, b].copy(),
+            omega_flu=self.omega_flu[:n, :, b].copy(),
+            ref_pos_enu=self.ref_pos_enu[:n].copy(),
+            ref_vel_enu=self.ref_vel_enu[:n].copy(),
+            U_cmd=self.U_cmd[:n, :, b].copy(),
+            U_applied=self.U_applied[:n, :, b].copy(),
+            x1d_rad=self.x1d_rad[:n, :, b].copy(),
+            rotor_cmd_rad_s=self.rotor_cmd_rad_s[:n, :, b].copy(),
+            rotor_saturated=self.rotor_saturated[:n, b].copy(),
+            diverged=not math.isnan(at),
+            diverged_at_s=None if math.isnan(at) else at,
+        )
+
+
+def _shared(setups: Sequence[RunSetup]) -> tuple[ScenarioSpec, float | None]:
+    """What the runs of a batch must share; the first run's scenario and rate."""
+    first = setups[0]
+    sc, rate = first.scenario, first.control_rate_hz or first.scenario.control_rate_hz
+    for i, s in enumerate(setups):
+        what = None
+        if s.controller_params.kind != first.controller_params.kind:
+            what = "controller kind"
+        elif (s.control_rate_hz or s.scenario.control_rate_hz) != rate:
+            what = "control rate"
+        elif s.scenario.physics_rate_hz != sc.physics_rate_hz:
+            what = "physics rate"
+        elif s.scenario.duration_s != sc.duration_s:
+            what = "duration"
+        elif s.scenario.reference != sc.reference:
+            what = "reference"
+        if what:
+            raise ValueError(f"run {i} of the batch differs from run 0 in its {what}")
+    return sc, rate
+
+
+def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
+    """Fly every setup (see the module docstring for what they must share)."""
+    if not setups:
+        raise ValueError("an empty batch")
+    sc, rate = _shared(setups)
+    B = len(setups)
+    n_sub, dt_phys, dt_ctrl, n_ticks = loop_timing(sc, rate)
+    P = _plant_params(setups, dt_phys)
+    C = _controller_params(setups, dt_ctrl)
+    dist = _BatchDisturbances(_disturbance_params(setups), B)
+    traj = make_trajectory(sc.reference)
+    x0 = np.array(
+        [
+            s.x0 if s.x0 is not None else initial_state(_plant(s.vehicle), s.scenario)
+            for s in setups
+        ],
+        dtype=float,
+    ).T  # (17, B)
+    y, w = x0[:13].copy(), x0[13:17].copy()
+    imps = [s.impairments for s in setups]
+    noisy = [i for i, imp in enumerate(imps) if any(imp.noise_std)]
+    noise_rngs = {i: impairment_rng(imps[i].seed, 0) for i in noisy}
+    noise_std = np.array([np.repeat(np.asarray(imp.noise_std, float), 3) for imp in imps]).T
+    delayed = any(imp.latency_steps or imp.jitter_steps for imp in imps)
+    if delayed:  # the tick whose command acts at each physics step, and the commands
+        acting = np.stack([command_schedule(imp, n_ticks, n_sub) for imp in imps])  # (B, steps)
+        history = np.empty((n_ticks + 1, 4, B))
+        history[0] = w  # index 0: tick -1, the start state's rotor speeds
+    S = _initial_controller_state(C.kind, B)
+    xi2 = np.zeros((3, B))
+
+    N = n_ticks
+    log = BatchLog(
+        t=np.empty(N), ref_pos_enu=np.empty((N, 3)), ref_vel_enu=np.empty((N, 3)),
+        pos_enu=np.empty((N, 3, B)), vel_enu=np.empty((N, 3, B)), euler_rad=np.empty((N, 3, B)),
+        omega_flu=np.empty((N, 3, B)), U_cmd=np.empty((N, 4, B)), U_applied=np.empty((N, 4, B)),
+        x1d_rad=np.empty((N, 3, B)), rotor_cmd_rad_s=np.empty((N, 4, B)),
+        rotor_saturated=np.zeros((N, B), dtype=bool), n_rows=np.full(B, N, dtype=np.int64),
+        diverged_at_s=np.full(B, np.nan),
+    )  # fmt: skip
+    alive = np.ones(B, dtype=bool)
+    runs = np.arange(B)
+    noise = np.zeros((12, B))
+    with np.errstate(all="ignore"):  # diverging runs overflow; their rows are cut off
+        for k in range(n_ticks):
+            t = k * dt_ctrl
+            euler, Omega_T = _observe(y, w, P.spin)
+            pos, vel, omega = y[0:3], y[3:6], y[10:13]
+            ref = traj.sample(t)
+            if noisy:
+                j = k % NOISE_BLOCK_TICKS
+                if j == 0:
+                    n_block = min(NOISE_BLOCK_TICKS, n_ticks - k)
+                    block = np.zeros((n_block, N_NOISE, B))
+                    for i in noisy:
+                        block[:, :, i] = noise_rngs[i].standard_normal((n_block, N_NOISE))
+                    block *= noise_std[None]
+                noise = block[j]
+                U, x1d, w_cmd, sat, S_next, xi2_next = _step_controller(
+                    C, S, xi2, pos + noise[0:3], vel + noise[3:6], euler + noise[6:9],
+                    omega + noise[9:12], Omega_T, ref, dt_ctrl,
+                )  # fmt: skip
+            else:
+                U, x1d, w_cmd, sat, S_next, xi2_next = _step_controller(
+                    C, S, xi2, pos, vel, euler, omega, Omega_T, ref, dt_ctrl
+                )
+            S, xi2 = S_next, xi2_next
+            log.t[k] = t
+            log.ref_pos_enu[k] = ref.pos_enu
+            log.ref_vel_enu[k] = ref.vel_enu
+            log.pos_enu[k] = pos
+            log.vel_enu[k] = vel
+            log.euler_rad[k] = euler
+            log.omega_flu[k] = omega
+            log.U_cmd[k] = U
+            wrench_w = _wrench(P, w)  # U of the rotor speeds at t_k (Mixer.forward)
+            log.U_applied[k] = wrench_w[0]
+            log.x1d_rad[k] = x1d
+            log.rotor_cmd_rad_s[k] = w_cmd
+            log.rotor_saturated[k] = sat
+            e = pos - np.array(ref.pos_enu)[:, None]
+            err = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+            bad = (
+                ~np.isfinite(err)
+                | (err > DIVERGED_ERROR_M)
+                | (np.abs(euler[0]) > DIVERGED_ROLL_RAD)
+            )
+            new_dead = alive & bad
+            if new_dead.any():
+                log.n_rows[new_dead] = k + 1
+                log.diverged_at_s[new_dead] = t
+                alive &= ~new_dead
+                if not alive.any():
+                    break
+            if delayed:
+                history[k + 1] = w_cmd
+            for j in range(n_sub):
+                d = dist.sample(t + j * dt_phys)
+                if delayed:
+                    cmd = history[acting[:, k * n_sub + j] + 1, :, runs].T
+                else:
+                    cmd = w_cmd
+                y, w, wrench_w = _plant_step(P, y, w, cmd, dt_phys, d, wrench_w)
+    return log
+
+
+def run_many(setups: Sequence[RunSetup], batch: bool = True) -> list[RunLog]:
+    """RunLogs of the setups, in order: batched per group of setups that can share
+    a batch (same controller kind, rates, duration, reference), or one by one on
+    the scalar path (``batch=False``)."""
+    if not batch:
+        return [s.run() for s in setups]
+    groups: dict[tuple, list[int]] = {}
+    for i, s in enumerate(setups):
+        sc = s.scenario
+        key = (
+            s.controller_params.kind,
+            s.control_rate_hz or sc.control_rate_hz,
+            sc.physics_rate_hz,
+            sc.duration_s,
+            sc.reference,
+            tuple((d.kind, d.end_s is None) for d in sc.disturbances),
+        )
+        groups.setdefault(key, []).append(i)
+    logs: list[RunLog | None] = [None] * len(setups)
+    for idx in groups.values():
+        blog = run_batched([setups[i] for i in idx])
+        for b, i in enumerate(idx):
+            logs[i] = blog.run_log(b)
+    return logs  # type: ignore[return-value]
