@@ -66,6 +66,8 @@ def metrics(log: RunLog, scenario: ScenarioSpec) -> dict[str, float | bool | Non
     effort = log.U_cmd[:, 1] ** 2 + log.U_cmd[:, 2] ** 2
     m["effort_U2U3_N2m2s"] = float(effort.sum() * dt)
     m["effort_U2U3_after_startup_N2m2s"] = float(effort[after].sum() * dt)
+    applied = log.U_applied[:, 1] ** 2 + log.U_applied[:, 2] ** 2  # what the rotors produced
+    m["effort_applied_U2U3_N2m2s"] = float(applied.sum() * dt)
     m["peak_U1_N"] = float(log.U_cmd[:, 0].max())
     tilt = np.arccos(np.clip(np.cos(log.euler_rad[:, 0]) * np.cos(log.euler_rad[:, 1]), -1, 1))
     m["max_tilt_deg"] = float(np.degrees(tilt.max()))
