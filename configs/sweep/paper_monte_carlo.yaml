@@ -1,0 +1,24 @@
+# 1,000 runs of the 20 s paper scenario: 500 Monte Carlo samples of sensor
+# noise, model error and latency, each flown by IBS and by IBS-CF (the same
+# 500 conditions for both). 250 Hz control, 1 kHz physics, K_m = 50 1/s.
+name: paper_monte_carlo
+scenario: configs/scenario/paper_helix.yaml
+vehicle: configs/vehicle/paper_plus.yaml
+controllers: [configs/controller/ibs.yaml, configs/controller/ibs_cf.yaml]
+seed: 2026
+samples: 500
+chunk_runs: 125            # 8 chunks of one controller each (batches of 125 runs)
+failure:
+  # losing the helix counts too: more than 1 m off after the 2 s start-up
+  max_err_after_startup_m: 1.0
+parameters:
+  latency_ms: {uniform: [0.0, 8.0]}              # rounded to 1 ms physics steps
+  noise_pos_std_m: {uniform: [0.0, 0.02]}        # sensor noise, per axis
+  noise_vel_std_m_s: {uniform: [0.0, 0.05]}
+  noise_att_std_rad: {uniform: [0.0, 0.005]}
+  noise_rate_std_rad_s: {uniform: [0.0, 0.01]}
+  mass_error_rel: {normal: [0.0, 0.1]}           # true mass = nominal x (1 + e)
+  inertia_error_rel: {normal: [0.0, 0.15]}
+summary:
+  heatmaps: [[latency_ms, noise_rate_std_rad_s], [latency_ms, mass_error_rel]]
+  worst: 10
