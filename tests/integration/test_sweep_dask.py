@@ -136,9 +136,9 @@ def test_interrupted_and_killed_sweeps_resume_without_redoing_a_chunk(tmp_path):
     setup, _ = build_run(sw, 29)
     from tools.sweep import run_metrics
 
-    assert cols["max_err_after_startup_m"][29] == pytest.approx(
-        run_metrics(setup.run(), setup.scenario)["max_err_after_startup_m"], abs=1e-12
-    )
+    m = run_metrics(setup.run(), setup.scenario)
+    assert cols["rmse_3d_m"][29] == pytest.approx(m["rmse_3d_m"], abs=1e-12)
+    assert cols["stable"][29] == m["stable"]
 
 
 def _free_tcp_port() -> int:
