@@ -4,6 +4,7 @@ and the 1,000-run Monte Carlo spec end to end.
     python -m tools.bench_sweep              # quick: 2 s runs, about a minute
     python -m tools.bench_sweep --full       # 20 s runs, more batch sizes
     python -m tools.bench_sweep --mc         # + configs/sweep/paper_monte_carlo.yaml, timed
+    python -m tools.bench_sweep --mc --doc docs/sweeps.md   # and write the doc's figures
 
 :func:`bench_sweep` returns the figures (tools/bench.py can show them as a
 section); ``main`` prints them and writes runs/bench/bench_sweep.json.
@@ -107,14 +108,25 @@ def _small_spec(tmp: Path, duration_s: float, samples: int, chunk: int) -> Path:
     return p
 
 
-def dask_overhead(duration_s: float, samples: int, chunk: int) -> dict:
-    """The same chunks: called directly here, then as tasks on a 1-worker LocalCluster
-    (start-up timed apart). Overhead = dask / direct - 1."""
+def _timed_chunk(sweep, chunk: int) -> tuple[int, float, float]:
+    """chunk_rows(sweep, chunk) -> (rows, wall s, CPU s), measured where it runs."""
+    from tools.sweep import chunk_rows
+
+    c0, w0 = time.process_time(), time.perf_counter()
+    rows = chunk_rows(sweep, chunk)
+    return len(rows), time.perf_counter() - w0, time.process_time() - c0
+
+
+def dask_overhead(duration_s: float, samples: int, chunk: int, repeats: int = 3) -> dict:
+    """The same chunks, called directly here and as tasks on a 1-worker LocalCluster,
+    alternating. Two overheads: end to end (dask wall / direct wall - 1: on a loaded
+    machine mostly the load's noise) and Dask's own (dask wall / the wall the tasks
+    took inside the worker - 1: scheduling, transfer, pickling). Cluster start-up is
+    timed apart."""
     import tempfile
 
-    from dask.distributed import Client, LocalCluster, wait
+    from dask.distributed import Client, LocalCluster
 
-    from tools.sweep import chunk_rows
     from tools.sweep_spec import load_sweep
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -126,28 +138,36 @@ def dask_overhead(duration_s: float, samples: int, chunk: int) -> dict:
     )
     client = Client(cluster)
     startup = time.perf_counter() - t0
+    direct, direct_cpu, dask_wall, in_task, in_task_cpu = [], [], [], [], []
     try:
-        client.submit(chunk_rows, sweep, 0, True, pure=False).result()  # warm the worker
-        direct, dask_s = [], []
-        for _ in range(2):
-            w, _c = _timed(lambda: [chunk_rows(sweep, c) for c in chunks])
-            direct.append(w)
+        client.submit(_timed_chunk, sweep, 0, pure=False).result()  # warm the worker
+        for _ in range(repeats):
+            res = [_timed_chunk(sweep, c) for c in chunks]
+            direct.append(sum(r[1] for r in res))
+            direct_cpu.append(sum(r[2] for r in res))
             t1 = time.perf_counter()
-            futs = [client.submit(chunk_rows, sweep, c, True, pure=False) for c in chunks]
-            wait(futs)
-            [f.result() for f in futs]
-            dask_s.append(time.perf_counter() - t1)
+            futs = [client.submit(_timed_chunk, sweep, c, pure=False) for c in chunks]
+            res = [f.result() for f in futs]
+            dask_wall.append(time.perf_counter() - t1)
+            in_task.append(sum(r[1] for r in res))
+            in_task_cpu.append(sum(r[2] for r in res))
     finally:
         client.close()
         cluster.close()
-    d, k = min(direct), min(dask_s)
+    med = statistics.median
     return {
         "runs": sweep.n_runs,
         "chunks": len(chunks),
         "duration_s": duration_s,
-        "direct_s": d,
-        "dask_1_worker_s": k,
-        "overhead": k / d - 1.0,
+        "repeats": repeats,
+        "direct_s": med(direct),
+        "direct_cpu_s": med(direct_cpu),
+        "dask_1_worker_s": med(dask_wall),
+        "in_task_s": med(in_task),
+        "in_task_cpu_s": med(in_task_cpu),
+        "overhead_end_to_end": med(dask_wall) / med(direct) - 1.0,
+        "overhead_end_to_end_runs": [d / w - 1.0 for d, w in zip(dask_wall, direct, strict=True)],
+        "overhead": med([d / t - 1.0 for d, t in zip(dask_wall, in_task, strict=True)]),
         "cluster_startup_s": startup,
     }
 
@@ -224,13 +244,18 @@ def render(res: dict) -> str:
     if "skipped" in d:
         lines.append(f"  dask overhead: skipped ({d['skipped']})")
     else:
-        lines.append(
-            f"  dask overhead ({d['runs']} runs, {d['chunks']} chunks, 1 worker): direct "
-            f"{d['direct_s']:.2f} s, dask {d['dask_1_worker_s']:.2f} s -> "
-            f"{100 * d['overhead']:+.1f} % (target <= {100 * TARGET_DASK_OVERHEAD:g} %: "
-            f"{'met' if d['overhead'] <= TARGET_DASK_OVERHEAD else 'MISSED'}); "
-            f"cluster start-up {d['cluster_startup_s']:.1f} s"
-        )
+        lines += [
+            f"  dask, {d['runs']} runs of {d['duration_s']:g} s in {d['chunks']} chunks, 1 worker "
+            f"(median of {d['repeats']}): direct {d['direct_s']:.2f} s ({d['direct_cpu_s']:.2f} "
+            f"CPU s), dask {d['dask_1_worker_s']:.2f} s, in the tasks {d['in_task_s']:.2f} s "
+            f"({d['in_task_cpu_s']:.2f} CPU s)",
+            f"    Dask's own overhead {100 * d['overhead']:+.1f} % (target <= "
+            f"{100 * TARGET_DASK_OVERHEAD:g} %: "
+            f"{'met' if d['overhead'] <= TARGET_DASK_OVERHEAD else 'MISSED'}); end to end "
+            f"{100 * d['overhead_end_to_end']:+.1f} % (runs: "
+            + ", ".join(f"{100 * v:+.0f} %" for v in d["overhead_end_to_end_runs"])
+            + f"); cluster start-up {d['cluster_startup_s']:.1f} s",
+        ]
     if "monte_carlo" in res:
         m = res["monte_carlo"]
         lines.append(
@@ -241,17 +266,68 @@ def render(res: dict) -> str:
     return "\n".join(lines)
 
 
+DOC_BEGIN, DOC_END = "<!-- bench_sweep:begin -->", "<!-- bench_sweep:end -->"
+DOC_FIGURE = "docs/figures/sweep_monte_carlo.png"
+
+
+def _failure_table(summary_md: Path) -> list[str]:
+    """The failure-probability table of a sweep's summary.md, as written there."""
+    lines = summary_md.read_text().splitlines()
+    i = lines.index("## Failure probability")
+    out = []
+    for line in lines[i + 2 :]:
+        if not line.startswith("|"):
+            break
+        out.append(line)
+    return out
+
+
+def write_doc(doc: Path, res: dict, text: str) -> None:
+    """Replace the block between the markers of ``doc`` with these figures (and, after
+    --mc, the Monte Carlo's failure table and its heatmap copied to DOC_FIGURE)."""
+    import shutil
+
+    body = [
+        DOC_BEGIN,
+        f"Written by `python -m tools.bench_sweep{'' if res['quick'] else ' --full'}"
+        f"{' --mc' if 'monte_carlo' in res else ''} --doc {doc}` on {res['date']} "
+        f"(load average {res['loadavg_before'][0]:.1f} -> {res['loadavg_after'][0]:.1f} "
+        f"on {res['cpus']} CPUs):",
+        "",
+        "```",
+        text,
+        "```",
+    ]
+    if "monte_carlo" in res:
+        out = Path(res["monte_carlo"]["out"])
+        body += ["", f"The Monte Carlo's failure probabilities ({out}/summary.md):", ""]
+        body += _failure_table(out / "summary.md")
+        fig = sorted((out / "figures").glob("heatmap_*.png"))
+        if fig:
+            Path(DOC_FIGURE).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(fig[0], DOC_FIGURE)
+            body += ["", f"![{fig[0].stem}](figures/{Path(DOC_FIGURE).name})"]
+    body.append(DOC_END)
+    old = doc.read_text()
+    a, b = old.index(DOC_BEGIN), old.index(DOC_END) + len(DOC_END)
+    doc.write_text(old[:a] + "\n".join(body) + old[b:])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--full", action="store_true")
     ap.add_argument("--mc", action="store_true", help="also time the 1,000-run Monte Carlo spec")
     ap.add_argument("--out", default="runs/bench")
+    ap.add_argument("--doc", metavar="MD", help="write the figures into MD's marked block")
     args = ap.parse_args(argv)
     out = Path(args.out)
     res = bench_sweep(quick=not args.full, mc=args.mc, out=out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_sweep.json").write_text(json.dumps(res, indent=2))
-    print(render(res))
+    text = render(res)
+    print(text)
+    if args.doc:
+        write_doc(Path(args.doc), res, text)
     return 0
 
 

@@ -62,8 +62,8 @@ def is_failure(m: dict[str, object], sweep: Sweep) -> bool:
     if not m["stable"]:
         return True
     lim = sweep.spec.failure.max_err_after_startup_m
-    err = m["max_err_after_startup_m"]
-    return lim is not None and not (isinstance(err, float) and err <= lim)
+    err = m["max_err_after_startup_m"]  # NaN (a run shorter than the start-up): not judged
+    return lim is not None and isinstance(err, float) and err > lim
 
 
 def chunk_rows(sweep: Sweep, chunk: int, batched: bool = True) -> list[dict[str, object]]:
@@ -310,7 +310,7 @@ def _chunks_todo(sweep: Sweep, done: Iterable[int]) -> list[int]:
 
 
 # ------------------------------------------------------------------------- replay
-def replay(sweep: Sweep, run: int, out: Path) -> dict[str, object]:
+def replay(sweep: Sweep, run: int) -> dict[str, object]:
     """Run ``run`` alone on the scalar path; -> its row (parameters and metrics)."""
     setup, row = build_run(sweep, run)
     log = setup.run()
@@ -447,7 +447,7 @@ def _main_replay(sweep: Sweep, args: argparse.Namespace, out: Path) -> int:
         from tools.sweep_mavlink import replay_mavlink
 
         return replay_mavlink(sweep, args.replay, out)
-    row = replay(sweep, args.replay, out)
+    row = replay(sweep, args.replay)
     stored = None
     if results_dir(out).is_dir():
         try:

@@ -128,7 +128,7 @@ def replay_mavlink(sweep: Sweep, run: int, out: Path) -> int:
                 sim.kill()
     print(res.stdout, end="")
     print(res.stderr, end="", file=sys.stderr)
-    ref = replay(sweep, run, out)
+    ref = replay(sweep, run)
     print(
         json.dumps(
             {

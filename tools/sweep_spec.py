@@ -27,7 +27,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import itertools
-import json
 import math
 import zlib
 from dataclasses import dataclass
@@ -38,7 +37,7 @@ import numpy as np
 from offboard.controllers import load_controller_params
 from offboard.controllers.common import ControllerParams
 from quadcore.airframe import Inertia, VehicleParams
-from quadcore.config import ConfigError, load_config, resolve_path, spec, to_dict
+from quadcore.config import ConfigError, load_config, resolve_path, spec
 from quadcore.rotations import euler_from_quat, quat_from_euler
 from quadcore.scenario import ScenarioSpec, load_scenario
 from sim_bridge.dynamics.plant import QuadrotorPlant
@@ -376,8 +375,3 @@ def load_sweep(path: str | Path) -> Sweep:
         except ValueError as exc:
             raise ConfigError(f"{path}: key 'parameters.control_rate_hz': {exc}") from None
     return sweep
-
-
-def spec_json(sweep: Sweep) -> str:
-    """The spec as resolved (for the output folder's manifest)."""
-    return json.dumps(to_dict(sweep.spec), indent=2, default=str)
