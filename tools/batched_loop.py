@@ -674,9 +674,12 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
     noise_std = np.array([np.repeat(np.asarray(imp.noise_std, float), 3) for imp in imps]).T
     delayed = any(imp.latency_steps or imp.jitter_steps for imp in imps)
     if delayed:  # the tick whose command acts at each physics step, and the commands
-        acting = np.stack([command_schedule(imp, n_ticks, n_sub) for imp in imps])  # (B, steps)
-        history = np.empty((n_ticks + 1, 4, B))
-        history[0] = w  # index 0: tick -1, the start state's rotor speeds
+        # (steps, B): the row of `history` (tick + 1, flattened with the run) acting
+        acting = (np.stack([command_schedule(imp, n_ticks, n_sub) for imp in imps], axis=1) + 1) * B
+        acting += np.arange(B)
+        history = np.empty((n_ticks + 1, B, 4))
+        history[0] = w.T  # row 0: tick -1, the start state's rotor speeds
+        history_rows = history.reshape(-1, 4)
     S = _initial_controller_state(C.kind, B)
     xi2 = np.zeros((3, B))
 
@@ -690,7 +693,6 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
         diverged_at_s=np.full(B, np.nan),
     )  # fmt: skip
     alive = np.ones(B, dtype=bool)
-    runs = np.arange(B)
     noise = np.zeros((12, B))
     with np.errstate(all="ignore"):  # diverging runs overflow; their rows are cut off
         for k in range(n_ticks):
@@ -744,11 +746,11 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
                 if not alive.any():
                     break
             if delayed:
-                history[k + 1] = w_cmd
+                history[k + 1] = w_cmd.T
             for j in range(n_sub):
                 d = dist.sample(t + j * dt_phys)
                 if delayed:
-                    cmd = history[acting[:, k * n_sub + j] + 1, :, runs].T
+                    cmd = history_rows.take(acting[k * n_sub + j], axis=0).T
                 else:
                     cmd = w_cmd
                 y, w, wrench_w = _plant_step(P, y, w, cmd, dt_phys, d, wrench_w)
