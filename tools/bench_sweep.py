@@ -302,11 +302,15 @@ def write_doc(doc: Path, res: dict, text: str) -> None:
         out = Path(res["monte_carlo"]["out"])
         body += ["", f"The Monte Carlo's failure probabilities ({out}/summary.md):", ""]
         body += _failure_table(out / "summary.md")
-        fig = sorted((out / "figures").glob("heatmap_*.png"))
-        if fig:
+        from tools.sweep_spec import load_sweep
+        from tools.sweep_summary import heatmap_pairs
+
+        pairs = heatmap_pairs(load_sweep(MC_SPEC))
+        fig = out / "figures" / f"heatmap_{pairs[0][0]}_{pairs[0][1]}.png" if pairs else None
+        if fig is not None and fig.exists():
             Path(DOC_FIGURE).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(fig[0], DOC_FIGURE)
-            body += ["", f"![{fig[0].stem}](figures/{Path(DOC_FIGURE).name})"]
+            shutil.copyfile(fig, DOC_FIGURE)
+            body += ["", f"![{fig.stem}](figures/{Path(DOC_FIGURE).name})"]
     body.append(DOC_END)
     old = doc.read_text()
     a, b = old.index(DOC_BEGIN), old.index(DOC_END) + len(DOC_END)

@@ -13,12 +13,15 @@ failure:
   max_err_after_startup_m: 1.0
 parameters:
   latency_ms: {uniform: [0.0, 8.0]}              # rounded to 1 ms physics steps
-  noise_pos_std_m: {uniform: [0.0, 0.02]}        # sensor noise, per axis
-  noise_vel_std_m_s: {uniform: [0.0, 0.05]}
-  noise_att_std_rad: {uniform: [0.0, 0.005]}
-  noise_rate_std_rad_s: {uniform: [0.0, 0.01]}
+  # sensor noise std per axis, over two decades up to about sim_bridge's defaults
+  # (IBS differentiates its commands twice: a first sweep with uniform noise up
+  # to these maxima lost IBS in 494 of 500 runs, so the low decade matters)
+  noise_pos_std_m: {log_uniform: [1.0e-4, 1.0e-2]}
+  noise_vel_std_m_s: {log_uniform: [1.0e-4, 1.0e-2]}
+  noise_att_std_rad: {log_uniform: [2.0e-5, 2.0e-3]}
+  noise_rate_std_rad_s: {log_uniform: [5.0e-5, 5.0e-3]}
   mass_error_rel: {normal: [0.0, 0.1]}           # true mass = nominal x (1 + e)
   inertia_error_rel: {normal: [0.0, 0.15]}
 summary:
-  heatmaps: [[latency_ms, noise_rate_std_rad_s], [latency_ms, mass_error_rel]]
+  heatmaps: [[noise_pos_std_m, noise_vel_std_m_s], [latency_ms, mass_error_rel]]
   worst: 10
