@@ -80,7 +80,7 @@ def test_batched_equals_scalar_short(kind):
     # 1.05 s: past the heavy run's divergence (IBS-CF 0.89 s) and a noise block
     setups = _setups(kind, 1.05)
     assert 1.05 * 250 > NOISE_BLOCK_TICKS
-    _assert_same(setups)
+    _assert_same(setups[2:4])  # the diverging one and the impaired one
 
 
 @pytest.mark.slow

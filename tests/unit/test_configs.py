@@ -16,6 +16,7 @@ SCHEMAS = {
     "scenario": "quadcore.scenario:ScenarioSpec",
     "sim_bridge": "sim_bridge.config:SimBridgeConfig",
     "offboard": "offboard.config:OffboardConfig",
+    "sweep": "tools.sweep_spec:SweepSpec",
 }
 FILES = sorted((ROOT / "configs").glob("*/*.yaml"))
 
