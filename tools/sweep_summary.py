@@ -64,7 +64,7 @@ def _groups(values: list, name: str) -> tuple[list, list[str]]:
         return [labels[distinct.index(v)] for v in values], labels
     x = np.array(values, dtype=float)
     edges = np.quantile(x, [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
-    labels = [f"{edges[i]:.3g}-{edges[i + 1]:.3g}" for i in range(5)]
+    labels = [f"{edges[i]:.2g}-{edges[i + 1]:.2g}" for i in range(5)]
     idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, 4)
     return [labels[i] for i in idx], labels
 
@@ -211,9 +211,13 @@ def _figures(sweep: Sweep, cols: dict, figs: Path, names: list[str]) -> list[Pat
         if not ok.any():
             ax.set_visible(False)
             continue
-        bins = np.histogram_bin_edges(x[ok], bins=30)
+        v = x[ok]
+        spread = v.min() > 0.0 and v.max() > 100.0 * v.min()  # over decades: log bins
+        bins = np.geomspace(v.min(), v.max(), 31) if spread else np.histogram_bin_edges(v, bins=30)
         for c in names:
             ax.hist(x[ok & (ctrl == c)], bins=bins, histtype="step", label=c)
+        if spread:
+            ax.set_xscale("log")
         ax.set_title(label, fontsize=9)
         ax.tick_params(labelsize=8)
     axes.ravel()[0].legend(fontsize=8)
@@ -223,8 +227,10 @@ def _figures(sweep: Sweep, cols: dict, figs: Path, names: list[str]) -> list[Pat
     fig.savefig(paths[-1], dpi=80)
     plt.close(fig)
     for a, b in heatmap_pairs(sweep):
-        fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
-        for ax, c in zip(axes[0], names, strict=True):
+        fig, axes = plt.subplots(
+            1, len(names), figsize=(3.6 * len(names) + 1.2, 3.4), squeeze=False, sharey=True
+        )
+        for col, (ax, c) in enumerate(zip(axes[0], names, strict=True)):
             la, lb, k, n = failure_table(cols, a, b, c)
             with np.errstate(invalid="ignore", divide="ignore"):
                 frac = k / n
@@ -234,10 +240,11 @@ def _figures(sweep: Sweep, cols: dict, figs: Path, names: list[str]) -> list[Pat
                     if n[i, j]:
                         ax.text(j, i, f"{int(k[i, j])}/{int(n[i, j])}", ha="center",
                                 va="center", fontsize=7, color="w")  # fmt: skip
-            ax.set_xticks(range(len(lb)), lb, fontsize=7, rotation=30)
+            ax.set_xticks(range(len(lb)), lb, fontsize=7, rotation=30, ha="right")
             ax.set_yticks(range(len(la)), la, fontsize=7)
             ax.set_xlabel(b, fontsize=8)
-            ax.set_ylabel(a, fontsize=8)
+            if col == 0:
+                ax.set_ylabel(a, fontsize=8)
             ax.set_title(f"{c}: failed / runs", fontsize=9)
         fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="failure fraction")
         paths.append(figs / f"heatmap_{a}_{b}.png")

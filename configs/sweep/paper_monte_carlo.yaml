@@ -15,7 +15,7 @@ parameters:
   latency_ms: {uniform: [0.0, 8.0]}              # rounded to 1 ms physics steps
   # sensor noise std per axis, over two decades up to about sim_bridge's defaults
   # (IBS differentiates its commands twice: a first sweep with uniform noise up
-  # to these maxima lost IBS in 494 of 500 runs, so the low decade matters)
+  # to twice these maxima lost IBS in almost every run: the low decade matters)
   noise_pos_std_m: {log_uniform: [1.0e-4, 1.0e-2]}
   noise_vel_std_m_s: {log_uniform: [1.0e-4, 1.0e-2]}
   noise_att_std_rad: {log_uniform: [2.0e-5, 2.0e-3]}
