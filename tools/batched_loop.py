@@ -757,15 +757,25 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
     return log
 
 
-def run_many(setups: Sequence[RunSetup], batch: bool = True) -> list[RunLog]:
-    """RunLogs of the setups, in order: batched per group of setups that can share
-    a batch (same controller kind, rates, duration, reference), or one by one on
-    the scalar path (``batch=False``)."""
+MIN_BATCH = 8  # smaller groups fly on the scalar path: numpy's per-call cost would dominate
+
+
+def batch_plan(
+    setups: Sequence[RunSetup], batch: bool = True, min_batch: int = MIN_BATCH
+) -> list[tuple[str, list[int]]]:
+    """How :func:`run_many` flies the setups: ("batched" or "scalar", indices) groups.
+    Setups share a batch if they share the controller kind, rates, duration,
+    reference and disturbance kinds; Gauss-Markov disturbances, groups smaller than
+    ``min_batch`` and ``batch=False`` go to the scalar path (the same floats)."""
     if not batch:
-        return [s.run() for s in setups]
+        return [("scalar", list(range(len(setups))))]
     groups: dict[tuple, list[int]] = {}
+    scalar: list[int] = []
     for i, s in enumerate(setups):
         sc = s.scenario
+        if any(d.kind == "gauss_markov" for d in sc.disturbances):
+            scalar.append(i)
+            continue
         key = (
             s.controller_params.kind,
             s.control_rate_hz or sc.control_rate_hz,
@@ -775,8 +785,27 @@ def run_many(setups: Sequence[RunSetup], batch: bool = True) -> list[RunLog]:
             tuple((d.kind, d.end_s is None) for d in sc.disturbances),
         )
         groups.setdefault(key, []).append(i)
-    logs: list[RunLog | None] = [None] * len(setups)
+    plan = []
     for idx in groups.values():
+        if len(idx) < min_batch:
+            scalar.extend(idx)
+        else:
+            plan.append(("batched", idx))
+    if scalar:
+        plan.append(("scalar", sorted(scalar)))
+    return plan
+
+
+def run_many(
+    setups: Sequence[RunSetup], batch: bool = True, min_batch: int = MIN_BATCH
+) -> list[RunLog]:
+    """RunLogs of the setups, in order, flown as :func:`batch_plan` says."""
+    logs: list[RunLog | None] = [None] * len(setups)
+    for path, idx in batch_plan(setups, batch, min_batch):
+        if path == "scalar":
+            for i in idx:
+                logs[i] = setups[i].run()
+            continue
         blog = run_batched([setups[i] for i in idx])
         for b, i in enumerate(idx):
             logs[i] = blog.run_log(b)

@@ -35,7 +35,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from quadcore.config import ConfigError
-from tools.batched_loop import run_many
+from tools.batched_loop import batch_plan, run_many
 from tools.paper_study import disturbance_steps, metrics
 from tools.sweep_spec import Sweep, build_run, load_sweep
 
@@ -69,9 +69,11 @@ def is_failure(m: dict[str, object], sweep: Sweep) -> bool:
 def chunk_rows(sweep: Sweep, chunk: int, batched: bool = True) -> list[dict[str, object]]:
     """Fly the runs of one chunk; one row per run (parameters, metrics, failed)."""
     built = [build_run(sweep, r) for r in sweep.chunk_range(chunk)]
-    logs = run_many([s for s, _ in built], batch=batched)
+    setups = [s for s, _ in built]
+    logs = run_many(setups, batch=batched)
+    paths = {i: path for path, idx in batch_plan(setups, batched) for i in idx}
     rows = []
-    for (setup, row), log in zip(built, logs, strict=True):
+    for i, ((setup, row), log) in enumerate(zip(built, logs, strict=True)):
         m = run_metrics(log, setup.scenario)
         rows.append(
             {
@@ -79,7 +81,7 @@ def chunk_rows(sweep: Sweep, chunk: int, batched: bool = True) -> list[dict[str,
                 **m,
                 "failed": is_failure(m, sweep),
                 "chunk": chunk,
-                "path": "batched" if batched else "scalar",
+                "path": paths[i],  # batched, or scalar (asked for, or a group too small)
             }
         )
     return rows

@@ -51,10 +51,11 @@ def _check_dataset(spec: Path, out: Path) -> dict:
 
 
 def test_local_cluster_sweep_and_its_summary(tmp_path):
-    spec, out = _spec(tmp_path, 3, 3, 1.0), tmp_path / "out"
+    spec, out = _spec(tmp_path, 4, 8, 1.0), tmp_path / "out"
     assert main([str(spec), "--out", str(out), "--workers", "2"]) == 0
     cols = _check_dataset(spec, out)
     sw = load_sweep(spec)
+    assert set(cols["path"]) == {"batched"}  # a chunk: one controller, 8 runs, one batch
     for r in (0, 7, sw.n_runs - 1):  # the batched rows are what the scalar path gives
         setup, _ = build_run(sw, r)
         i = cols["run"].index(r)

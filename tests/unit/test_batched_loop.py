@@ -20,7 +20,7 @@ from quadcore.config import load_config
 from quadcore.rotations import quat_from_euler
 from quadcore.scenario import DisturbanceSpec, load_scenario
 from sim_bridge.dynamics.plant import QuadrotorPlant
-from tools.batched_loop import NOISE_BLOCK_TICKS, run_batched, run_many
+from tools.batched_loop import NOISE_BLOCK_TICKS, batch_plan, run_batched, run_many
 from tools.closed_loop import LoopImpairments, RunSetup, initial_state
 
 VEHICLE = load_config("configs/vehicle/paper_plus.yaml", VehicleParams)
@@ -95,13 +95,21 @@ def test_batched_equals_scalar_over_the_paper_scenario(kind):
 
 def test_run_many_groups_rates_and_kinds_and_keeps_order():
     sc = dataclasses.replace(PAPER, duration_s=0.2)
+    gm = dataclasses.replace(
+        sc, disturbances=(DisturbanceSpec(kind="gauss_markov", accel_m_s2=(0.1, 0.0, 0.0)),)
+    )
     setups = [
         RunSetup(VEHICLE, PARAMS["ibs"], sc, control_rate_hz=100.0),
         RunSetup(VEHICLE, PARAMS["ibs_cf"], sc),
         RunSetup(VEHICLE, PARAMS["ibs"], sc),
         RunSetup(VEHICLE, PARAMS["ibs_cf"], sc, control_rate_hz=100.0),
+        RunSetup(VEHICLE, PARAMS["ibs"], gm),
+        RunSetup(dataclasses.replace(VEHICLE, mass_kg=2.3), PARAMS["ibs"], sc),
     ]
-    for s, got in zip(setups, run_many(setups), strict=True):
+    plan = batch_plan(setups, min_batch=2)
+    assert sorted(plan) == [("batched", [2, 5]), ("scalar", [0, 1, 3, 4])]
+    assert batch_plan(setups, batch=False) == [("scalar", list(range(6)))]
+    for s, got in zip(setups, run_many(setups, min_batch=1), strict=True):
         want = s.run()
         assert np.array_equal(got.t, want.t)
         assert np.abs(got.pos_enu - want.pos_enu).max() <= 1e-9
