@@ -24,6 +24,7 @@ or output folder; 130 interrupted (finished chunks are kept).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -37,7 +38,7 @@ from pathlib import Path
 from quadcore.config import ConfigError
 from tools.batched_loop import batch_plan, run_many
 from tools.paper_study import disturbance_steps, metrics
-from tools.sweep_spec import Sweep, build_run, load_sweep
+from tools.sweep_spec import PARAMETERS, Sweep, build_run, load_sweep
 
 EXTRA_HINT = "pip install -e '.[sweep]'"
 INT_COLUMNS = {"run", "chunk", "grid_point", "sample", "latency_steps", "jitter_steps", "loop_seed"}
@@ -306,6 +307,13 @@ def execute(
     return failed
 
 
+def heatmap_defaults(sweep: Sweep) -> tuple[tuple[str, ...], ...]:
+    """The heatmaps the summary draws without --heatmap (tools/sweep_summary.py)."""
+    from tools.sweep_summary import heatmap_pairs
+
+    return tuple(tuple(p) for p in heatmap_pairs(sweep))
+
+
 def _chunks_todo(sweep: Sweep, done: Iterable[int]) -> list[int]:
     d = set(done)
     return [c for c in range(sweep.n_chunks) if c not in d]
@@ -341,6 +349,12 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--restart", action="store_true", help="discard the results in --out first")
     ap.add_argument("--no-summary", action="store_true", help="do not write the summary")
     ap.add_argument("--summary-only", action="store_true", help="only write the summary")
+    ap.add_argument(
+        "--heatmap",
+        action="append",
+        metavar="A,B",
+        help="also draw a failure heatmap over parameters A and B (repeatable)",
+    )
     ap.add_argument("--replay", type=int, metavar="RUN", help="run RUN alone and print it")
     ap.add_argument("--mavlink", action="store_true", help="with --replay: over MAVLink")
     return ap
@@ -360,6 +374,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sweep: bad spec: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("runs/sweeps") / sweep.spec.name
+    for pair in args.heatmap or []:
+        names = tuple(pair.split(","))
+        if len(names) != 2 or any(n not in PARAMETERS for n in names):
+            print(f"sweep: --heatmap {pair}: give two of {', '.join(PARAMETERS)}", file=sys.stderr)
+            return 2
+        summ = sweep.spec.summary
+        summ = dataclasses.replace(summ, heatmaps=(*heatmap_defaults(sweep), names))
+        sweep = dataclasses.replace(sweep, spec=dataclasses.replace(sweep.spec, summary=summ))
     if args.replay is not None:
         return _main_replay(sweep, args, out)
     try:

@@ -332,9 +332,13 @@ def build_run(sweep: Sweep, run: int) -> tuple[RunSetup, dict[str, object]]:
     return setup, row
 
 
-def _digest(paths: list[Path]) -> str:
+def _digest(spec: SweepSpec, configs: list[Path]) -> str:
+    """What the results depend on: the spec without its ``summary`` section (which
+    only shapes the report) and the bytes of the configs it names."""
     h = hashlib.sha256()
-    for p in paths:
+    ident = {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name != "summary"}
+    h.update(repr(ident).encode())
+    for p in configs:
         h.update(str(p.name).encode())
         h.update(p.read_bytes())
     return h.hexdigest()
@@ -363,7 +367,7 @@ def load_sweep(path: str | Path) -> Sweep:
     sweep = Sweep(
         spec=sp,
         spec_path=str(path),
-        spec_sha256=_digest([path, *files]),
+        spec_sha256=_digest(sp, files),
         scenario=scenario,
         vehicle=vehicle,
         controllers=tuple(controllers),

@@ -136,3 +136,13 @@ def test_peak_metrics_are_named_by_step_ordinal_when_steps_move(tmp_path):
     assert [d.start_s for d in setup.scenario.disturbances] == [4.3, 10.3]
     m = run_metrics(setup.run(), setup.scenario)
     assert "peak_cmd_U2_after_step1_Nm" in m and not any("4.3s" in k for k in m)
+
+
+def test_the_results_identity_ignores_the_summary_section(tmp_path):
+    base = load_sweep(_spec(tmp_path, GRID_MC)).spec_sha256
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    other_summary = _spec(tmp_path / "a", GRID_MC + "summary: {worst: 3}\n")
+    other_samples = _spec(tmp_path / "b", GRID_MC.replace("samples: 40", "samples: 41"))
+    assert load_sweep(other_summary).spec_sha256 == base
+    assert load_sweep(other_samples).spec_sha256 != base
