@@ -67,10 +67,6 @@ class ParamSpec:
             return "log_uniform needs 0 < low <= high"
         return None
 
-    @property
-    def kind(self) -> str:
-        return next(f.name for f in dataclasses.fields(self) if getattr(self, f.name) is not None)
-
 
 # name -> (default, minimum or None, what it is); values below the minimum are clamped
 PARAMETERS: dict[str, tuple[float | None, float | None, str]] = {
@@ -250,8 +246,8 @@ def run_values(sweep: Sweep, run: int) -> dict[str, float | None]:
     values: dict[str, float | None] = {n: d for n, (d, _lo, _w) in PARAMETERS.items()}
     values["control_rate_hz"] = sweep.scenario.control_rate_hz
     values["esc_gain_1_s"] = sweep.vehicle.esc_gain_1_s
-    if sweep.n_grid:
-        values.update(sweep.grid_points[g] if sweep.grid_names else {})
+    if sweep.grid_names:
+        values.update(sweep.grid_points[g])
     values.update(sample_values(sweep, s))
     return values
 
