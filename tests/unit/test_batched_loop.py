@@ -59,9 +59,10 @@ def _setups(kind: str, duration_s: float) -> list[RunSetup]:
     ]
 
 
-def _assert_same(setups: list[RunSetup]) -> list[float]:
+def _assert_same(setups: list[RunSetup]) -> tuple[list[float], list]:
+    """-> the largest position difference of each run, and the scalar logs."""
     blog = run_batched(setups)
-    diffs = []
+    diffs, logs = [], []
     for b, s in enumerate(setups):
         want, got = s.run(), blog.run_log(b)
         assert got.diverged_at_s == want.diverged_at_s, b
@@ -72,7 +73,8 @@ def _assert_same(setups: list[RunSetup]) -> list[float]:
         np.testing.assert_allclose(got.rotor_cmd_rad_s, want.rotor_cmd_rad_s, rtol=0, atol=1e-6)
         assert np.array_equal(got.rotor_saturated, want.rotor_saturated), b
         diffs.append(d)
-    return diffs
+        logs.append(want)
+    return diffs, logs
 
 
 @pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
@@ -87,8 +89,7 @@ def test_batched_equals_scalar_short(kind):
 @pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
 def test_batched_equals_scalar_over_the_paper_scenario(kind):
     setups = _setups(kind, PAPER.duration_s)
-    diffs = _assert_same(setups)
-    logs = [s.run() for s in setups]
+    diffs, logs = _assert_same(setups)
     assert logs[2].diverged and not logs[0].diverged  # the mix has both
     print(kind, "max |batched - scalar| position per run [m]:", diffs)
 
