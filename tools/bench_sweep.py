@@ -101,7 +101,7 @@ def _small_spec(tmp: Path, duration_s: float, samples: int, chunk: int) -> Path:
     """The Monte Carlo spec, shortened (same parameters)."""
     text = Path(MC_SPEC).read_text()
     text = text.replace("samples: 500", f"samples: {samples}")
-    text = text.replace("chunk_runs: 125 ", f"chunk_runs: {chunk} ")
+    text = text.replace("chunk_runs: 250 ", f"chunk_runs: {chunk} ")
     text += f"duration_s: {duration_s}\n"
     p = tmp / "bench_mc_small.yaml"
     p.write_text(text)
@@ -199,7 +199,7 @@ def bench_sweep(quick: bool = True, mc: bool = False, out: Path = Path("runs/ben
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     dur = 2.0 if quick else 20.0
-    sizes = [128, 256] if quick else [32, 128, 256, 512]
+    sizes = [128, 256, 512] if quick else [32, 128, 256, 512]
     res["throughput"] = throughput(dur, sizes, 3 if quick else 3)
     res["throughput"]["duration_s"] = dur
     try:
