@@ -27,12 +27,16 @@ import sys
 import time
 from pathlib import Path
 
-from offboard.controllers import load_controller_params
-from quadcore.airframe import VehicleParams
-from quadcore.config import load_config
-from quadcore.scenario import load_scenario
-from tools.batched_loop import run_batched
-from tools.closed_loop import RunSetup
+# one core means one core: OpenBLAS threads (scipy's expm in each scalar run's
+# controller set-up) would otherwise spin on the other CPU after every call
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from offboard.controllers import load_controller_params  # noqa: E402
+from quadcore.airframe import VehicleParams  # noqa: E402
+from quadcore.config import load_config  # noqa: E402
+from quadcore.scenario import load_scenario  # noqa: E402
+from tools.batched_loop import run_batched  # noqa: E402
+from tools.closed_loop import RunSetup  # noqa: E402
 
 VEHICLE_FILE = "configs/vehicle/paper_plus.yaml"
 SCENARIO_FILE = "configs/scenario/paper_helix.yaml"
