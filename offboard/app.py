@@ -132,6 +132,7 @@ class OffboardApp:
             target,
             lockstep=cfg.lockstep,
         )
+        self.session.output_level = cfg.output
         self.encoder = SetpointEncoder(
             self.codec.mav, cfg.output, Normalisation.from_vehicle(self.vehicle), target
         )

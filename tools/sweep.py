@@ -5,6 +5,7 @@
     python -m tools.sweep SPEC --scheduler tcp://HOST:8786       # an existing cluster
     python -m tools.sweep SPEC --replay 123                      # run 123 alone, in process
     python -m tools.sweep SPEC --replay 123 --mavlink            # ... over MAVLink, lockstep
+    python -m tools.sweep SPEC --replay 123 --mavlink --persona ardupilot  # ... ArduCopter GUIDED
     python -m tools.sweep SPEC --summary-only                    # summary of what is there
 
 The runs are cut into chunks of ``chunk_runs`` consecutive run indices; each
@@ -357,6 +358,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--replay", type=int, metavar="RUN", help="run RUN alone and print it")
     ap.add_argument("--mavlink", action="store_true", help="with --replay: over MAVLink")
+    ap.add_argument(
+        "--persona",
+        choices=("px4", "ardupilot"),
+        default="px4",
+        help="with --mavlink: sim_bridge's autopilot persona (ardupilot: GUIDED, rates level)",
+    )
     return ap
 
 
@@ -470,7 +477,7 @@ def _main_replay(sweep: Sweep, args: argparse.Namespace, out: Path) -> int:
     if args.mavlink:
         from tools.sweep_mavlink import replay_mavlink
 
-        return replay_mavlink(sweep, args.replay, out)
+        return replay_mavlink(sweep, args.replay, out, persona=args.persona)
     row = replay(sweep, args.replay)
     stored = None
     if results_dir(out).is_dir():

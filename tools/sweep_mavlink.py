@@ -17,6 +17,14 @@ latency and jitter (in lockstep the vehicle waits for each answer; the
 loop's own delays are what the lockstep path measures) and the initial-state
 error (sim_bridge starts at the scenario's start). They are listed when the
 run has them.
+
+``persona="ardupilot"`` (``--persona ardupilot``) replays the run against
+sim_bridge's ArduCopter persona, started airborne in GUIDED, with the state
+built from LOCAL_POSITION_NED + ATTITUDE_QUATERNION. ArduCopter's GUIDED takes
+attitude or body-rate targets only (SET_ATTITUDE_TARGET), so the replay flies
+the *rates* level: the controller's thrust and body rates, the vehicle's rate
+loop turning them into moments. That is a different loop from the in-process
+run's motor level, so the two RMSEs are compared as such (listed as not carried).
 """
 
 from __future__ import annotations
@@ -61,7 +69,12 @@ def not_carried(setup, row: dict) -> list[str]:
     return out
 
 
-def write_configs(sweep: Sweep, run: int, folder: Path) -> dict[str, Path]:
+PERSONA_OUTPUT = {"px4": "motors", "ardupilot": "rates"}
+
+
+def write_configs(
+    sweep: Sweep, run: int, folder: Path, persona: str = "px4"
+) -> dict[str, Path]:
     setup, row = build_run(sweep, run)
     folder.mkdir(parents=True, exist_ok=True)
     files = {
@@ -73,9 +86,11 @@ def write_configs(sweep: Sweep, run: int, folder: Path) -> dict[str, Path]:
     sim = load_yaml(resolve_path(SIM_DEFAULT))
     sim["vehicle_config"] = str(files["vehicle"])
     sim["scenario_config"] = str(files["scenario"])
-    sim.setdefault("fc", {})["start_mode"] = "offboard"
+    sim.setdefault("fc", {})["start_mode"] = "offboard"  # ArduCopter persona: GUIDED
+    sim["persona"] = persona
     std = setup.impairments.noise_std
-    sim["noise"] = {
+    sim["noise"] = {  # the default's other keys (the backends' sensor noise) kept
+        **sim.get("noise", {}),
         "enabled": any(std),
         "seed": setup.impairments.seed % 2**31,
         "position_std_m": std[0],
@@ -93,12 +108,14 @@ def write_configs(sweep: Sweep, run: int, folder: Path) -> dict[str, Path]:
     return files
 
 
-def replay_mavlink(sweep: Sweep, run: int, out: Path) -> int:
+def replay_mavlink(sweep: Sweep, run: int, out: Path, persona: str = "px4") -> int:
     setup, row = build_run(sweep, run)
-    folder = out / "replay" / f"run-{run:06d}"
-    files = write_configs(sweep, run, folder)
+    folder = out / "replay" / f"run-{run:06d}" / ("" if persona == "px4" else persona)
+    files = write_configs(sweep, run, folder, persona)
     rate = setup.control_rate_hz or setup.scenario.control_rate_hz
     missing = not_carried(setup, row)
+    if persona != "px4":
+        missing.append(f"the motor level ({persona} flies the {PERSONA_OUTPUT[persona]} level)")
     if missing:
         print("sweep: the MAVLink replay does not carry " + "; ".join(missing), file=sys.stderr)
     port = _free_udp_port()
@@ -111,7 +128,8 @@ def replay_mavlink(sweep: Sweep, run: int, out: Path) -> int:
     ]  # fmt: skip
     off_cmd = [
         sys.executable, "-m", "offboard.cli", "--config", str(files["offboard"]),
-        "--vehicle", "external", "--udp", str(port), "--lockstep", "--output", "motors",
+        "--vehicle", "external", "--udp", str(port), "--lockstep",
+        "--output", PERSONA_OUTPUT[persona],
         "--rate-hz", repr(float(rate)), "--end", "hold", "--no-figures",
         "--log-dir", str(folder / "runs"),
     ]  # fmt: skip

@@ -16,6 +16,13 @@ predicts the state forward by the latency, replaying the commands in flight
 with the controller's nominal model; in lockstep it is told the injected
 latency (compensation.latency_s), which it could not measure.
 
+``--persona ardupilot`` flies the same grid against the ArduCopter persona
+(sim_bridge/personas/ardupilot.py), started airborne in GUIDED, at the rates
+level by default (ArduCopter's GUIDED takes attitude or body-rate targets,
+no motor outputs); the state is LOCAL_POSITION_NED + ATTITUDE_QUATERNION, and
+ArduCopter's 3 ms stream cap keeps 500 Hz at 333 Hz of state. Its tables go
+to docs/timing_study_ardupilot.md/.json unless --out/--json say otherwise.
+
 Stability: "stable" = the 20 s flight completed with max error < 1 m;
 "poor" = completed, max error >= 1 m; "div@t" = aborted when the tracking
 error exceeded 5 m at t seconds (offboard's divergence guard, exit 7).
@@ -47,11 +54,19 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def run_one(controller: str, rate_hz: int, latency_ms: int, comp: bool) -> dict:
+def run_one(
+    controller: str,
+    rate_hz: int,
+    latency_ms: int,
+    comp: bool,
+    persona: str = "px4",
+    output: str = "motors",
+) -> dict:
     with tempfile.TemporaryDirectory() as d:
         cmd = [
             sys.executable, "-m", "offboard", "--lockstep", "--udp", str(free_port()),
-            "--log-dir", d, "--controller", controller, "--output", "motors",
+            "--persona", persona,
+            "--log-dir", d, "--controller", controller, "--output", output,
             "--rate-hz", str(rate_hz), "--latency-ms", str(latency_ms),
             "--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures",
             "--compensate" if comp else "--no-compensate",
@@ -137,7 +152,25 @@ def main() -> int:
     ap.add_argument("--json", type=Path, default=REPO / "docs" / "timing_study.json")
     ap.add_argument("--quick", action="store_true", help="250 Hz only")
     ap.add_argument("--render", action="store_true", help="no runs: re-write --out from --json")
+    ap.add_argument(
+        "--persona",
+        choices=("px4", "ardupilot"),
+        default="px4",
+        help="the bundled vehicle's autopilot persona (ardupilot: started airborne in GUIDED)",
+    )
+    ap.add_argument(
+        "--output",
+        choices=("motors", "thrust_torque", "rates", "attitude"),
+        help="setpoint level (default: motors for px4, rates for ardupilot, whose GUIDED "
+        "takes attitude or body-rate targets only)",
+    )
     args = ap.parse_args()
+    output = args.output or ("rates" if args.persona == "ardupilot" else "motors")
+    if args.persona != "px4":  # the PX4 study's files stay the PX4 study's
+        if args.out == REPO / "docs" / "timing_study.md":
+            args.out = REPO / "docs" / f"timing_study_{args.persona}.md"
+        if args.json == REPO / "docs" / "timing_study.json":
+            args.json = REPO / "docs" / f"timing_study_{args.persona}.json"
     if args.render:
         data = json.loads(args.json.read_text())
         write_markdown(args.out, data["runs"], data["elapsed_s"], data["jobs"])
@@ -154,7 +187,7 @@ def main() -> int:
     t0 = time.monotonic()
     with ThreadPoolExecutor(args.jobs) as ex:
         results = []
-        for r in ex.map(lambda j: run_one(*j), jobs):
+        for r in ex.map(lambda j: run_one(*j, persona=args.persona, output=output), jobs):
             results.append(r)
             print(
                 f"{r['controller']:6s} comp={'on ' if r['compensation'] else 'off'} "

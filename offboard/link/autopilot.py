@@ -61,6 +61,9 @@ class AutopilotProfile:
     # the mode switch precedes arming (ArduCopter arms in GUIDED; PX4 arms, then
     # switches to OFFBOARD with the stream running)
     switch_before_arm: bool
+    # the setpoint levels the autopilot takes (ArduCopter GUIDED: SET_ATTITUDE_TARGET
+    # only, attitude or body rates + thrust; no actuator or torque input over MAVLink)
+    output_levels: tuple[str, ...] = ("motors", "thrust_torque", "rates", "attitude")
 
 
 PX4 = AutopilotProfile(
@@ -78,6 +81,7 @@ ARDUPILOT = AutopilotProfile(
     (MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION),
     autopilot_takeoff=True,
     switch_before_arm=True,
+    output_levels=("rates", "attitude"),
 )
 PROFILES = {"px4": PX4, "ardupilot": ARDUPILOT}
 

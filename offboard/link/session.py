@@ -177,6 +177,7 @@ class Session:
     ) -> None:
         self.spec = spec
         self.mav = mav
+        self.output_level: str | None = None  # set by the application: checked per autopilot
         self.reference_spec = reference
         self.trajectory = make_trajectory(reference)
         self.ref_start = self.trajectory.sample(0.0)
@@ -477,6 +478,13 @@ class Session:
                 f"autopilot heartbeat: {hb.autopilot}, mode {hb.mode_name}, "
                 f"{'armed' if hb.armed else 'disarmed'}",
             )
+            if self.output_level and self.output_level not in self.profile.output_levels:
+                self._fail(
+                    ExitCode.USAGE,
+                    f"{hb.autopilot} takes no '{self.output_level}' setpoints "
+                    f"(output levels: {', '.join(self.profile.output_levels)})",
+                    now_s,
+                )
         if hb.in_offboard and hb.armed:
             self.was_offboard = True
         if self.phase in CONTROLLED_PHASES and self.was_offboard and self._stop_code is None:

@@ -227,8 +227,9 @@ class ArduPilotPersona(Persona):
     name = "ardupilot"
     setpoint_types = SETPOINT_TYPES
     setpoint_ids = SETPOINT_IDS
-    # + HEARTBEAT, REQUEST_DATA_STREAM, SETUP_SIGNING, NAMED_VALUE_FLOAT (lockstep tick)
-    handled_ids = SETPOINT_IDS | {0, 66, 256, 251}
+    # + HEARTBEAT, SET_MODE, REQUEST_DATA_STREAM, SETUP_SIGNING, NAMED_VALUE_FLOAT
+    # (the lockstep tick)
+    handled_ids = SETPOINT_IDS | {0, 11, 66, 256, 251}
     handshake_ids = HANDSHAKE
     unsigned_allowed_ids = UNSIGNED_ALLOWED
 
@@ -488,6 +489,18 @@ class ArduPilotPersona(Persona):
         s = self.server
         if mtype == "HEARTBEAT":
             s.vehicle.commander.on_gcs_heartbeat(t, msg.get_srcSystem())
+        elif mtype == "SET_MODE":
+            # GCS_MAVLINK::handle_set_mode: _set_mode_common, then a COMMAND_ACK whose
+            # command is the message id 11 ("extraordinarily improper", says the source)
+            if msg.target_system != SYSID:
+                return
+            if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                s.ack(msg, M.MAVLINK_MSG_ID_SET_MODE, MAV_RESULT_DENIED)
+                return
+            st = s.vehicle.state_ned()
+            self._set_mode(
+                msg, M.MAVLINK_MSG_ID_SET_MODE, int(msg.custom_mode), st, yaw_of(st.q_ned_frd), t
+            )
         elif mtype == "REQUEST_DATA_STREAM":
             if msg.target_system not in (0, SYSID) or msg.target_component not in (0, COMPID):
                 return
