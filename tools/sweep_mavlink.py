@@ -72,9 +72,7 @@ def not_carried(setup, row: dict) -> list[str]:
 PERSONA_OUTPUT = {"px4": "motors", "ardupilot": "rates"}
 
 
-def write_configs(
-    sweep: Sweep, run: int, folder: Path, persona: str = "px4"
-) -> dict[str, Path]:
+def write_configs(sweep: Sweep, run: int, folder: Path, persona: str = "px4") -> dict[str, Path]:
     setup, row = build_run(sweep, run)
     folder.mkdir(parents=True, exist_ok=True)
     files = {

@@ -9,8 +9,9 @@ from __future__ import annotations
 import time
 
 import pytest
+import yaml
 
-from tests.helpers import SimBridge
+from tests.helpers import REPO, SimBridge
 from tests.integration.offboard_run import run_offboard, short_scenario
 
 pytestmark = pytest.mark.slow
@@ -92,7 +93,13 @@ def test_external_lockstep_ardupilot_vehicle_from_the_ground(tmp_path):
 
 def test_real_time_bundled_attitude_through_guided(tmp_path):
     sc = short_scenario(tmp_path, 4.0)
+    # offboard's staleness bounds relaxed for a shared, loaded machine (as in
+    # tests/integration/test_mavproxy_gcs.py): what is tested is the GUIDED session
+    cfg = yaml.safe_load((REPO / "configs/offboard/default.yaml").read_text())
+    cfg["session"]["link_timeout_s"], cfg["session"]["stale_abort_s"] = 2.0, 1.5
+    (tmp_path / "offboard.yaml").write_text(yaml.safe_dump(cfg))
     r = run_offboard(
+        "--config", str(tmp_path / "offboard.yaml"),
         "--persona", "ardupilot", "--controller", "ibs_cf", "--output", "attitude",
         "--rate-hz", "100", "--scenario", str(sc), "--no-figures",
         log_dir=tmp_path / "runs", timeout=240,
