@@ -47,6 +47,8 @@ COPY_ORACLES = (
     "tests/unit/test_fc_loops.py::test_vehicle_state_ned_matches_the_rotation_helpers",
     "tests/integration/test_offboard_lockstep.py::"
     "test_lockstep_mavlink_loop_reproduces_the_in_process_loop",
+    "tests/unit/test_batched_loop.py::test_batched_equals_scalar_short",
+    "tests/unit/test_batched_loop.py::test_batched_equals_scalar_over_the_paper_scenario",
 )
 
 
@@ -1126,7 +1128,13 @@ CATALOGUE: tuple[Mutant, ...] = (
         "timing",
         "n_sub + 1 physics steps per control period (both loops)",
         (
-            E("tools/closed_loop.py", "for j in range(n_sub):", "for j in range(n_sub + 1):"),
+            E(
+                "tools/closed_loop.py",
+                "for j in range(n_sub):",
+                "for j in range(n_sub + 1):",
+                count=2,
+            ),
+            E("tools/batched_loop.py", "for j in range(n_sub):", "for j in range(n_sub + 1):"),
             E(
                 "sim_bridge/runner.py",
                 "            for _ in range(n_sub):\n",
