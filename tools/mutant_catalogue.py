@@ -32,6 +32,8 @@ OFF_SP = "offboard/link/setpoints.py"
 OFF_TM = "offboard/link/telemetry.py"
 SIM_SP = "sim_bridge/fc/setpoints.py"
 AP_SP = "sim_bridge/fc/ardupilot_setpoints.py"
+AP_CMDR = "sim_bridge/fc/ardupilot_commander.py"
+OFF_AP = "offboard/link/autopilot.py"
 SIM_TM = "sim_bridge/link/telemetry.py"
 SERVER = "sim_bridge/link/server.py"
 PX4_PERSONA = "sim_bridge/personas/px4.py"
@@ -1234,6 +1236,34 @@ CATALOGUE: tuple[Mutant, ...] = (
             ),
         ),
         ("tests/unit/test_fc_commander.py", "tests/unit/test_offboard_conversions.py"),
+    ),
+    Mutant(
+        "proto_ap_guided_number",
+        "protocol",
+        "ArduCopter GUIDED as mode 15 instead of 4 (mode.h), at both ends",
+        (
+            E(AP_CMDR, "    GUIDED = 4\n", "    GUIDED = 15\n"),
+            E(
+                OFF_AP,
+                "APM_STABILIZE, APM_ALT_HOLD, APM_AUTO, APM_GUIDED = 0, 2, 3, 4",
+                "APM_STABILIZE, APM_ALT_HOLD, APM_AUTO, APM_GUIDED = 0, 2, 3, 15",
+            ),
+        ),
+        ("tests/unit/test_ardupilot_persona.py",),
+    ),
+    Mutant(
+        "proto_ap_attitude_thrust_ignore_bits_swapped",
+        "protocol",
+        "SET_ATTITUDE_TARGET read with the attitude-ignore (128) and thrust-ignore (64) "
+        "bits swapped (GCS_MAVLink_Copter.cpp)",
+        (
+            E(
+                AP_SP,
+                "THROTTLE_IGNORE, ATTITUDE_IGNORE = 64, 128",
+                "THROTTLE_IGNORE, ATTITUDE_IGNORE = 128, 64",
+            ),
+        ),
+        ("tests/unit/test_ardupilot_persona.py",),
     ),
     Mutant(
         "proto_set_mode_params_swapped",

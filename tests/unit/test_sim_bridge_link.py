@@ -108,7 +108,10 @@ def test_state_noise_is_seeded_and_only_on_the_published_state():
     ("persona", "extra"),
     [
         ("px4", ()),
-        ("ardupilot", ("HEARTBEAT", "REQUEST_DATA_STREAM", "SETUP_SIGNING", "NAMED_VALUE_FLOAT")),
+        (
+            "ardupilot",
+            ("HEARTBEAT", "SET_MODE", "REQUEST_DATA_STREAM", "SETUP_SIGNING", "NAMED_VALUE_FLOAT"),
+        ),
     ],
 )
 def test_fast_drop_ids_match_the_handled_message_types(persona, extra):
