@@ -18,7 +18,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+# ardupilotmega: common plus ArduPilot's own messages (EKF_STATUS_REPORT,
+# ESC_TELEMETRY_1_TO_4, MEMINFO, ...) that the ArduPilot persona sends
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from quadcore.frames import split_frames  # noqa: E402
 from sim_bridge.link.signing import ACCEPTED, SigningPolicy  # noqa: E402
@@ -55,6 +57,7 @@ class Codec:
         compid: int = COMPID,
         signing_key: bytes | None = None,
         unix_time_s: float = 0.0,
+        unsigned_allowed: frozenset[int] | None = None,
     ) -> None:
         self.mav = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
@@ -65,8 +68,23 @@ class Codec:
         self._tx_seq: dict[object, int] = {}  # link -> sequence number of its next frame
         # (frame, msgid, sysid, compid) the last decode() fast-dropped, else None
         self.fast_dropped: tuple[bytes, int, int, int] | None = None
+        self._unsigned_allowed = unsigned_allowed
         if signing_key is not None:
-            self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s)
+            kw = {} if unsigned_allowed is None else {"unsigned_allowed": unsigned_allowed}
+            self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s, **kw)
+
+    def set_signing_key(self, key: bytes, initial_timestamp: int, unix_time_s: float) -> None:
+        """SETUP_SIGNING (ArduPilot GCS_Signing.cpp): sign with ``key`` from now on, the
+        timestamp at least ``initial_timestamp``; an all-zero key and timestamp turn
+        signing off."""
+        if initial_timestamp == 0 and not any(key):
+            self.signing = None
+            self.mav.signing.sign_outgoing = False
+            return
+        allowed = self._unsigned_allowed
+        kw = {} if allowed is None else {"unsigned_allowed": allowed}
+        self.signing = SigningPolicy(key, self.mav.signing, unix_time_s, **kw)
+        self.signing.tx.timestamp = max(self.signing.tx.timestamp, initial_timestamp)
 
     def encode(self, msg: mavlink.MAVLink_message, link: object = None) -> bytes | None:
         """One MAVLink 2 frame of ``msg`` for ``link`` (any hashable naming the peer
