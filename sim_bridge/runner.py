@@ -26,11 +26,20 @@ from quadcore.frames import frame_msgid, frame_source
 from quadcore.scenario import ScenarioSpec
 from quadcore.signing import load_signing_key
 from sim_bridge.config import SimBridgeConfig
+from sim_bridge.fc.modes import Mode
+from sim_bridge.fc.setpoints import (
+    AttitudeSetpoint,
+    MotorsSetpoint,
+    PositionSetpoint,
+    RatesSetpoint,
+    ThrustTorqueSetpoint,
+)
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
 from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
 from sim_bridge.link.transport import AnswerRateLimit, UdpTransport
 from sim_bridge.logs import Logs
+from sim_bridge.setpoint_latency import SetpointLatency, SetpointRecord
 from sim_bridge.vehicle import Vehicle
 
 M = mavlink
@@ -60,6 +69,13 @@ RX_BACKLOG_MAX = 4096
 ANSWERED_IDS = frozenset({75, 76, 4, 111, 20, 21, 23})
 ANSWER_RATE_PER_SOURCE_HZ = 500.0
 ANSWER_RATE_TOTAL_HZ = 1500.0
+SETPOINT_KIND = {
+    MotorsSetpoint: "motors",
+    ThrustTorqueSetpoint: "thrust_torque",
+    RatesSetpoint: "rates",
+    AttitudeSetpoint: "attitude",
+    PositionSetpoint: "position",
+}
 
 
 def set_timer_slack_ns(ns: int = 1) -> bool:
@@ -117,7 +133,7 @@ class Runner:
         imp = cfg.impairment
         self.uplink: Impairment = Impairment(imp.uplink, random.Random(imp.seed))
         self.downlink: Impairment = Impairment(imp.downlink, random.Random(imp.seed + 1))
-        self.logs = Logs(cfg.log.directory) if cfg.log.directory else None
+        self.logs = Logs(cfg.log.directory, self.vehicle.plant.mixer) if cfg.log.directory else None
         self.lockstep = cfg.lockstep.enabled
         self.lockstep_rate_hz = cfg.lockstep.rate_hz or self.vehicle.scenario.control_rate_hz
         self.truth_div = max(1, round(self.vehicle.physics_rate_hz / cfg.log.truth_rate_hz))
@@ -132,9 +148,12 @@ class Runner:
         self.answer_limit = AnswerRateLimit(ANSWER_RATE_PER_SOURCE_HZ, ANSWER_RATE_TOTAL_HZ)
         self._t0 = 0.0  # real time: monotonic time of vehicle time 0 (boot)
         self._rx_now = 0.0  # real time: when the datagrams being handled were read
-        self._setpoint_rx_s: float | None = None  # newest setpoint not yet stepped with
-        # setpoint read -> in effect (0: applied within the step, a direct level)
+        # real time: setpoint read -> in effect (0: applied within the step, a direct level)
         self.apply_delay_s: deque[float] = deque(maxlen=120_000)
+        # state sample -> setpoint in effect, for every setpoint (sim_bridge/setpoint_latency.py)
+        self.latency = SetpointLatency(self.vehicle.dt)
+        self._pending = None  # real time: the newest setpoint that waits for a physics step
+        self._handshake_sent_s = 0.0  # lockstep: when this period's state left
         self.steps = 0
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
@@ -174,6 +193,7 @@ class Runner:
             if first:
                 frames = [f for f in map(self.codec.encode, first) if f is not None]
                 self.transport.send_frames(frames)
+                self._handshake_sent_s = self.monotonic()
                 if self.logs:
                     for f in frames:
                         self.logs.tlog.write(self._link_time_unix(t_sim), f)
@@ -222,13 +242,30 @@ class Runner:
                 self.logs.tlog.write(self._link_time_unix(t_sim), bytes(m.get_msgbuf()))
         return msgs
 
-    def _truth_row(self) -> None:
-        if self.logs and self.vehicle.k % self.truth_div == 0:
-            v = self.vehicle
+    def _step(self) -> None:
+        """One physics step, and its truth row (every truth_div-th step): the state
+        at its start and the command and disturbance over it."""
+        v = self.vehicle
+        if self.logs and v.k % self.truth_div == 0:
             c = v.commander
+            t_s, mode, armed, landed, x = v.t_s, c.mode.label, c.armed, v.landed, v.x
+            v.step()  # x stays the state at t_s: the step makes a new list
             self.logs.truth.write(
-                v.t_s, c.mode.label, c.armed, v.landed, v.x, tuple(v.w_cmd), tuple(v.dist)
+                t_s, mode, armed, landed, x, tuple(v.w_cmd), tuple(v.dist), v.onboard.saturated
             )
+        else:
+            v.step()
+        self.steps += 1
+
+    def _in_effect(self, a, effect_mono_s: float, effect_vehicle_s: float) -> None:  # noqa: ANN001
+        """Setpoint ``a`` (SetpointLatency.arrived) takes effect now."""
+        c = self.vehicle.commander
+        offboard = c.armed and c.mode is Mode.OFFBOARD
+        self._log_setpoint(self.latency.took_effect(a, effect_mono_s, effect_vehicle_s, offboard))
+
+    def _log_setpoint(self, r: SetpointRecord) -> None:
+        if self.logs:
+            self.logs.setpoints.write(r)
 
     def run(self) -> None:
         gc.collect()
@@ -243,7 +280,10 @@ class Runner:
 
     def close(self) -> None:
         if self.logs:
-            self.logs.close()
+            try:
+                self.logs.write_stats(self.statistics())
+            finally:
+                self.logs.close()
             self.logs = None
         self.transport.close()
 
@@ -272,15 +312,16 @@ class Runner:
             if late > REANCHOR_S:
                 self._t0 += late
             t_sim = v.t_s
+            self.latency.sampled(v.k, now)  # the state of t_sim, as telemetry reads it
             self._receive(now, t_sim, now)  # what came in just now (RX_GUARANTEED of it)
             server.telemetry(t_sim)
             self._flush_outbox(now, t_sim)
-            self._truth_row()
-            if self._setpoint_rx_s is not None:  # received -> driving this step
-                self.apply_delay_s.append(self.monotonic() - self._setpoint_rx_s)
-                self._setpoint_rx_s = None
-            v.step()
-            self.steps += 1
+            if self._pending is not None:  # received -> driving this step
+                a, self._pending = self._pending, None
+                t_eff = self.monotonic()
+                self.apply_delay_s.append(t_eff - a.rx_mono_s)
+                self._in_effect(a, t_eff, t_sim)
+            self._step()
             n += 1
             if self.logs:
                 self.logs.drain()  # this tick's records, after its physics step
@@ -378,13 +419,20 @@ class Runner:
             if sp is not None:
                 v = self.vehicle
                 v.submit_setpoint(sp)
+                rx, rx_vehicle = self._rx_now, self._rx_now - self._t0
+                a = self.latency.arrived(
+                    *self.server.setpoint_stamp_us, SETPOINT_KIND[type(sp)], rx, rx_vehicle
+                )
+                if self._pending is not None:  # it never drove a step
+                    self._log_setpoint(self.latency.replaced(self._pending))
+                    self._pending = None
                 # into the step last integrated (it began at deadline k - 1)
-                elapsed = self._rx_now - (self._t0 + (v.k - 1) * v.dt)
+                elapsed = rx - (self._t0 + (v.k - 1) * v.dt)
                 if v.apply_within_last_step(sp, elapsed):
                     self.apply_delay_s.append(0.0)  # a direct level: in effect on arrival
-                    self._setpoint_rx_s = None
+                    self._in_effect(a, rx, rx_vehicle)
                 else:
-                    self._setpoint_rx_s = self._rx_now  # drives the next step
+                    self._pending = a  # drives the next step
 
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:
@@ -402,6 +450,7 @@ class Runner:
             server.after_change()
             server.telemetry(t_k, force=HANDSHAKE)
             self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+            self.latency.sampled(v.k, self._handshake_sent_s)
             answered = False
             t_wait0 = self.monotonic()
             while not answered and not self.stop:
@@ -429,24 +478,34 @@ class Runner:
                     answered = True
                     last_hb = self.monotonic()
                     if sp is not None:
-                        queue.push(t_k, sp)
+                        a = self.latency.arrived(
+                            *server.setpoint_stamp_us, SETPOINT_KIND[type(sp)],
+                            self.monotonic(), t_k,
+                        )  # fmt: skip
+                        queue.push(t_k, (sp, a))
                 else:  # replies are not impaired in lockstep (time stands still)
                     server.after_change()
-                    if _sets_handshake_rate(msg):
+                    resend = _sets_handshake_rate(msg)
+                    if resend:
                         # a client that came late (it missed this step's state): the
                         # handshake of t_k again (a client ignores a repeated time)
                         server.telemetry(t_k, force=HANDSHAKE)
                     self._flush_outbox(t_k, t_k, impair=False)
+                    if resend:
+                        self.latency.sampled(v.k, self.monotonic())
             if not answered:
                 break
             t_int0 = self.monotonic()
             self.lockstep_wait_s += t_int0 - t_wait0
             for _ in range(n_sub):
-                for s in queue.pop_due(v.t_s + 1e-12):
-                    v.submit_setpoint(s)
-                self._truth_row()
-                v.step()
-                self.steps += 1
+                due = queue.pop_due(v.t_s + 1e-12)
+                if due:
+                    for _sp, a in due[:-1]:  # more than one due at once: the newest acts
+                        self._log_setpoint(self.latency.replaced(a))
+                    sp, a = due[-1]
+                    v.submit_setpoint(sp)
+                    self._in_effect(a, self.monotonic(), v.t_s)
+                self._step()
             self.lockstep_steps += 1
             self.lockstep_integrate_s += self.monotonic() - t_int0
             n += 1
@@ -469,6 +528,7 @@ class Runner:
             "lateness_max_ms": late[-1] * 1e3 if late else None,
             "setpoint_apply_delay_p50_ms": _percentile(apply, 50) * 1e3 if apply else None,
             "setpoint_apply_delay_p99_ms": _percentile(apply, 99) * 1e3 if apply else None,
+            "e2e_latency": self.latency.statistics(),
             "overruns": self.overruns,
             "codec": vars(self.codec.stats),
             "signing": self.codec.signing.stats.as_dict() if self.codec.signing else None,

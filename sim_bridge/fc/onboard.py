@@ -68,7 +68,7 @@ class OnboardControl:
         self.yaw_ff = 0.0
         self.rate_sp: Vec3 = (0.0, 0.0, 0.0)
         self.torque_frd: Vec3 = (0.0, 0.0, 0.0)
-        self.saturated = False
+        self.saturated = False  # the mixer could not give the last request exactly
         self.w_cmd: tuple[float, ...] = self.w_idle
         self._motors: tuple[MotorsSetpoint | None, tuple[float, ...]] = (None, self.w_idle)
         self._source: str | None = None
@@ -96,6 +96,7 @@ class OnboardControl:
         if mode is _OFFBOARD and setpoint is not None:
             if isinstance(setpoint, MotorsSetpoint):
                 self._chain("motors")
+                self.saturated = False  # no mixer at this level
                 if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
                     lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
                     self._motors = (setpoint, tuple(lo + u * (hi - lo) for u in setpoint.u_norm))

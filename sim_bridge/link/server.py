@@ -99,6 +99,8 @@ class VehicleServer:
         self.stats = ServerStats()
         self.ownership = SetpointOwnership()
         self.refused_last = False  # the last setpoint handled was refused (ownership)
+        # the time field of the last setpoint returned by handle(): (us, resolution us)
+        self.setpoint_stamp_us: tuple[int, int] = (0, 1)
         # real time: the vehicle clock [s] when the datagram being handled arrived
         # (between physics steps); TIMESYNC answers carry it. None: the step time t
         self.rx_clock_s: float | None = None
@@ -285,6 +287,9 @@ class VehicleServer:
             stamp_s = msg.time_boot_ms * 1e-3
         if out is not None and stamp_s > 0:
             self.stats.setpoint_state_age_s_last = self.vehicle.t_s - stamp_s
+        if out is not None:
+            ms = mtype in ("SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED")
+            self.setpoint_stamp_us = (msg.time_boot_ms * 1000, 1000) if ms else (msg.time_usec, 1)
         return out
 
     # --------------------------------------------------------- commands
