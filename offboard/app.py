@@ -47,7 +47,14 @@ from offboard.link.transport import Transport, UdpTransport
 from offboard.reference import RefSample
 from offboard.runlog import RunLog, diag_columns, diag_values, read_ticks
 from offboard.timing.clock import Clock, WallClock, set_timer_slack
-from offboard.timing.latency import LatencyCompensator, TimingStats
+from offboard.timing.latency import (
+    LatencyCompensator,
+    TimingStats,
+    e2e_estimate_s,
+    e2e_lockstep_estimate_s,
+    percentile,
+    vehicle_measured_latency,
+)
 from offboard.timing.scheduler import TickScheduler
 from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, vehicle_command
 from quadcore.airframe import Mixer, VehicleParams
@@ -130,12 +137,23 @@ class OffboardApp:
             self.rate_hz,
             target,
             lockstep=cfg.lockstep,
+            # the nominal m g / thrust_max is the vehicle's only if it is built from the
+            # same vehicle file, or the level does not use the hover thrust
+            hover_thrust_fallback=cfg.vehicle == "bundled"
+            or cfg.output in ("motors", "thrust_torque"),
         )
         self.encoder = SetpointEncoder(
             self.codec.mav, cfg.output, Normalisation.from_vehicle(self.vehicle), target
         )
         self.encoder.lockstep = cfg.lockstep
         self.compensator = LatencyCompensator(self.vehicle)
+        # the bundled vehicle applies a rates / attitude setpoint at its next physics
+        # step (its physics rate is the scenario's); None: on arrival, or unknown
+        self._apply_step_s = (
+            1.0 / self.scenario.physics_rate_hz
+            if cfg.vehicle == "bundled" and cfg.output in ("rates", "attitude")
+            else None
+        )
         self.stats = TimingStats(self.period_s)  # every streamed tick
         self.stats_flight = TimingStats(self.period_s)  # the FLY phase only
         self.run_dir = run_dir
@@ -157,7 +175,7 @@ class OffboardApp:
         self._signal: int | None = None
         self._reported_events = 0
         self._last_flush_s = -math.inf
-        self.rows: dict[str, list[float]] = {"err": [], "U": [], "t": []}
+        self.rows: dict[str, list] = {"err": [], "U": [], "t": [], "stamp_us": []}
         self.rx_count = 0
         self.invalid_states = 0  # ODOMETRY dropped by decode_odometry (frame, NaN, bounds)
         self._flight_overruns = 0
@@ -351,6 +369,9 @@ class OffboardApp:
                     "(state stream stopped)",
                     wake_s,
                 )
+        hover = sess.hover_thrust_norm  # the vehicle's MPC_THR_HOVER, once read
+        if hover is not None and hover != self.encoder.norm.hover_thrust_norm:
+            self.encoder.norm = Normalisation.from_vehicle(self.vehicle, hover)
         if out is None:
             msg = self.encoder.idle(sample.time_usec, plan.reference.yaw_rad)
         else:
@@ -359,7 +380,10 @@ class OffboardApp:
         t_sent = self.clock.now_s()
         compute = t_sent - t_start
         rtt = sess.timesync.rtt_s or 0.0
-        e2e = age + (t_sent - wake_s) + rtt / 2.0
+        if lockstep:
+            e2e = e2e_lockstep_estimate_s(self.latest_rx_s, t_sent, rtt)
+        else:
+            e2e = e2e_estimate_s(age, wake_s, t_sent, rtt, self._apply_step_s)
         for st in (self.stats, self.stats_flight) if plan.phase is Phase.FLY else (self.stats,):
             st.tick_times_s.append(wake_s)
             st.lateness_s.append(wake_s - deadline_s)
@@ -377,6 +401,7 @@ class OffboardApp:
             self.rows["err"].append(math.dist(s.pos_enu, plan.reference.pos_enu))
             self.rows["U"].append(out.U)
             self.rows["t"].append(plan.t_scenario_s)
+            self.rows["stamp_us"].append(sample.time_usec)
         if self.log:  # after the send: off the control path
             self._log_row(k, plan, sample, out, msg, wake_s - deadline_s, age, e2e, compute, stale)
             self.log.drain()
@@ -678,6 +703,7 @@ class OffboardApp:
         err = self.rows["err"]
         U = self.rows["U"]
         timing = self.stats.statistics(self.overruns)
+        timing_flight = self.stats_flight.statistics(self._flight_overruns)
         out = {
             "exit_code": int(code),
             "exit_name": code.name,
@@ -696,7 +722,8 @@ class OffboardApp:
             ),
             "tracking_max_error_m": max(err) if err else math.nan,
             "timing": timing,
-            "timing_flight": self.stats_flight.statistics(self._flight_overruns),
+            "timing_flight": timing_flight,
+            "e2e_latency": self._e2e_summary(timing_flight),
             "session": dict(self.session.stats),
             "compensation_failures": self.compensator.failures,
             "link": {
@@ -717,6 +744,45 @@ class OffboardApp:
             out["effort_moments_integral_N2_m2_s"] = _safe(
                 lambda: sum((u[1] ** 2 + u[2] ** 2 + u[3] ** 2) * dt for u in U)
             )
+        return out
+
+    def _e2e_summary(self, flight: dict) -> dict:
+        """offboard's end-to-end latency estimate over the flight next to the
+        vehicle's own measurement of the same setpoints (docs/offboard.md), and the
+        TIMESYNC round trips that bound the estimate's uncertainty."""
+        rtts = self.session.timesync.rtts
+        out = {
+            "estimate_p50_ms": flight["e2e_latency_p50_ms"],
+            "estimate_p99_ms": flight["e2e_latency_p99_ms"],
+            "timesync_rtt_min_ms": min(rtts) * 1e3 if rtts else math.nan,
+            "timesync_rtt_p50_ms": percentile(rtts, 50) * 1e3,
+            "timesync_rtt_p99_ms": percentile(rtts, 99) * 1e3,
+            # the measurement that has the estimate's origin: in real time the
+            # vehicle clock (the state's time), in lockstep the wall clock
+            "measured_clock": "wall" if self.cfg.lockstep else "vehicle",
+            "measured_p50_ms": math.nan,
+            "measured_p99_ms": math.nan,
+            "vehicle": None,
+            "vehicle_unavailable": None,
+        }
+        path = self.run_dir / "vehicle" / "setpoints.csv" if self.run_dir else None
+        if self.cfg.vehicle != "bundled":
+            out["vehicle_unavailable"] = (
+                "external vehicle: MAVLink carries no measurement of when a setpoint took effect"
+            )
+        elif path is None or not path.exists():
+            out["vehicle_unavailable"] = "the bundled vehicle wrote no setpoints.csv"
+        else:
+            ms = self.cfg.output in ("rates", "attitude")  # time_boot_ms stamps
+            try:
+                v = vehicle_measured_latency(path, self.rows["stamp_us"], 1000 if ms else 1)
+            except (OSError, ValueError, KeyError) as exc:
+                out["vehicle_unavailable"] = f"{path}: {exc}"
+            else:
+                out["vehicle"] = v
+                clock = out["measured_clock"]
+                out["measured_p50_ms"] = v[f"{clock}_p50_ms"]
+                out["measured_p99_ms"] = v[f"{clock}_p99_ms"]
         return out
 
 
@@ -769,6 +835,25 @@ def format_summary(s: dict) -> str:
             t["stale_ticks"],
         )
     )
+    e = s.get("e2e_latency")
+    if e is not None and s["flight_ticks"]:
+        if e["vehicle"] is None:
+            measured = f"vehicle-measured unavailable ({e['vehicle_unavailable']})"
+        else:
+            v = e["vehicle"]
+            lockstep = e["measured_clock"] == "wall"  # the other clock, shown after
+            other, name = ("vehicle", "simulated time") if lockstep else ("wall", "wall clock")
+            measured = (
+                f"vehicle-measured {e['measured_p50_ms']:.3f}/{e['measured_p99_ms']:.3f} ms "
+                f"({e['measured_clock']} clock; {name} {v[other + '_p50_ms']:.3f}/"
+                f"{v[other + '_p99_ms']:.3f} ms; {v['setpoints']} setpoints, "
+                f"{v['unmatched']} unmatched)"
+            )
+        lines.append(
+            f"  e2e latency (flight) p50/p99: estimate {e['estimate_p50_ms']:.3f}/"
+            f"{e['estimate_p99_ms']:.3f} ms, {measured}; TIMESYNC rtt min/p50 "
+            f"{e['timesync_rtt_min_ms']:.3f}/{e['timesync_rtt_p50_ms']:.3f} ms"
+        )
     return "\n".join(lines)
 
 

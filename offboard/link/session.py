@@ -160,7 +160,12 @@ class Session:
         odometry_rate_hz: float,
         target: tuple[int, int] = (1, 1),
         lockstep: bool = False,
+        hover_thrust_fallback: bool = True,
     ) -> None:
+        """``hover_thrust_fallback``: without the vehicle's hover thrust parameter,
+        go on with the nominal vehicle's m g / thrust_max (right only if the nominal
+        thrust_max is the vehicle's: the bundled vehicle, or a level that does not
+        use the hover thrust); False: stop before arming, exit 4 (docs/offboard.md)."""
         self.spec = spec
         self.mav = mav
         self.reference_spec = reference
@@ -171,6 +176,7 @@ class Session:
         self.odometry_rate_hz = odometry_rate_hz
         self.target = target
         self.lockstep = lockstep
+        self.hover_thrust_fallback = hover_thrust_fallback
         self.phase = Phase.WAIT_HEARTBEAT
         self.exit_code: ExitCode | None = None
         self.exit_reason = ""
@@ -645,16 +651,26 @@ class Session:
                 return
             # hover thrust parameter
             if self.hover_thrust_norm is None:
+                if now_s - self._param_sent_at < sp.param_timeout_s:
+                    return  # waiting for the answer (the last attempt's too)
                 if self._param_attempts < sp.command_attempts:
-                    if now_s - self._param_sent_at >= sp.param_timeout_s:
-                        pid = self.hover_thrust_param.encode()
-                        self._send(
-                            self.mav.param_request_read_encode(
-                                self.target[0], self.target[1], pid, -1
-                            )
-                        )
-                        self._param_sent_at = now_s
-                        self._param_attempts += 1
+                    pid = self.hover_thrust_param.encode()
+                    self._send(
+                        self.mav.param_request_read_encode(self.target[0], self.target[1], pid, -1)
+                    )
+                    self._param_sent_at = now_s
+                    self._param_attempts += 1
+                    return
+                if not self.hover_thrust_fallback:
+                    reason = (
+                        f"no {self.hover_thrust_param} from the vehicle after "
+                        f"{self._param_attempts} requests: the thrust scale of the setpoints "
+                        "is unknown (the nominal m g / thrust_max is right only for a "
+                        "vehicle built from the nominal vehicle file)"
+                    )
+                    self.events.add(now_s, f"FAILED: {reason}")
+                    self.exit_code, self.exit_reason = ExitCode.COMMAND_FAILED, reason
+                    self._set_phase(Phase.DONE, now_s)
                     return
                 if not getattr(self, "_param_warned", False):
                     self._param_warned = True

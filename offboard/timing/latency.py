@@ -10,8 +10,11 @@ A vehicle time maps to local as ``t_local = t_vehicle - offset``.
 
 from __future__ import annotations
 
+import csv
 import math
 from collections import deque
+from collections.abc import Iterable
+from pathlib import Path
 
 from offboard.controllers import VehicleState
 from quadcore.airframe import VehicleParams
@@ -42,12 +45,74 @@ class TimesyncEstimator:
         return vehicle_time_s - self.offset_s
 
 
+def e2e_estimate_s(
+    age_s: float,
+    wake_s: float,
+    sent_s: float,
+    rtt_s: float,
+    apply_step_s: float | None = None,
+) -> float:
+    """Real time: the estimated time from the state's sample at the vehicle to the
+    setpoint answering it taking effect there = state age at the tick (TIMESYNC
+    mapped) + tick -> sent + the uplink transit (half the best round trip). Where the
+    vehicle applies a setpoint at its next physics step (``apply_step_s``: the
+    bundled vehicle's physics period at the rates / attitude levels) the effect is
+    the first step boundary after the arrival; the state's time is itself a step
+    boundary, so that is the estimate rounded up to whole steps."""
+    e = age_s + (sent_s - wake_s) + 0.5 * rtt_s
+    if apply_step_s:
+        e = math.ceil(e / apply_step_s - 1e-9) * apply_step_s
+    return e
+
+
+def e2e_lockstep_estimate_s(rx_s: float, sent_s: float, rtt_s: float) -> float:
+    """Lockstep, on the wall clock: from the state leaving the vehicle to the
+    setpoint answering it reaching the vehicle = its downlink transit (half the best
+    round trip) + state read -> setpoint sent (measured here) + the uplink transit
+    (the other half). Simulated time does not advance meanwhile: the vehicle applies
+    the answer at the state's own time plus any injected latency."""
+    return (sent_s - rx_s) + rtt_s
+
+
 def percentile(xs, q: float) -> float:
     if not xs:
         return math.nan
     s = sorted(xs)
     i = min(len(s) - 1, max(0, int(math.ceil(q / 100.0 * len(s))) - 1))
     return s[i]
+
+
+def vehicle_measured_latency(
+    setpoints_csv: Path, stamps_us: Iterable[int], resolution_us: int = 1
+) -> dict:
+    """The bundled vehicle's own measurement of the end-to-end latency of the
+    setpoints answering the states stamped ``stamps_us`` (the flight ticks), read
+    from its ``setpoints.csv`` (docs/sim_bridge.md): state sample -> setpoint in
+    effect, on the wall clock and on the vehicle clock (simulated time in
+    lockstep), p50/p99 [ms], over those that took effect in OFFBOARD.
+    ``resolution_us``: 1000 when the setpoints carry time_boot_ms."""
+    want = {u - u % resolution_us for u in stamps_us}
+    wall: list[float] = []
+    veh: list[float] = []
+    unmatched = 0
+    with open(setpoints_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            if row["in_offboard"] != "1" or round(float(row["stamp_s"]) * 1e6) not in want:
+                continue
+            w, v = float(row["e2e_wall_ms"]), float(row["e2e_vehicle_ms"])
+            if math.isnan(w):
+                unmatched += 1
+                continue
+            wall.append(w)
+            veh.append(v)
+    return {
+        "setpoints": len(wall),
+        "unmatched": unmatched,
+        "wall_p50_ms": percentile(wall, 50),
+        "wall_p99_ms": percentile(wall, 99),
+        "vehicle_p50_ms": percentile(veh, 50),
+        "vehicle_p99_ms": percentile(veh, 99),
+    }
 
 
 class TimingStats:
