@@ -4,6 +4,7 @@ ports, find its run folder, read its summary and ticks."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -63,6 +64,16 @@ def run_offboard(*args: str, log_dir: Path, timeout: float = 120.0, port: int | 
     cmd = offboard_cmd(*args, port=port, log_dir=log_dir)
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
     return Result(proc, log_dir)
+
+
+def vertical_error_m(ticks: dict) -> tuple[float, float]:
+    """RMSE and max of the vertical tracking error z - z_ref [m] over the flight ticks.
+    The 3D error of the paper helix is dominated by its start (the reference begins
+    moving while the vehicle is at rest), the same for any thrust scale; the vertical
+    error is where a thrust-scale error shows (tests/integration/test_offboard_lockstep.py)."""
+    ez = [z - r for p, z, r in zip(ticks["phase"], ticks["z_m"], ticks["ref_z_m"], strict=True)
+          if p == "fly"]  # fmt: skip
+    return math.sqrt(sum(e * e for e in ez) / len(ez)), max(abs(e) for e in ez)
 
 
 def wait_for_phase(log_dir: Path, phase: str, timeout: float) -> Path:

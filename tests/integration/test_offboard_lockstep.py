@@ -14,12 +14,13 @@ from quadcore.airframe import VehicleParams
 from quadcore.config import load_config
 from quadcore.scenario import load_scenario
 from tests.helpers import REPO, SimBridge
-from tests.integration.offboard_run import run_offboard, short_scenario
+from tests.integration.offboard_run import run_offboard, short_scenario, vertical_error_m
 from tools.closed_loop_mavlink_view import run_closed_loop_mavlink
 
 HOVER_START = ("--lockstep", "--start", "hover", "--start-mode", "offboard", "--end", "hold")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("output", ["motors", "thrust_torque", "rates", "attitude"])
 @pytest.mark.parametrize("controller", ["ibs", "ibs_cf"])
 def test_each_controller_and_output_level_tracks_the_helix(tmp_path, controller, output):
@@ -32,11 +33,23 @@ def test_each_controller_and_output_level_tracks_the_helix(tmp_path, controller,
     assert r.rc == 0, r
     s = r.summary
     assert s["flight_ticks"] == 2000  # 8 s at 250 Hz, every state answered once
-    # Bounds: the in-process loop gives RMSE 0.05-0.07 m, max 0.2-0.25 m on the
-    # full 20 s run at every level; a broken conversion (sign, frame, scale)
-    # diverges (> 5 m) or leaves metres of error.
-    assert s["tracking_rmse_m"] < 0.15, s
-    assert s["tracking_max_error_m"] < 0.4, s
+    # Bounds, measured over the 8 combinations (lockstep is deterministic: repeated
+    # runs give the same numbers, so the spread is the one across controllers and
+    # levels), against a deliberate 5 % thrust-scale error in the vehicle (x1.05 and
+    # x0.95 on the thrust of every level, temporary patch, 2026-12-17):
+    # - vertical error (where a thrust scale shows): baseline RMSE 0.0007-0.0028 m,
+    #   max 0.0026-0.0105 m; with +-5 % RMSE 0.0250-0.0281 m, max 0.0494-0.0566 m.
+    #   Bounds near the geometric means: RMSE 0.008 m (2.9x above the worst
+    #   baseline, 3.1x below the best 5 % case), max 0.02 m (1.9x, 2.5x).
+    # - 3D error: dominated by the helix start (the reference moves off while the
+    #   vehicle is at rest), the same for any thrust scale: baseline RMSE
+    #   0.070-0.093 m, max 0.207-0.249 m; with +-5 % RMSE 0.073-0.100 m, max
+    #   0.205-0.257 m: no bound separates them; kept 1.2-1.3x above the baseline
+    #   for gross errors (a broken sign or frame diverges, > 5 m).
+    ez_rmse, ez_max = vertical_error_m(r.ticks)
+    assert ez_rmse < 0.008 and ez_max < 0.02, (ez_rmse, ez_max)
+    assert s["tracking_rmse_m"] < 0.12, s
+    assert s["tracking_max_error_m"] < 0.3, s
     assert s["timing"]["stale_ticks"] == 0 and s["timing"]["overruns"] == 0
     t = r.ticks
     fly = [i for i, p in enumerate(t["phase"]) if p == "fly"]
@@ -49,6 +62,7 @@ def test_each_controller_and_output_level_tracks_the_helix(tmp_path, controller,
         assert (r.run_dir / f).exists(), f
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["ibs", "ibs_cf"])
 def test_lockstep_mavlink_loop_reproduces_the_in_process_loop(tmp_path, controller):
     r = run_offboard(
@@ -68,6 +82,7 @@ def test_lockstep_mavlink_loop_reproduces_the_in_process_loop(tmp_path, controll
     assert np.abs(pos - ref.pos_enu).max() < 1e-6
 
 
+@pytest.mark.slow
 def test_full_session_from_the_ground_in_lockstep(tmp_path):
     sc = short_scenario(tmp_path, 3.0)
     r = run_offboard("--lockstep", "--scenario", str(sc), log_dir=tmp_path / "runs")
@@ -94,6 +109,12 @@ def test_full_session_from_the_ground_in_lockstep(tmp_path):
     s = r.summary
     assert s["hover_thrust_norm"] == pytest.approx(22.0725 / 64.8, abs=1e-4)
     assert s["flight_ticks"] == 750 and s["tracking_max_error_m"] < 0.3
+    # vertical error: baseline RMSE 0.0032 m, max 0.0077 m; with a 5 % thrust-scale
+    # error in the vehicle (x1.05 / x0.95, temporary patch) RMSE 0.038 / 0.043 m,
+    # max 0.050 / 0.056 m (deterministic: no spread between runs). Bounds near the
+    # geometric means: RMSE 0.01 m, max 0.02 m.
+    ez_rmse, ez_max = vertical_error_m(r.ticks)
+    assert ez_rmse < 0.01 and ez_max < 0.02, (ez_rmse, ez_max)
     t = r.ticks
     phases = t["phase"]
     # > 1 s (250 states) of setpoints before the switch to OFFBOARD was requested
@@ -107,6 +128,7 @@ def test_full_session_from_the_ground_in_lockstep(tmp_path):
     assert len(figs) == 4
 
 
+@pytest.mark.slow
 def test_external_lockstep_vehicle_started_first(tmp_path):
     """`offboard --vehicle external --lockstep` against a lockstep sim_bridge that was
     already waiting (its first state went out before offboard listened): asking for
@@ -124,4 +146,10 @@ def test_external_lockstep_vehicle_started_first(tmp_path):
         assert sim.stop() == 0
     assert r.rc == 0, r
     assert r.summary["flight_ticks"] == 500  # 2 s at 250 Hz, every state answered once
+    # 3D RMSE 0.145 m (the helix start; 0.141 / 0.161 m with a 5 % thrust error);
+    # vertical: baseline RMSE 0.0038 m, max 0.0078 m; x1.05 / x0.95 thrust in the
+    # vehicle (temporary patch): RMSE 0.039 / 0.046 m, max 0.050 / 0.056 m
+    # (deterministic). Bounds near the geometric means: RMSE 0.012 m, max 0.02 m.
     assert r.summary["tracking_rmse_m"] < 0.15
+    ez_rmse, ez_max = vertical_error_m(r.ticks)
+    assert ez_rmse < 0.012 and ez_max < 0.02, (ez_rmse, ez_max)

@@ -8,6 +8,7 @@ import subprocess
 import time
 
 import numpy as np
+import pytest
 
 from tests.helpers import REPO
 from tests.integration.offboard_run import (
@@ -19,6 +20,7 @@ from tests.integration.offboard_run import (
 )
 
 
+@pytest.mark.slow
 def test_short_real_time_flight(tmp_path):
     sc = short_scenario(tmp_path, 4.0)
     r = run_offboard("--scenario", str(sc), "--no-figures", log_dir=tmp_path / "runs", timeout=90)
@@ -43,13 +45,16 @@ def test_short_real_time_flight(tmp_path):
     assert "land: ACCEPTED" in r.events and "disarm: ACCEPTED" in r.events
     assert (r.run_dir / "offboard.tlog").stat().st_size > 10_000
     # motors output (a direct level): in OFFBOARD the vehicle applies each setpoint
-    # on arrival, within the physics step under way (delay 0); only the setpoints
-    # streamed before the switch (~1.2 s of the run) wait for a step
-    stats_line = (r.run_dir / "vehicle.log").read_text().rsplit("sim_bridge: stats ", 1)[1]
-    vstats = json.loads(stats_line.splitlines()[0])
-    assert vstats["setpoint_apply_delay_p50_ms"] == 0.0, vstats
+    # on arrival, within the physics step under way (delay 0). The setpoints
+    # streamed outside OFFBOARD (before the switch, during the landing) wait for a
+    # physics step, so the property is checked on those applied in OFFBOARD only
+    # (the vehicle's e2e_latency statistics count only them)
+    vstats = json.loads((r.run_dir / "vehicle" / "stats.json").read_text())
+    assert vstats["e2e_latency"]["apply_delay_p50_ms"] == 0.0, vstats["e2e_latency"]
+    assert vstats["e2e_latency"]["outside_offboard"] > 250  # > 1 s of prestream
 
 
+@pytest.mark.slow
 def test_sigterm_in_flight_ends_in_hold_with_complete_logs(tmp_path):
     log_dir = tmp_path / "runs"
     cmd = offboard_cmd("--end", "hold", "--no-figures", log_dir=log_dir)

@@ -30,12 +30,15 @@ PERIOD = 0.004
 
 
 class ScriptedPX4:
-    def __init__(self, armed=False, mode=0x03040000, deny=()):
+    def __init__(self, armed=False, mode=0x03040000, deny=(), param_answers=None):
         self.codec = MavCodec(1, 1)
         self.client = MavCodec(245, 191)
         self.armed, self.mode = armed, mode
         self.deny = set(deny)
         self.silent = False
+        # answer the hover thrust reads from this attempt on (1-based); None: always
+        self.param_answers = param_answers
+        self.param_reads: list[float] = []
         self.commands: list[tuple[int, tuple]] = []
         self.pos = (2.0, 0.0, 0.0)
 
@@ -64,6 +67,9 @@ class ScriptedPX4:
                 out.append(self.wire(self.codec.mav.command_ack_encode(m.command, 0 if ok else 1)))
                 out.append(self.heartbeat())
             elif kind == "PARAM_REQUEST_READ":
+                self.param_reads.append(self.t_now)
+                if self.param_answers is not None and len(self.param_reads) < self.param_answers:
+                    continue
                 out.append(
                     self.wire(self.codec.mav.param_value_encode(b"MPC_THR_HOVER", 0.34, 9, 1, 0))
                 )
@@ -77,11 +83,13 @@ class ScriptedPX4:
 
 
 class Harness:
-    def __init__(self, vehicle: ScriptedPX4, session_spec=CFG.session, lockstep=False):
+    def __init__(
+        self, vehicle: ScriptedPX4, session_spec=CFG.session, lockstep=False, fallback=True
+    ):
         self.v = vehicle
         self.s = Session(
             session_spec, vehicle.client.mav, SCENARIO.reference, 3.0, PERIOD, 250.0, (1, 1),
-            lockstep=lockstep,
+            lockstep=lockstep, hover_thrust_fallback=fallback,
         )  # fmt: skip
         self.t = 0.0
         self.k = 0
@@ -95,6 +103,7 @@ class Harness:
                 self.s.on_message(self.v.heartbeat(), self.t)
             if send_state and not self.v.silent and self.s.phase is not Phase.WAIT_HEARTBEAT:
                 self.s.on_state(self.v.state(self.t), self.t)
+            self.v.t_now = self.t
             replies = self.v.answer(self.s.poll(self.t))
             for r in replies:
                 self.s.on_message(r, self.t)
@@ -153,6 +162,40 @@ def test_full_sequence_landed_to_done():
     h.run_until(Phase.DONE)
     assert not v.armed
     assert h.s.exit_code is ExitCode.OK
+
+
+@pytest.mark.parametrize("fallback", [True, False])
+def test_hover_thrust_never_answered(fallback):
+    """Three reads, each given param_timeout_s (the last one too); then the nominal
+    fallback with a warning, or, where the nominal scale is not the vehicle's, exit 4
+    before anything is armed or streamed."""
+    v = ScriptedPX4(param_answers=99)
+    h = Harness(v, fallback=fallback)
+    h.step(send_heartbeat=True)
+    h.run_until(Phase.PRESTREAM if fallback else Phase.DONE, max_s=10)
+    sp = CFG.session
+    assert len(v.param_reads) == sp.command_attempts
+    gaps = [b - a for a, b in zip(v.param_reads, v.param_reads[1:], strict=False)]
+    assert all(g >= sp.param_timeout_s - 1e-9 for g in gaps), gaps
+    assert h.s.hover_thrust_norm is None
+    text = "\n".join(t for _, t in h.s.events.lines)
+    if fallback:
+        assert h.s.phase is Phase.PRESTREAM and "WARNING: no MPC_THR_HOVER" in text
+    else:
+        assert h.s.exit_code is ExitCode.COMMAND_FAILED
+        assert "no MPC_THR_HOVER from the vehicle after 3 requests" in h.s.exit_reason
+        assert not h.plans and not v.armed  # nothing streamed, never armed
+    # the last read had its param_timeout_s too before the session gave up on it
+    gave_up = next(t for t, x in h.s.events.lines if "no MPC_THR_HOVER" in x)
+    assert gave_up - v.param_reads[-1] >= sp.param_timeout_s - 1e-9
+
+
+def test_hover_thrust_answered_on_the_last_attempt_is_used():
+    v = ScriptedPX4(param_answers=CFG.session.command_attempts)
+    h = Harness(v, fallback=False)
+    h.step(send_heartbeat=True)
+    assert h.run_until(Phase.PRESTREAM) is Phase.PRESTREAM
+    assert h.s.hover_thrust_norm == pytest.approx(0.34, abs=1e-7)
 
 
 def test_already_offboard_goes_straight_to_flight_at_the_first_state():

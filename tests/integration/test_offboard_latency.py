@@ -1,0 +1,90 @@
+"""offboard's end-to-end latency estimate against the bundled vehicle's own
+measurement of the same setpoints (state sample -> setpoint in effect, matched by the
+state time each setpoint echoes: sim_bridge/setpoint_latency.py), in real time and in
+lockstep; and what the measurement is in simulated time.
+
+How far they may differ ("the TIMESYNC uncertainty", docs/offboard.md): in real
+time the TIMESYNC offset error and the rtt_min / 2 uplink term cancel to the uplink
+transit of the best TIMESYNC sample against the setpoint's own; each one-way transit
+lies in [0, its round trip], so the medians differ by at most the median TIMESYNC
+round trip of the run, the p99s by its p99 round trip. In lockstep the same holds for
+the downlink + uplink pair the estimate takes as rtt_min."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tests.integration.offboard_run import run_offboard, short_scenario
+from tests.integration.scale_check import read_columns
+
+HOVER_OFFBOARD = ("--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures")
+
+
+def _agree(s: dict) -> dict:
+    e = s["e2e_latency"]
+    v = e["vehicle"]
+    assert v is not None, e
+    # the flight setpoints measured: all but the answer to the state at time 0
+    # (unmatched) and, in real time, a loop-level setpoint replaced within the same
+    # physics step by the next one (two ticks < 1 ms apart after a stall: superseded)
+    assert v["unmatched"] <= 1 and v["setpoints"] >= 0.95 * s["flight_ticks"], (v, s)
+    d50 = e["estimate_p50_ms"] - e["measured_p50_ms"]
+    d99 = e["estimate_p99_ms"] - e["measured_p99_ms"]
+    print(
+        f"\ne2e p50/p99: estimate {e['estimate_p50_ms']:.3f}/{e['estimate_p99_ms']:.3f} ms, "
+        f"vehicle ({e['measured_clock']} clock) {e['measured_p50_ms']:.3f}/"
+        f"{e['measured_p99_ms']:.3f} ms, wall {v['wall_p50_ms']:.3f}/{v['wall_p99_ms']:.3f} ms; "
+        f"TIMESYNC rtt min/p50/p99 {e['timesync_rtt_min_ms']:.3f}/"
+        f"{e['timesync_rtt_p50_ms']:.3f}/{e['timesync_rtt_p99_ms']:.3f} ms"
+    )
+    assert abs(d50) <= e["timesync_rtt_p50_ms"], e
+    assert abs(d99) <= e["timesync_rtt_p99_ms"], e
+    return e
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("output", ["motors", "rates"])
+def test_real_time_estimate_agrees_with_the_vehicle_measurement(tmp_path, output):
+    sc = short_scenario(tmp_path, 4.0)
+    r = run_offboard(
+        "--output", output, "--scenario", str(sc), *HOVER_OFFBOARD, log_dir=tmp_path / "runs",
+        timeout=90,
+    )  # fmt: skip
+    assert r.rc == 0, r
+    e = _agree(r.summary)
+    assert e["measured_clock"] == "vehicle"
+    sps = read_columns(r.run_dir / "vehicle" / "setpoints.csv")
+    fly = [
+        (veh, ap)
+        for veh, ap, off in zip(
+            sps["e2e_vehicle_ms"], sps["apply_delay_ms"], sps["in_offboard"], strict=True
+        )
+        if off == 1.0 and not math.isnan(veh)
+    ]
+    if output == "motors":  # a direct level: in effect on arrival (the step is split)
+        on_arrival = sum(ap == 0.0 for _veh, ap in fly)
+        assert on_arrival >= 0.5 * len(fly), (on_arrival, len(fly))
+    else:  # from the next 1 kHz physics step: whole physics periods after the state
+        assert all(abs(veh - round(veh)) < 1e-6 and veh >= 1.0 - 1e-6 for veh, _ in fly)
+
+
+@pytest.mark.slow
+def test_lockstep_estimate_agrees_and_simulated_latency_is_the_injected_one(tmp_path):
+    lock = ("--lockstep", *HOVER_OFFBOARD)
+    sc = short_scenario(tmp_path, 2.0)
+    r = run_offboard("--scenario", str(sc), *lock, log_dir=tmp_path / "a")
+    assert r.rc == 0, r
+    e = _agree(r.summary)
+    assert e["measured_clock"] == "wall"
+    # simulated time stands still during the exchange: each setpoint acts at its state's time
+    assert e["vehicle"]["vehicle_p50_ms"] == 0.0 and e["vehicle"]["vehicle_p99_ms"] == 0.0
+    # 2.5 ms injected each way: the answer acts 2.5 ms after its state's time, at the
+    # next 1 kHz physics step, i.e. exactly 3 ms
+    r = run_offboard("--scenario", str(sc), *lock, "--latency-ms", "2.5", log_dir=tmp_path / "b")
+    assert r.rc == 0, r
+    sps = read_columns(r.run_dir / "vehicle" / "setpoints.csv")
+    veh = [v for v, off in zip(sps["e2e_vehicle_ms"], sps["in_offboard"], strict=True) if off]
+    assert len(veh) >= r.summary["flight_ticks"] - 2
+    assert all(v == pytest.approx(3.0, abs=1e-9) for v in veh if not math.isnan(v))
