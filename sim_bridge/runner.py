@@ -39,7 +39,7 @@ from sim_bridge.link.impairment import Impairment
 from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
 from sim_bridge.link.transport import AnswerRateLimit, UdpTransport
 from sim_bridge.logs import Logs
-from sim_bridge.setpoint_latency import SetpointLatency, SetpointRecord
+from sim_bridge.setpoint_latency import Arrival, SetpointLatency, SetpointRecord
 from sim_bridge.vehicle import Vehicle
 
 M = mavlink
@@ -152,7 +152,7 @@ class Runner:
         self.apply_delay_s: deque[float] = deque(maxlen=120_000)
         # state sample -> setpoint in effect, for every setpoint (sim_bridge/setpoint_latency.py)
         self.latency = SetpointLatency(self.vehicle.dt)
-        self._pending = None  # real time: the newest setpoint that waits for a physics step
+        self._pending: Arrival | None = None  # real time: the setpoint waiting for a step
         self._handshake_sent_s = 0.0  # lockstep: when this period's state left
         self.steps = 0
         self.lockstep_steps = 0
@@ -257,7 +257,7 @@ class Runner:
             v.step()
         self.steps += 1
 
-    def _in_effect(self, a, effect_mono_s: float, effect_vehicle_s: float) -> None:  # noqa: ANN001
+    def _in_effect(self, a: Arrival, effect_mono_s: float, effect_vehicle_s: float) -> None:
         """Setpoint ``a`` (SetpointLatency.arrived) takes effect now."""
         c = self.vehicle.commander
         offboard = c.armed and c.mode is Mode.OFFBOARD

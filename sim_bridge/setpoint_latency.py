@@ -52,7 +52,9 @@ class SetpointRecord(NamedTuple):
     apply_delay_ms: float  # handled -> in effect, wall clock
 
 
-class _Arrival(NamedTuple):
+class Arrival(NamedTuple):
+    """A handled setpoint waiting to take effect (opaque to the caller)."""
+
     stamp_s: float
     k: int | None  # the physics step index of the matched sample; None: unmatched
     kind: str
@@ -90,7 +92,7 @@ class SetpointLatency:
 
     def arrived(
         self, stamp_us: int, resolution_us: int, kind: str, rx_mono_s: float, rx_vehicle_s: float
-    ) -> _Arrival:
+    ) -> Arrival:
         """A setpoint stamped ``stamp_us`` (its field's resolution ``resolution_us``:
         1 for time_usec, 1000 for time_boot_ms) was handled."""
         stamp_s = stamp_us * 1e-6
@@ -108,10 +110,10 @@ class SetpointLatency:
                 and self._ring_k[k % self._n] == k
                 and 0 <= round(k * self.dt * 1e6) - stamp_us < resolution_us
             )
-        return _Arrival(stamp_s, k if matched else None, kind, rx_mono_s, rx_vehicle_s)
+        return Arrival(stamp_s, k if matched else None, kind, rx_mono_s, rx_vehicle_s)
 
     def took_effect(
-        self, a: _Arrival, effect_mono_s: float, effect_vehicle_s: float, in_offboard: bool
+        self, a: Arrival, effect_mono_s: float, effect_vehicle_s: float, in_offboard: bool
     ) -> SetpointRecord:
         wall = veh = NAN
         if a.k is None:
@@ -132,7 +134,7 @@ class SetpointLatency:
             wall * 1e3, veh * 1e3, apply * 1e3,
         )  # fmt: skip
 
-    def replaced(self, a: _Arrival) -> SetpointRecord:
+    def replaced(self, a: Arrival) -> SetpointRecord:
         """``a`` was superseded by a newer setpoint before it took effect."""
         self.superseded += 1
         return SetpointRecord(a.stamp_s, a.kind, a.rx_vehicle_s, NAN, False, NAN, NAN, NAN)
