@@ -8,13 +8,17 @@ it commands to its ESCs (eq 4 of the commanded rotor speeds) over the physics st
 the setpoint drives: all four components at motors and thrust_torque, the
 collective thrust at rates and attitude (there the moments are the vehicle's own
 loops'). A thrust or torque scale wrong by 5 % on either side of the link fails it
-(bound 1 %; the float32 fields leave ~1e-6). The same through the offboard process,
-per level, airframe, idle speed and the MPC_THR_HOVER fallback:
-test_offboard_scale.py."""
+(bound 1 %; the float32 fields leave ~1e-6). A second cheap test flies the offboard
+process itself at the rates level against a vehicle with 5 % more rotor thrust than
+offboard's nominal model: the MPC_THR_HOVER it reads must reach the encoder. The
+same through the offboard process per level, airframe, idle speed and the
+MPC_THR_HOVER fallback: test_offboard_scale.py (slow tier)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import yaml
 
 from offboard.controllers import ControlOutput
 from offboard.link.setpoints import Normalisation, SetpointEncoder
@@ -22,8 +26,15 @@ from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import load_config
 from sim_bridge.lockstep_client import LockstepClient, M
 from tests.helpers import REPO, SimBridge, free_udp_port
-from tests.integration.offboard_run import sim_config_with
-from tests.integration.scale_check import SCALE_TOL, U_CMD, read_columns, us
+from tests.integration.offboard_run import run_offboard, short_scenario, sim_config_with
+from tests.integration.scale_check import (
+    SCALE_TOL,
+    U_CMD,
+    matched_flight,
+    read_columns,
+    relative_errors,
+    us,
+)
 
 VEHICLE = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)
 LEVELS = ("motors", "thrust_torque", "rates", "attitude")
@@ -77,3 +88,37 @@ def test_every_level_applies_the_asked_force_and_moments(tmp_path):
         axes = 4 if level in ("motors", "thrust_torque") else 1
         err = np.abs(cmd[:, :axes] - np.array(U_ASK[:axes])) / np.abs(U_ASK[:axes])
         assert err.max() < SCALE_TOL, (level, cmd[:, :axes], U_ASK[:axes])
+
+
+def test_offboard_normalises_the_thrust_with_the_vehicles_hover_thrust(tmp_path):
+    """The offboard process at the rates level against a vehicle whose rotors give 5 %
+    more thrust than offboard's nominal model: with the MPC_THR_HOVER the vehicle
+    reports, the thrust it applies is the asked one (the nominal m g / thrust_max
+    would be 5 % off). Lockstep, airborne in OFFBOARD from the first state, 0.5 s."""
+    data = yaml.safe_load((REPO / "configs/vehicle/px4_quad_x.yaml").read_text())
+    data["thrust_coeff_N_s2"] *= 1.05
+    vf = tmp_path / "vehicle_strong.yaml"
+    vf.write_text(yaml.safe_dump(data))
+    sc = short_scenario(tmp_path, 0.5)
+    cfg = sim_config_with(tmp_path, start_mode="offboard")
+    port = free_udp_port()
+    sim = SimBridge(
+        "--config", str(cfg), "--lockstep", "--start", "hover", "--scenario", str(sc),
+        "--vehicle", str(vf), "--log", str(tmp_path / "vehicle"), api_port=port,
+    )  # fmt: skip
+    try:
+        r = run_offboard(
+            "--vehicle", "external", "--lockstep", "--output", "rates", "--scenario", str(sc),
+            "--end", "hold", "--no-figures", log_dir=tmp_path / "runs", port=port,
+        )  # fmt: skip
+    finally:
+        assert sim.stop() == 0
+    assert r.rc == 0, r
+    strong = load_config(vf, VehicleParams)
+    hover = strong.mass_kg * strong.gravity_m_s2 / strong.thrust_max_N
+    assert r.summary["hover_thrust_norm"] == pytest.approx(hover, rel=1e-6)
+    r.run_dir.joinpath("vehicle").symlink_to(tmp_path / "vehicle")
+    m = matched_flight(r.run_dir, "rates")
+    assert len(m["asked"]) >= 0.75 * m["n_fly"] and m["n_fly"] == 125
+    err = relative_errors(m["cmd"][:, :1], m["asked"][:, :1])
+    assert err.max() < SCALE_TOL, err.max()
