@@ -8,7 +8,9 @@ time the TIMESYNC offset error and the rtt_min / 2 uplink term cancel to the upl
 transit of the best TIMESYNC sample against the setpoint's own; each one-way transit
 lies in [0, its round trip], so the medians differ by at most the median TIMESYNC
 round trip of the run, the p99s by its p99 round trip. In lockstep the same holds for
-the downlink + uplink pair the estimate takes as rtt_min."""
+the downlink + uplink pair the estimate takes as rtt_min. Where the vehicle applies a
+setpoint at its next physics step (rates) both are whole steps after the state, and an
+uncertainty u of the arrival becomes at most ceil(u / dt) steps."""
 
 from __future__ import annotations
 
@@ -22,7 +24,8 @@ from tests.integration.scale_check import read_columns
 HOVER_OFFBOARD = ("--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures")
 
 
-def _agree(s: dict) -> dict:
+def _agree(s: dict, step_ms: float | None = None) -> dict:
+    """``step_ms``: the vehicle applies the setpoints at its next physics step."""
     e = s["e2e_latency"]
     v = e["vehicle"]
     assert v is not None, e
@@ -39,8 +42,11 @@ def _agree(s: dict) -> dict:
         f"TIMESYNC rtt min/p50/p99 {e['timesync_rtt_min_ms']:.3f}/"
         f"{e['timesync_rtt_p50_ms']:.3f}/{e['timesync_rtt_p99_ms']:.3f} ms"
     )
-    assert abs(d50) <= e["timesync_rtt_p50_ms"], e
-    assert abs(d99) <= e["timesync_rtt_p99_ms"], e
+    tol50, tol99 = e["timesync_rtt_p50_ms"], e["timesync_rtt_p99_ms"]
+    if step_ms:
+        tol50, tol99 = (step_ms * math.ceil(t / step_ms) for t in (tol50, tol99))
+    assert abs(d50) <= tol50 + 1e-9, e
+    assert abs(d99) <= tol99 + 1e-9, e
     return e
 
 
@@ -53,7 +59,7 @@ def test_real_time_estimate_agrees_with_the_vehicle_measurement(tmp_path, output
         timeout=90,
     )  # fmt: skip
     assert r.rc == 0, r
-    e = _agree(r.summary)
+    e = _agree(r.summary, 1.0 if output == "rates" else None)  # 1 kHz physics
     assert e["measured_clock"] == "vehicle"
     sps = read_columns(r.run_dir / "vehicle" / "setpoints.csv")
     fly = [
