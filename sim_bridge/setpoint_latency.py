@@ -97,20 +97,20 @@ class SetpointLatency:
         1 for time_usec, 1000 for time_boot_ms) was handled."""
         stamp_s = stamp_us * 1e-6
         k = round(stamp_s / self.dt)
-        # the state times are k dt rounded to the field (time_boot_ms truncates)
-        matched = (
-            stamp_us > 0
-            and self._ring_k[k % self._n] == k
-            and 0 <= round(k * self.dt * 1e6) - stamp_us < max(1, resolution_us)
-        )
+        matched = self._matches(k, stamp_us, resolution_us)
         if not matched and resolution_us > 1:  # truncated: the step may be the next one
             k += 1
-            matched = (
-                stamp_us > 0
-                and self._ring_k[k % self._n] == k
-                and 0 <= round(k * self.dt * 1e6) - stamp_us < resolution_us
-            )
+            matched = self._matches(k, stamp_us, resolution_us)
         return Arrival(stamp_s, k if matched else None, kind, rx_mono_s, rx_vehicle_s)
+
+    def _matches(self, k: int, stamp_us: int, resolution_us: int) -> bool:
+        """Step k was sampled and its time, as the field carries it (time_boot_ms
+        truncates), is ``stamp_us``. Time 0 never matches (it means "no time")."""
+        return (
+            stamp_us > 0
+            and self._ring_k[k % self._n] == k
+            and 0 <= round(k * self.dt * 1e6) - stamp_us < resolution_us
+        )
 
     def took_effect(
         self, a: Arrival, effect_mono_s: float, effect_vehicle_s: float, in_offboard: bool
