@@ -16,6 +16,7 @@ from tests.integration.offboard_run import (
     offboard_cmd,
     run_offboard,
     short_scenario,
+    vertical_error_m,
     wait_for_phase,
 )
 
@@ -31,12 +32,24 @@ def test_short_real_time_flight(tmp_path):
     # its rate (absolute deadlines; 5 % leaves room for a busy machine, a loop
     # paced by sleep(period) plus work would already lose more), the state it
     # uses is recent (TIMESYNC-mapped age below 5 periods = the stale bound,
-    # 20 ms), and the helix is tracked as in lockstep (bounds 2x).
+    # 20 ms), and the helix is tracked (bounds below).
     assert abs(t["achieved_rate_hz"] - 250.0) < 12.5, t
     assert t["state_age_p50_ms"] < 20.0, t
     assert s["timesync_rtt_ms"] is not None and s["timesync_rtt_ms"] < 50.0
     assert 3.9 < s["flight_time_s"] <= 4.0
-    assert s["tracking_rmse_m"] < 0.3 and s["tracking_max_error_m"] < 0.6, s
+    # Tracking bounds from this very run measured 5 times (load 3.4-4.8 on the shared
+    # 2-core machine, 0-167 stale ticks) against a deliberate 5 % thrust-scale error
+    # in the vehicle (x1.05: 3 runs, x0.95: 2 runs; temporary patch), 2026-12-17:
+    # - vertical error: baseline RMSE 0.0033-0.0038 m, max 0.0086-0.0173 m; with
+    #   +-5 % RMSE 0.035-0.043 m, max 0.050-0.087 m. Bounds near the geometric
+    #   means: RMSE 0.012 m (3.2x above the worst baseline, 2.9x below the best
+    #   5 % run), max 0.03 m (1.7x, 1.7x).
+    # - 3D error, dominated by the helix start and the same for any thrust scale:
+    #   baseline RMSE 0.135-0.138 m, max 0.180-0.185 m (5 % runs 0.130-0.145 m,
+    #   0.174-0.198 m); bounds 1.45x and 1.9x above the baseline (were 0.3 / 0.6 m)
+    ez_rmse, ez_max = vertical_error_m(r.ticks)
+    assert ez_rmse < 0.012 and ez_max < 0.03, (ez_rmse, ez_max)
+    assert s["tracking_rmse_m"] < 0.2 and s["tracking_max_error_m"] < 0.35, s
     ticks = r.ticks
     tc = np.array(ticks["t_ctrl_s"])
     # tick times are k * period (deadline indices): skipped ticks leave gaps,
