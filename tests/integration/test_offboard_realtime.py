@@ -19,6 +19,7 @@ from tests.integration.offboard_run import (
     vertical_error_m,
     wait_for_phase,
 )
+from tests.integration.scale_check import read_columns
 
 
 @pytest.mark.slow
@@ -58,13 +59,22 @@ def test_short_real_time_flight(tmp_path):
     assert "land: ACCEPTED" in r.events and "disarm: ACCEPTED" in r.events
     assert (r.run_dir / "offboard.tlog").stat().st_size > 10_000
     # motors output (a direct level): in OFFBOARD the vehicle applies each setpoint
-    # on arrival, within the physics step under way (delay 0). The setpoints
-    # streamed outside OFFBOARD (before the switch, during the landing) wait for a
-    # physics step, so the property is checked on those applied in OFFBOARD only
-    # (the vehicle's e2e_latency statistics count only them)
+    # on arrival, within the physics step under way; one that arrives just after a
+    # step ended, while the (late) vehicle has not integrated the next, drives that
+    # next step from its start, which on the vehicle clock is no later than the
+    # arrival. So no OFFBOARD setpoint takes effect after it arrived (waiting for a
+    # physics step would put it up to 1 ms after). The setpoints streamed outside
+    # OFFBOARD (before the switch, during the landing) do wait for a step, hence
+    # the property is checked on those applied in OFFBOARD only.
+    sps = read_columns(r.run_dir / "vehicle" / "setpoints.csv")
+    rows = list(zip(sps["rx_vehicle_s"], sps["effect_vehicle_s"], sps["in_offboard"], strict=True))
+    offboard = [(rx, eff) for rx, eff, off in rows if off == 1.0]
+    assert len(offboard) > 900 and len(rows) - len(offboard) > 250  # > 1 s of prestream
+    late = [(rx, eff) for rx, eff in offboard if eff > rx + 1e-9]
+    assert not late, late[:5]
     vstats = json.loads((r.run_dir / "vehicle" / "stats.json").read_text())
-    assert vstats["e2e_latency"]["apply_delay_p50_ms"] == 0.0, vstats["e2e_latency"]
-    assert vstats["e2e_latency"]["outside_offboard"] > 250  # > 1 s of prestream
+    on_arrival = sum(d == 0.0 for d in sps["apply_delay_ms"])  # within the step under way
+    assert vstats["e2e_latency"]["setpoints"] >= on_arrival > 0
 
 
 @pytest.mark.slow
