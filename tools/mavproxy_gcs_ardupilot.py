@@ -5,7 +5,8 @@ ArduPilot is MAVProxy's native autopilot: its mode names come from pymavlink's
 ArduCopter table (mode_mapping_acm), ``mode guided`` sends SET_MODE with the
 ArduCopter number, ``takeoff N`` sends NAV_TAKEOFF with p7 = N m (relative, as
 ArduCopter reads it), ``param set/show`` use ArduPilot's names. The session:
-connect (parameter download: MAVProxy tries FTP first), ``param set
+connect (parameter download: MAVProxy tries FTP first), ``set streamrate 4`` once
+the vehicle is online (ArduCopter streams nothing until asked), ``param set
 GUID_TIMEOUT``, ``mode acro`` (refused: not emulated, the STATUSTEXT shown),
 ``mode guided``, ``arm throttle``, ``takeoff 3``, ``mode land`` (disarms on
 touchdown); then optionally the real offboard process flies a short helix on
@@ -32,20 +33,23 @@ from tools.mavproxy_gcs import (
     reserve_udp_port,
 )
 
+GCS_STREAM_RATE_HZ = 4  # MAVProxy's default streamrate
 
-def _alt_from_tlog(tlog: Path) -> float:
+
+def _alt_from_tlog(tlog: Path) -> float | None:
     """The highest relative altitude (GLOBAL_POSITION_INT) in MAVProxy's tlog before
-    the first LAND (9): the height ``takeoff`` reached."""
+    the first LAND (9): the height ``takeoff`` reached; None if the GCS saw none."""
     from pymavlink import mavutil
 
     log = mavutil.mavlink_connection(str(tlog))
-    top = 0.0
+    top = None
     while (m := log.recv_match(type=["GLOBAL_POSITION_INT", "HEARTBEAT"])) is not None:
         if m.get_type() == "HEARTBEAT":
             if m.get_srcSystem() == 1 and m.custom_mode == 9:
                 break
         else:
-            top = max(top, m.relative_alt / 1000.0)
+            alt_m = m.relative_alt / 1000.0
+            top = alt_m if top is None else max(top, alt_m)
     return top
 
 
@@ -60,14 +64,21 @@ def run_session(workdir: Path, offboard: bool = True) -> dict:
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     state = workdir / "mavproxy"
+    # --streamrate -1, then "set streamrate 4" once the vehicle is online: ArduCopter
+    # streams nothing until asked (SRn_ defaults 0), and MAVProxy 1.8.75 asks
+    # (REQUEST_DATA_STREAM ALL) only the vehicles it has already seen, at its main
+    # loop's start and then every 15 s (mavproxy.py set_stream_rates, msg_period).
+    # Whether sim_bridge's first HEARTBEAT beats MAVProxy's start is a race between
+    # two process start-ups: lost, the GCS saw no position until after the landing.
     gcs = Console(
         [mavproxy_executable(), "--master", f"udpin:127.0.0.1:{gcs_port}",
-         "--state-basedir", str(state)],
+         "--state-basedir", str(state), "--streamrate", "-1"],
         workdir, workdir / "mavproxy_console.log",
     )  # fmt: skip
     out: dict = {"ports": {"api": api, "gcs": gcs_port, "vehicle": bind}}
     try:
         t_online, _ = gcs.expect(r"online system 1", 30.0)
+        gcs.send(f"set streamrate {GCS_STREAM_RATE_HZ}")
         _t, m = gcs.expect(r"Mode (\w+)", 10.0)
         out["mode_shown"] = m.group(1)
         t_params, m = gcs.expect(r"Received (\d+) parameters", 30.0)

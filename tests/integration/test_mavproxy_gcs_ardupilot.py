@@ -25,7 +25,9 @@ def test_mavproxy_drives_the_ardupilot_persona_and_offboard_flies_guided(tmp_pat
     assert r["param_set_seen"] == 2.0
     assert r["acro_refused_text"] == "Mode change to ACRO failed: not emulated"
     assert r["landed_disarmed"]
-    assert 2.5 < r["takeoff_top_alt_m"] < 3.6  # "takeoff 3": 3 m above home
+    # "takeoff 3": 3 m above home, as MAVProxy saw it (None: no position streamed)
+    top = r["takeoff_top_alt_m"]
+    assert top is not None and 2.5 < top < 3.6, top
     off = r["offboard"]
     assert off["rc"] == 0, off["stderr_tail"]
     assert off["rmse_m"] is not None and off["rmse_m"] < 1.0
