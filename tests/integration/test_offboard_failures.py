@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
+import sys
 import time
 
 import pytest
@@ -92,10 +94,33 @@ CLI_CASES = {
 }  # fmt: skip
 
 
+# Every case through offboard's entry point (offboard.cli.main: the function
+# `python -m offboard` exits with) in ONE interpreter, each with its own stderr and
+# exit code: an interpreter per case cost ~1 s of CPU each for the imports (about
+# 50 s of wall clock for the 25 cases on a loaded 2-core machine), and what is
+# checked (code, message, no run folder) is the same. The process path itself
+# (sys.exit of that code, no run folder) is checked by the key-file tests of
+# test_offboard_signing.py and by test_no_vehicle_is_exit_3_naming_the_port.
+_DRIVER = """
+import contextlib, io, json, sys
+from offboard.cli import main
+out = {}
+for key, argv in json.loads(sys.stdin.read()).items():
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        try:
+            rc = main(argv)
+        except SystemExit as e:  # argparse
+            rc = e.code
+    out[key] = (rc, err.getvalue())
+print(json.dumps(out))
+"""
+
+
 @pytest.fixture(scope="module")
 def rejected(tmp_path_factory):
-    """Run every bad case as its own offboard process, all at once (each only
-    parses and exits): name -> (returncode, stderr, log_dir)."""
+    """Run every bad case through offboard's entry point (each only parses and
+    exits): name -> (returncode, stderr, log_dir)."""
     tmp = tmp_path_factory.mktemp("bad_config")
     argvs = {}
     for name, (edit, vedit, _words) in CONFIG_CASES.items():
@@ -117,20 +142,16 @@ def rejected(tmp_path_factory):
                                    "--heartbeat-timeout-s", "0.5"]  # fmt: skip
     for name, (argv, _words) in CLI_CASES.items():
         argvs[f"cli:{name}"] = argv
-    procs = {}
-    for key, argv in argvs.items():
-        log_dir = tmp / key.replace(":", "_")
-        procs[key] = (subprocess.Popen(
-            offboard_cmd(*argv, log_dir=log_dir), cwd=REPO, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True,
-        ), log_dir)  # fmt: skip
-    out = {}
-    for key, (p, log_dir) in procs.items():
-        # a hang guard, not a speed bound: ~28 interpreters start at once (about 1 s of
-        # CPU each for the imports; one alone took 6 s of wall clock at load 10)
-        _o, err = p.communicate(timeout=300)
-        out[key] = (p.returncode, err, log_dir)
-    return out
+    log_dirs = {key: tmp / key.replace(":", "_") for key in argvs}
+    # offboard_cmd's arguments after "-m offboard": the port and the log folder
+    cases = {key: offboard_cmd(*argv, log_dir=log_dirs[key])[3:] for key, argv in argvs.items()}
+    p = subprocess.run(
+        [sys.executable, "-c", _DRIVER], cwd=REPO, input=json.dumps(cases),
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout.splitlines()[-1])  # the last line: a wrongly passing case prints
+    return {key: (rc, err, log_dirs[key]) for key, (rc, err) in res.items()}
 
 
 @pytest.mark.parametrize("name", list(CONFIG_CASES))
