@@ -92,3 +92,21 @@ def matched_flight(run_dir: Path, level: str) -> dict:
         "stamps": stamps,
         "effect_minus_stamp_s": [effect[s - s % 1000 if ms else s] - s * 1e-6 for s in stamps],
     }
+
+
+def check_scale(run_dir: Path, level: str, actual: bool = False) -> dict:
+    """A lockstep flight from hover (no impairment): the wrench the vehicle commanded
+    (``actual``: and its rotors produced) is the asked one within SCALE_TOL."""
+    m = matched_flight(run_dir, level)
+    # lockstep without impairment: every setpoint acts from the state's own time
+    assert max(abs(d) for d in m["effect_minus_stamp_s"]) < 1e-9
+    # the helix start from hover asks for more roll than the rotors have for a few
+    # ticks (motors, thrust_torque: ~0.4 s of the 2 s): the rest is compared
+    assert len(m["asked"]) >= 0.75 * m["n_fly"], (m["saturated"], m["n_fly"])
+    axes = 4 if level in ("motors", "thrust_torque") else 1
+    err = relative_errors(m["cmd"][:, :axes], m["asked"][:, :axes])
+    assert err.max() < SCALE_TOL, (level, err.max(axis=0))
+    if actual:  # ideal ESC: the rotor speeds one step later are the command
+        err_act = relative_errors(m["act_next"][:, :axes], m["asked"][:, :axes])
+        assert err_act.max() < SCALE_TOL, (level, err_act.max(axis=0))
+    return m

@@ -15,6 +15,7 @@ from quadcore.config import load_config
 from quadcore.scenario import load_scenario
 from tests.helpers import REPO, SimBridge
 from tests.integration.offboard_run import run_offboard, short_scenario, vertical_error_m
+from tests.integration.scale_check import check_scale
 from tools.closed_loop_mavlink_view import run_closed_loop_mavlink
 
 pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
@@ -22,16 +23,34 @@ pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 HOVER_START = ("--lockstep", "--start", "hover", "--start-mode", "offboard", "--end", "hold")
 
 
+HELIX_S = 8.0  # the climb and the x step disturbance at 4 s
+
+
+@pytest.fixture(scope="module")
+def helix_flight(tmp_path_factory):
+    """(controller, output) -> the lockstep flight of HELIX_S s of the paper helix
+    from hover, flown once for the module (lockstep is deterministic: the motors
+    flights serve two tests)."""
+    flights = {}
+
+    def fly(controller: str, output: str):
+        if (controller, output) not in flights:
+            tmp = tmp_path_factory.mktemp(f"{controller}_{output}")
+            sc = short_scenario(tmp, HELIX_S)
+            flights[controller, output] = sc, run_offboard(
+                "--controller", controller, "--output", output, "--scenario", str(sc),
+                *HOVER_START, "--no-figures", log_dir=tmp / "runs",
+            )  # fmt: skip
+        return flights[controller, output]
+
+    return fly
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("output", ["motors", "thrust_torque", "rates", "attitude"])
 @pytest.mark.parametrize("controller", ["ibs", "ibs_cf"])
-def test_each_controller_and_output_level_tracks_the_helix(tmp_path, controller, output):
-    # 8 s of the paper helix: the climb and the x step disturbance at 4 s.
-    sc = short_scenario(tmp_path, 8.0)
-    r = run_offboard(
-        "--controller", controller, "--output", output, "--scenario", str(sc), *HOVER_START,
-        "--no-figures", log_dir=tmp_path / "runs",
-    )  # fmt: skip
+def test_each_controller_and_output_level_tracks_the_helix(helix_flight, controller, output):
+    _sc, r = helix_flight(controller, output)
     assert r.rc == 0, r
     s = r.summary
     assert s["flight_ticks"] == 2000  # 8 s at 250 Hz, every state answered once
@@ -62,24 +81,26 @@ def test_each_controller_and_output_level_tracks_the_helix(tmp_path, controller,
     assert np.all(np.diff(vt) == 4000)
     for f in ("offboard.tlog", "config.yaml", "summary.json", "vehicle/truth.csv"):
         assert (r.run_dir / f).exists(), f
+    # cross-process scale on the bundled quad-X (tests/integration/test_offboard_scale.py
+    # has the other airframes): the force and moments applied are the asked ones
+    assert s["hover_thrust_norm"] == pytest.approx(22.0725 / 64.8, abs=1e-4)  # MPC_THR_HOVER
+    check_scale(r.run_dir, output)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["ibs", "ibs_cf"])
-def test_lockstep_mavlink_loop_reproduces_the_in_process_loop(tmp_path, controller):
-    r = run_offboard(
-        "--controller", controller, "--output", "motors", *HOVER_START, "--no-figures",
-        log_dir=tmp_path / "runs",
-    )  # fmt: skip
+def test_lockstep_mavlink_loop_reproduces_the_in_process_loop(helix_flight, controller):
+    """The motors flight of the test above against the in-process loop over the same
+    HELIX_S s (the y step at 10 s is the same mechanism on the other axis)."""
+    sc, r = helix_flight(controller, "motors")
     assert r.rc == 0, r
     t = r.ticks
     fly = [i for i, p in enumerate(t["phase"]) if p == "fly"]
     pos = np.array([[t[c][i] for c in ("x_m", "y_m", "z_m")] for i in fly])
     vehicle = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)
-    scenario = load_scenario(str(REPO / "configs/scenario/paper_helix.yaml"))
     params = load_controller_params(str(REPO / f"configs/controller/{controller}.yaml"))
-    ref = run_closed_loop_mavlink(vehicle, params, scenario)
-    assert pos.shape == ref.pos_enu.shape == (5000, 3)
+    ref = run_closed_loop_mavlink(vehicle, params, load_scenario(str(sc)))
+    assert pos.shape == ref.pos_enu.shape == (round(HELIX_S * 250), 3)
     # ticks.csv keeps 9 significant digits (5e-9 m at 5 m): well below 1e-6 m
     assert np.abs(pos - ref.pos_enu).max() < 1e-6
 

@@ -1,6 +1,7 @@
 """Cross-process scale: the force and moments the vehicle applied (its truth log)
 against what offboard's controller asked (ticks.csv U1..U4), within 1 %, for every
-output level, the plus airframe besides quad-X, a vehicle with an idle rotor speed
+output level, the plus airframe besides quad-X (quad-X itself on the helix flights of
+test_offboard_lockstep.py), a vehicle with an idle rotor speed
 (and an ideal ESC, so the actual rotor speeds are checked too), the MPC_THR_HOVER
 fallback, and a vehicle whose thrust coefficient differs from offboard's nominal one.
 
@@ -29,13 +30,12 @@ from quadcore.config import load_config
 from tests.helpers import REPO, SimBridge, free_udp_port
 from tests.integration.offboard_faults_common import offboard_config
 from tests.integration.offboard_run import run_offboard, short_scenario
-from tests.integration.scale_check import SCALE_TOL, matched_flight, relative_errors
+from tests.integration.scale_check import SCALE_TOL, check_scale
 from tests.integration.udp_proxy import UdpProxy
 
 HOVER_START = ("--lockstep", "--start", "hover", "--start-mode", "offboard", "--end", "hold")
 MSG_PARAM_VALUE = 22
 VEHICLES = {
-    "quad_x": ("px4_quad_x.yaml", {}),
     "plus": ("paper_plus.yaml", {}),
     # idle at 150 rad/s (thrust floor 1.8 N) and an ideal ESC: the actual rotor speeds
     # are the command, so the wrench the plant integrated is checked as well
@@ -52,30 +52,12 @@ def vehicle_file(tmp_path: Path, name: str) -> Path:
     return p
 
 
-def check_scale(run_dir: Path, level: str, actual: bool = False) -> dict:
-    m = matched_flight(run_dir, level)
-    # lockstep without impairment: every setpoint acts from the state's own time
-    assert max(abs(d) for d in m["effect_minus_stamp_s"]) < 1e-9
-    # the helix start from hover asks for more roll than the rotors have for a few
-    # ticks (motors, thrust_torque: ~0.4 s of the 2 s): the rest is compared
-    assert len(m["asked"]) >= 0.75 * m["n_fly"], (m["saturated"], m["n_fly"])
-    axes = 4 if level in ("motors", "thrust_torque") else 1
-    err = relative_errors(m["cmd"][:, :axes], m["asked"][:, :axes])
-    assert err.max() < SCALE_TOL, (level, err.max(axis=0))
-    if actual:  # ideal ESC: the rotor speeds one step later are the command
-        err_act = relative_errors(m["act_next"][:, :axes], m["asked"][:, :axes])
-        assert err_act.max() < SCALE_TOL, (level, err_act.max(axis=0))
-    return m
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("airframe", "level"),
     [
-        ("quad_x", "motors"),
-        ("quad_x", "thrust_torque"),
-        ("quad_x", "rates"),
-        ("quad_x", "attitude"),
+        # quad_x (the bundled default vehicle) at every level: checked on the 8 s
+        # helix flights of test_offboard_lockstep.py (both controllers), same checks
         ("plus", "motors"),
         ("plus", "thrust_torque"),
         ("plus", "rates"),
