@@ -34,11 +34,13 @@ GUIDED_SESSION = [
 ]
 
 
-@pytest.mark.parametrize("output", ["attitude", "rates"])
-def test_bundled_lockstep_session_through_guided(tmp_path, output):
+def test_bundled_lockstep_session_through_guided(tmp_path):
+    """The whole GUIDED session, attitude level. (The rates level from the ground
+    through the same session: test_external_lockstep_ardupilot_vehicle_from_the_ground;
+    the session's steps do not depend on the level.)"""
     sc = short_scenario(tmp_path, 3.0)
     r = run_offboard(
-        "--persona", "ardupilot", "--lockstep", "--controller", "ibs_cf", "--output", output,
+        "--persona", "ardupilot", "--lockstep", "--controller", "ibs_cf", "--output", "attitude",
         "--scenario", str(sc), "--no-figures", log_dir=tmp_path / "runs", timeout=240,
     )  # fmt: skip
     assert r.rc == 0, r

@@ -187,12 +187,8 @@ def _external_flight(tmp_path, action):
         f.close()
 
 
-def test_vehicle_killed_mid_flight_is_exit_6(tmp_path):
-    r = _external_flight(tmp_path, lambda vehicle: vehicle.kill())
-    assert r.rc == 6, r
-    assert "stopped talking" in r.stderr or "state stream stopped" in r.stderr
-    assert_complete_logs(r, 6)
-    assert r.summary["flight_ticks"] > 50
+# the vehicle killed mid-flight (exit 6, its message, complete logs):
+# test_offboard_logs.py::test_logs_complete_up_to_the_stop[error]
 
 
 def test_vehicle_failsafe_mode_change_is_exit_5(tmp_path):

@@ -73,6 +73,8 @@ def test_logs_complete_up_to_the_stop(tmp_path, how):
     if how == "error":  # detected after stale_abort_s (0.5 s) without a state
         assert 0.45 < t_stop - t_kill < 1.0, (t_stop, t_kill)
         assert "FAILED: the vehicle stopped talking" in ev  # and then total silence
+        assert "state stream stopped" in r.stderr or "stopped talking" in r.stderr, r
+        assert (r.run_dir / "config.yaml").exists()
     else:  # handled at the next tick
         assert 0.0 <= t_stop - t_kill < 0.3, (t_stop, t_kill)
     assert ev.rstrip().endswith("-> done")

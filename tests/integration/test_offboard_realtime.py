@@ -85,7 +85,12 @@ def test_short_real_time_flight(tmp_path):
 @pytest.mark.slow
 def test_sigterm_in_flight_ends_in_hold_with_complete_logs(tmp_path):
     log_dir = tmp_path / "runs"
-    cmd = offboard_cmd("--end", "hold", "--no-figures", log_dir=log_dir)
+    # from hover in OFFBOARD (the bundled vehicle airborne at the helix start): in
+    # flight within a second or two, without the takeoff the flight above covers
+    cmd = offboard_cmd(
+        "--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures",
+        log_dir=log_dir,
+    )  # fmt: skip
     proc = subprocess.Popen(
         cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
