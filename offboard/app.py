@@ -141,6 +141,8 @@ class OffboardApp:
         self.run_dir = run_dir
         self.log: RunLog | None = None
         self.vehicle_proc: VehicleProcess | None = None
+        # the bundled vehicle's (wall time, CPU time) as the FLY phase begins / ends
+        self._fly_vehicle_cpu: list[tuple[float, float] | None] = [None, None]
         # link state
         self.latest: StateSample | None = None
         self.latest_rx_s: float | None = None
@@ -537,6 +539,7 @@ class OffboardApp:
                         sched.align(ref, self.cfg.scheduler.align_margin_s, wake)
                         aligned_at = wake
                 self._tick(k, deadline, wake)
+                self._note_vehicle_cpu()
                 self._report_session_events()
             self._maybe_flush()
 
@@ -570,6 +573,7 @@ class OffboardApp:
             ):
                 now = self.clock.now_s()
                 self._tick(self.k_lockstep, now, now)
+                self._note_vehicle_cpu()
                 self.last_answered_usec = s.time_usec
                 self.k_lockstep += 1
                 self._report_session_events()
@@ -608,6 +612,7 @@ class OffboardApp:
             if code is ExitCode.NO_VEHICLE:
                 reason = self._no_vehicle_message()
         finally:
+            self._note_vehicle_cpu(end=True)
             if self.vehicle_proc is not None:
                 rc = self.vehicle_proc.stop()
                 self._event(f"bundled vehicle stopped (exit code {rc})")
@@ -621,6 +626,7 @@ class OffboardApp:
             summary["wall_s"] = self.clock.now_s() - self._t_start
             summary["flight_wall_s"] = self._flight_wall_s()
             summary["flight_cpu_offboard_s"] = self._fly_cpu[1] - self._fly_cpu[0]
+            summary.update(self._vehicle_flight_cpu())
             ru_self = resource.getrusage(resource.RUSAGE_SELF)
             ru_child = resource.getrusage(resource.RUSAGE_CHILDREN)
             summary["cpu_offboard_s"] = ru_self.ru_utime + ru_self.ru_stime
@@ -640,6 +646,32 @@ class OffboardApp:
                     except Exception as exc:  # figures are a bonus, never fatal
                         self.print(f"offboard: figures skipped: {exc}")
         return RunResult(code, reason, self.run_dir, summary)
+
+    def _note_vehicle_cpu(self, end: bool = False) -> None:
+        """The bundled vehicle's CPU time after the first FLY tick and after the
+        first tick past the FLY phase (or at the end of the loop, ``end``): its CPU
+        share while flying, measured from outside it (summary.json
+        ``flight_cpu_vehicle_s`` over ``flight_cpu_vehicle_window_s``). One read of
+        /proc/PID/stat at each end of the flight, after the tick's send."""
+        v, fly = self.vehicle_proc, self._fly_vehicle_cpu
+        if v is None or self._fly_wall[0] is None or fly[1] is not None:
+            return
+        if fly[0] is None:
+            if end:
+                return
+            cpu = v.cpu_s()
+            if cpu is not None:
+                fly[0] = (self.clock.now_s(), cpu)
+        elif end or self.session.phase is not Phase.FLY:
+            cpu = v.cpu_s()
+            if cpu is not None:
+                fly[1] = (self.clock.now_s(), cpu)
+
+    def _vehicle_flight_cpu(self) -> dict:
+        a, b = self._fly_vehicle_cpu
+        if a is None or b is None:
+            return {"flight_cpu_vehicle_s": None, "flight_cpu_vehicle_window_s": None}
+        return {"flight_cpu_vehicle_s": b[1] - a[1], "flight_cpu_vehicle_window_s": b[0] - a[0]}
 
     def _flight_wall_s(self) -> float:
         """Wall time between the first and the last FLY tick."""

@@ -64,6 +64,17 @@ def vehicle_command(
     return cmd
 
 
+def process_cpu_s(pid: int) -> float | None:
+    """CPU time [s] (user + system, every thread) process ``pid`` has used so far,
+    from /proc/PID/stat; None where there is no /proc or the process is gone.
+    Resolution: one clock tick (SC_CLK_TCK, usually 10 ms)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def can_separate_cpus() -> bool:
     """Linux, and this process may use at least two CPUs."""
     return hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= 2
@@ -137,6 +148,10 @@ class VehicleProcess:
 
     def exited(self) -> int | None:
         return self.proc.poll()
+
+    def cpu_s(self) -> float | None:
+        """CPU time the vehicle has used so far (None once it has exited)."""
+        return process_cpu_s(self.proc.pid) if self.proc.poll() is None else None
 
     def log_tail(self, n: int = 15) -> str:
         try:

@@ -1,48 +1,120 @@
-"""offboard measurements for tools/bench.py (section ``offboard``): real time at
-250 and 500 Hz, and the lockstep paper scenario, each a whole ``offboard`` run.
-Run through ``python -m tools.bench --only offboard`` on an idle machine.
+"""offboard measurements for tools/bench.py (section ``offboard``): whole
+``offboard`` runs against the bundled vehicle, each a fresh pair of processes.
 
-Each case runs ``python -m offboard`` against the bundled vehicle started
-airborne in OFFBOARD at the helix start (no takeoff), so the figures are those
-of the 20 s flight phase (``timing_flight`` of the run's summary.json).
-Targets (issue 4): real time 250 Hz - achieved rate within 0.2 %, lateness
-p99 <= 1 ms, controller + I/O per tick <= 200 us, end-to-end latency p50 <=
-0.5 ms; lockstep - the 20 s scenario at 250 Hz in <= 2.5 s of wall time.
+- real time at 250 and 500 Hz: the vehicle started airborne in OFFBOARD at the
+  helix start (no takeoff), so the figures are those of the flight phase
+  (``timing_flight`` of the run's summary.json): rate, tick lateness, state
+  age, controller + I/O, end-to-end latency (offboard's estimate and, where the
+  vehicle reports it, the vehicle's own measurement), and both processes' CPU
+  share while flying (offboard reads the vehicle's /proc/PID/stat as the FLY
+  phase begins and ends: ``flight_cpu_vehicle_s``), with the vehicle's physics
+  lateness over its whole run (airborne from its first step);
+- lockstep: the whole command ``offboard --lockstep --no-figures`` as a user
+  runs it (start on the ground, takeoff, the 20 s paper flight, landing),
+  timed from the start of the process to its exit, with its flight phase's
+  real-time factor.
 """
 
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-BASE = ["--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures"]
-CASES = {
-    "realtime_250hz": [],
-    "realtime_500hz": ["--rate-hz", "500"],
-    "lockstep_250hz": ["--lockstep"],
-}
+FLIGHT_ONLY = ["--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures"]
+STATS_PREFIX = "sim_bridge: stats "
 
 
 def free_port() -> int:
-    import socket
-
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
-def run_case(extra: list[str], controller: str, output: str) -> dict:
+def run_offboard(args: list[str]) -> dict:
+    """``python -m offboard`` with ``args`` (plus a free port and a temporary log
+    folder): its summary.json, the bundled vehicle's statistics (its last stats
+    line) and the command's wall time from process start to exit."""
     with tempfile.TemporaryDirectory() as d:
-        cmd = [
-            sys.executable, "-m", "offboard", "--udp", str(free_port()), "--log-dir", d,
-            "--controller", controller, "--output", output, *BASE, *extra,
-        ]  # fmt: skip
+        cmd = [sys.executable, "-m", "offboard", "--udp", str(free_port()), "--log-dir", d, *args]
+        t0 = time.monotonic()
         p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+        wall = time.monotonic() - t0
         runs = list(Path(d).glob("*/summary.json"))
         if p.returncode != 0 or not runs:
-            raise RuntimeError(f"offboard failed ({p.returncode}):\n{p.stdout}\n{p.stderr}")
-        return json.loads(runs[0].read_text())
+            print(p.stdout, p.stderr, sep="\n", file=sys.stderr)
+            last = [ln for ln in (p.stdout + p.stderr).splitlines() if ln.strip()][-1:]
+            raise RuntimeError(f"offboard exit {p.returncode}: {' '.join(last)}")
+        vlog = runs[0].parent / "vehicle.log"
+        stats = [ln for ln in vlog.read_text().splitlines() if ln.startswith(STATS_PREFIX)]
+        return {
+            "summary": json.loads(runs[0].read_text()),
+            "vehicle_stats": json.loads(stats[-1][len(STATS_PREFIX) :]) if stats else {},
+            "command_wall_s": wall,
+        }
+
+
+def _pct(num: float | None, den: float | None) -> float | None:
+    return 100.0 * num / den if num is not None and den else None
+
+
+def figures(run: dict) -> dict:
+    """The bench's figures of one offboard run (real time or lockstep)."""
+    s, v = run["summary"], run["vehicle_stats"]
+    t = s["timing_flight"]
+    e = s.get("e2e_latency") or {}  # offboard's estimate beside the vehicle's measurement
+    return {
+        "achieved_rate_hz": t["achieved_rate_hz"],
+        "rate_error_pct": 100 * (t["achieved_rate_hz"] / t["target_rate_hz"] - 1),
+        "tick_lateness_ms": {
+            "p50": t["lateness_p50_ms"],
+            "p99": t["lateness_p99_ms"],
+            "max": t["lateness_max_ms"],
+        },
+        "overruns": t["overruns"],
+        "controller_plus_io_us": {"p50": t["compute_p50_us"], "p99": t["compute_p99_us"]},
+        "state_age_p50_ms": t["state_age_p50_ms"],
+        "e2e_estimate_ms": {"p50": t["e2e_latency_p50_ms"], "p99": t["e2e_latency_p99_ms"]},
+        "e2e_vehicle_measured_ms": {
+            "p50": e.get("measured_p50_ms"),
+            "p99": e.get("measured_p99_ms"),
+            "clock": e.get("measured_clock"),
+        },
+        "flight_time_s": s["flight_time_s"],
+        "flight_wall_s": s["flight_wall_s"],
+        "flight_real_time_factor": s["flight_time_s"] / s["flight_wall_s"]
+        if s["flight_wall_s"]
+        else None,
+        "offboard_cpu_share_flying_pct": _pct(s["flight_cpu_offboard_s"], s["flight_wall_s"]),
+        "vehicle_cpu_share_flying_pct": _pct(
+            s.get("flight_cpu_vehicle_s"), s.get("flight_cpu_vehicle_window_s")
+        ),
+        "vehicle_physics_lateness_ms": {
+            "p50": v.get("lateness_p50_ms"),
+            "p99": v.get("lateness_p99_ms"),
+            "max": v.get("lateness_max_ms"),
+        },
+        "vehicle_lockstep_integrate_us_per_period": 1e6
+        * v["lockstep_integrate_s"]
+        / v["lockstep_steps"]
+        if v.get("lockstep_steps")
+        else None,
+        "tracking_rmse_m": s["tracking_rmse_m"],
+        "command_wall_s": run["command_wall_s"],
+    }
+
+
+def realtime_flight(scenario: Path, rate_hz: float) -> dict:
+    """IBS-CF at the motors level in real time, flight phase only."""
+    args = ["--controller", "ibs_cf", "--output", "motors", *FLIGHT_ONLY]
+    return figures(run_offboard([*args, "--rate-hz", f"{rate_hz:g}", "--scenario", str(scenario)]))
+
+
+def lockstep_whole_command() -> dict:
+    """``offboard --lockstep --no-figures`` (the configured defaults otherwise)."""
+    return figures(run_offboard(["--lockstep", "--no-figures"]))

@@ -1,9 +1,8 @@
 """sim_bridge measurements for tools/bench.py (section ``vehicle``): real-time
-CPU share and physics lateness with ODOMETRY at 250 Hz, and the lockstep
-real-time factor with a minimal 250 Hz client.
-
-Targets (issue 3): <= 40 % of one core, lateness p99 <= 1 ms on an idle machine,
-lockstep >= 10x real time. Run through ``python -m tools.bench --only vehicle``.
+CPU share and physics lateness with ODOMETRY at 250 Hz while the vehicle sits
+disarmed on the ground (the vehicle's CPU share while it flies is measured by the
+``offboard`` section), and the lockstep real-time factor with a minimal 250 Hz
+client. Run through ``python -m tools.bench --only vehicle``.
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from offboard.vehicle_process import LOCKSTEP_SPIN_S  # noqa: E402
+from offboard.vehicle_process import LOCKSTEP_SPIN_S, process_cpu_s  # noqa: E402
 from sim_bridge.lockstep_client import LockstepClient  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -44,11 +43,6 @@ def _start(api_port: int, *extra: str) -> subprocess.Popen:
     return p
 
 
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _stop(p: subprocess.Popen) -> dict:
     p.send_signal(signal.SIGINT)
     _out, err = p.communicate(timeout=10)
@@ -57,14 +51,17 @@ def _stop(p: subprocess.Popen) -> dict:
 
 
 def bench_realtime(seconds: float) -> dict:
+    """The vehicle on the ground, disarmed, streaming at its default rates with
+    ODOMETRY raised to 250 Hz, for ``seconds`` after one second of settling."""
     port = _free_port()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
-    sock.settimeout(0.01)
+    sock.settimeout(10.0)  # the first datagram: the vehicle may start slowly under load
     mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
     mav.robust_parsing = True
     p = _start(port)
     data, peer = sock.recvfrom(65535)
+    sock.settimeout(0.01)
     sock.sendto(M.MAVLink_command_long_message(1, 1, 511, 0, 331, 4000, 0, 0, 0, 0, 0)
                 .pack(mav), peer)  # fmt: skip  # ODOMETRY at 250 Hz
     n_odo = 0
@@ -74,22 +71,24 @@ def bench_realtime(seconds: float) -> dict:
             sock.recvfrom(65535)
         except TimeoutError:
             pass
-    cpu0, wall0 = _cpu_s(p.pid), time.monotonic()
+    cpu0, wall0 = process_cpu_s(p.pid), time.monotonic()
     while time.monotonic() - wall0 < seconds:
         try:
             data, _ = sock.recvfrom(65535)
         except TimeoutError:
             continue
         n_odo += sum(m.get_type() == "ODOMETRY" for m in mav.parse_buffer(data) or [])
-    cpu1, wall1 = _cpu_s(p.pid), time.monotonic()
+    cpu1, wall1 = process_cpu_s(p.pid), time.monotonic()
     stats = _stop(p)
     sock.close()
     return {
-        "cpu_share_of_one_core": round((cpu1 - cpu0) / (wall1 - wall0), 3),
+        "cpu_share_pct": 100 * (cpu1 - cpu0) / (wall1 - wall0),
         "odometry_rate_hz": round(n_odo / (wall1 - wall0), 1),
-        "physics_lateness_p50_ms": round(stats["lateness_p50_ms"], 3),
-        "physics_lateness_p99_ms": round(stats["lateness_p99_ms"], 3),
-        "physics_lateness_max_ms": round(stats["lateness_max_ms"], 3),
+        "physics_lateness_ms": {
+            "p50": stats["lateness_p50_ms"],
+            "p99": stats["lateness_p99_ms"],
+            "max": stats["lateness_max_ms"],
+        },
         "overruns": stats["overruns"],
         "physics_steps": stats["physics_steps"],
     }
@@ -131,12 +130,14 @@ def bench_lockstep(steps: int, only_odometry: bool, separate_cpus: bool = True) 
         os.sched_setaffinity(0, set(cpus))
     return {
         "separate_cpus": pin,
-        "vehicle_wait_s": stats["lockstep_wait_s"],
-        "vehicle_integrate_s": stats["lockstep_integrate_s"],
         "other_streams": "off" if only_odometry else "default rates",
         "lockstep_steps": steps,
         "sim_time_s": sim_s,
-        "wall_time_s": round(wall, 3),
-        "real_time_factor": round(sim_s / wall, 2),
-        "exchanges_per_s": round(steps / wall, 1),
+        "wall_time_s": wall,
+        "real_time_factor": sim_s / wall,
+        "period_us": 1e6 * wall / steps,
+        "vehicle_integrate_us_per_period": 1e6
+        * stats["lockstep_integrate_s"]
+        / stats["lockstep_steps"],
+        "vehicle_wait_us_per_period": 1e6 * stats["lockstep_wait_s"] / stats["lockstep_steps"],
     }

@@ -8,7 +8,8 @@ the latency compensator's copy of eqs 1-3, the vehicle's expanded frame
 conversion, both ends of the MAVLink wire), the mutant changes every copy, as
 the misunderstanding would: tests that compare copies with each other
 (:data:`COPY_ORACLES`) are deselected by default, so that the physics,
-protocol and law tests must catch it on their own.
+protocol and law tests must catch it on their own. The plain-Python baselines
+of tools/bench_plain.py are left unmutated: their copy tests are oracles too.
 
 ``hints`` are the test files (or node ids) most likely to kill the mutant; the
 tool runs them first and the whole fast tier only if the mutant survives them.
@@ -44,6 +45,8 @@ COPY_ORACLES = (
     "tests/unit/test_fast_paths.py::test_attitude_control_is_one_p_per_axis",
     "tests/unit/test_bench.py::test_numpy_plant_is_the_same_model",
     "tests/unit/test_bench.py::test_numpy_controller_is_the_same_law",
+    "tests/unit/test_bench.py::test_plain_plant_is_the_same_model",
+    "tests/unit/test_bench.py::test_plain_controller_is_the_same_law",
     "tests/unit/test_fc_loops.py::test_vehicle_state_ned_matches_the_rotation_helpers",
     "tests/integration/test_offboard_lockstep.py::"
     "test_lockstep_mavlink_loop_reproduces_the_in_process_loop",
