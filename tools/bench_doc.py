@@ -152,11 +152,12 @@ def _rotorpy(page: Page) -> list[str]:
     out = [
         "## RotorPy, as shipped and at equal integration work",
         "",
-        f"RotorPy {page.val((*r, 'rotorpy_version'))}, hover, one step of our physics period"
-        " each. As shipped, `Multirotor.step` calls scipy's adaptive solve_ivp per step;",
-        "the equal-work row drives its dynamics function (`_s_dot_fn`, what it hands",
-        "solve_ivp) with the same fixed-step RK4 as ours, so that ratio compares",
-        "implementations and the shipped one adds the integrator's extra evaluations.",
+        f"RotorPy {page.val((*r, 'rotorpy_version'))}, no drag, rotor commands wobbling"
+        " around hover as in flight, one step of our physics period per call. As shipped,",
+        "`Multirotor.step` calls scipy's adaptive solve_ivp each step; the equal-work",
+        "row drives its dynamics function (`_s_dot_fn`, what it hands solve_ivp) with",
+        "the same fixed-step RK4 as ours, so that ratio compares implementations, and",
+        "the shipped one adds the adaptive integrator's extra evaluations.",
         "",
         "| plant | us per step | dynamics evaluations per step | real-time factor |",
         "|---|---|---|---|",
@@ -225,14 +226,14 @@ def _latency(page: Page) -> list[str]:
         out += [
             f"| total | {page.agg((*fl, 'total_ms'))} ms |",
             "",
-            "Estimate p50 over the floor: "
-            f"{page.agg((*fl, 'estimate_p50_over_floor_250hz'))} at the lower rate, "
-            f"{page.agg((*fl, 'estimate_p50_over_floor_500hz'))} at the higher; the",
-            "vehicle's measurement over the floor: "
+            "p50 over the floor, offboard's estimate: "
+            f"{page.agg((*fl, 'estimate_p50_over_floor_250hz'))} (`realtime_250hz`), "
+            f"{page.agg((*fl, 'estimate_p50_over_floor_500hz'))} (`realtime_500hz`); the",
+            "vehicle's measurement: "
             f"{page.agg((*fl, 'measured_p50_over_floor_250hz'))} and "
-            f"{page.agg((*fl, 'measured_p50_over_floor_500hz'))}. Most of the difference",
-            "is the state waiting for offboard's next tick (state age) and each process",
-            "waking from its sleep.",
+            f"{page.agg((*fl, 'measured_p50_over_floor_500hz'))}. The state age column is",
+            "the part of it a state waits for offboard's next tick; the rest above the",
+            "floor is the processes waking from their sleeps and being scheduled.",
         ]
     return [*out, ""]
 
@@ -291,8 +292,8 @@ def _machine(page: Page) -> list[str]:
     out = [
         f"Written by `{page.val(('command',))}`, started {page.val(('started_utc',))} UTC,"
         f" finished {page.val(('finished_utc',))} UTC ({page.val(('wall_s',), '.0f')} s in"
-        f" all): {page.val(('runs_requested',))} runs of the whole benchmark in"
-        f" {page.val(('mode',))} mode, each a fresh process.",
+        f" all). Runs of the whole benchmark: {page.val(('runs_requested',))}, each a fresh"
+        f" process, in {page.val(('mode',))} mode.",
         "",
         f"Machine: {page.val((*m, 'cpus'))} CPUs ({page.val((*m, 'cpu_model'))}), kernel "
         f"{page.val((*m, 'kernel'))}, Python {page.val((*m, 'python'))}, numpy "

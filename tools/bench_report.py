@@ -58,7 +58,7 @@ def aggregate(values: list[Any]) -> Any:
             k: aggregate([v.get(k) if isinstance(v, dict) else None for v in values]) for k in keys
         }
     runs = [None if v is _MISSING else v for v in values]
-    if present and all(_is_num(v) or v is None for v in present):
+    if not present or all(_is_num(v) or v is None for v in present):
         nums = [v for v in runs if _is_num(v)]
         if not nums:
             return {"median_of_runs": None, "min_of_runs": None, "max_of_runs": None, "runs": runs}
@@ -147,7 +147,9 @@ _MARK_RE = re.compile("\x00(\\d+)\x01")
 KEY = "key"  # the spec of a piece that is a JSON key, not a value
 
 
-def format_value(v: Any, spec: str = ".3g") -> str:
+def format_value(v: Any, spec: str = "s3") -> str:
+    """``spec`` "sN": N significant digits without an exponent (3 -> 0.0123, 12.3,
+    1234); any other spec is Python's format spec."""
     if v is None:
         return "n/a"
     if isinstance(v, bool):
@@ -155,6 +157,11 @@ def format_value(v: Any, spec: str = ".3g") -> str:
     if isinstance(v, str):
         return v
     if isinstance(v, int | float):
+        if spec.startswith("s") and spec[1:].isdigit():
+            if isinstance(v, int) or v == 0 or not math.isfinite(v):
+                return str(v)
+            decimals = int(spec[1:]) - 1 - math.floor(math.log10(abs(v)))
+            return f"{v:.{max(0, decimals)}f}"
         return format(v, spec)
     return str(v)
 
@@ -169,7 +176,7 @@ class Page:
         self.data = data
         self.pieces: list[tuple[tuple, str, str]] = []  # (path, spec, text)
 
-    def val(self, path: tuple, spec: str = ".3g") -> str:
+    def val(self, path: tuple, spec: str = "s3") -> str:
         text = format_value(get_path(self.data, path), spec)
         self.pieces.append((tuple(path), spec, text))
         return f"\x00{len(self.pieces) - 1}\x01"
@@ -179,7 +186,7 @@ class Page:
         self.pieces.append((tuple(path), KEY, str(path[-1])))
         return f"\x00{len(self.pieces) - 1}\x01"
 
-    def agg(self, path: tuple, spec: str = ".3g") -> str:
+    def agg(self, path: tuple, spec: str = "s3") -> str:
         """An aggregated number: median, and [min..max] when the runs differ."""
         d = get_path(self.data, path)
         if not is_agg_number(d):
@@ -230,17 +237,17 @@ def _render(page: Page, path: tuple, lines: list[str], ind: str) -> None:
         p = (*path, k)
         name = page.key(p) + " " * max(0, 40 - len(k))
         if is_agg_number(v):
-            lines.append(f"{ind}{name} {page.agg(p, '.4g')}")
+            lines.append(f"{ind}{name} {page.agg(p, 's4')}")
         elif isinstance(v, dict) and "median" in v and is_agg_number(v["median"]):
             extra = ""
             if is_agg_number(v.get("p25")) and is_agg_number(v.get("p75")):
                 extra = (
-                    f"  (within run p25..p75 {page.val((*p, 'p25', 'median_of_runs'), '.4g')}.."
-                    f"{page.val((*p, 'p75', 'median_of_runs'), '.4g')})"
+                    f"  (within run p25..p75 {page.val((*p, 'p25', 'median_of_runs'), 's4')}.."
+                    f"{page.val((*p, 'p75', 'median_of_runs'), 's4')})"
                 )
             if is_agg_number(v.get("p99")):
-                extra += f"  p99 {page.agg((*p, 'p99'), '.4g')}"
-            lines.append(f"{ind}{name} {page.agg((*p, 'median'), '.4g')}{extra}")
+                extra += f"  p99 {page.agg((*p, 'p99'), 's4')}"
+            lines.append(f"{ind}{name} {page.agg((*p, 'median'), 's4')}{extra}")
         elif isinstance(v, dict) and set(v) == {"runs"}:
             lines.append(f"{ind}{name} differs by run: " + ", ".join(
                 page.val((*p, "runs", i)) for i in range(len(v["runs"]))
@@ -249,4 +256,4 @@ def _render(page: Page, path: tuple, lines: list[str], ind: str) -> None:
             lines.append(f"{ind}{page.key(p)}:")
             _render(page, p, lines, ind + "  ")
         else:
-            lines.append(f"{ind}{name} {page.val(p, '.4g')}")
+            lines.append(f"{ind}{name} {page.val(p, 's4')}")

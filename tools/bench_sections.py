@@ -380,7 +380,12 @@ def bench_udp(q: bool) -> dict:
     finally:
         for p, port in ((echo, p_echo), (resp, p_resp)):
             sock.sendto(b"quit", ("127.0.0.1", port))
-            p.wait(timeout=5)
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        sock.close()
     pct = lambda v, x: float(np.percentile(v, x))  # noqa: E731
     r = {
         "raw_udp_rtt_us": {**summary(raw, 1e6), "p99": pct(raw, 99) * 1e6},

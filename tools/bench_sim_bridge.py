@@ -44,10 +44,18 @@ def _start(api_port: int, *extra: str) -> subprocess.Popen:
 
 
 def _stop(p: subprocess.Popen) -> dict:
+    """SIGINT, then the statistics the vehicle prints as it stops."""
     p.send_signal(signal.SIGINT)
     _out, err = p.communicate(timeout=10)
     line = [ln for ln in err.splitlines() if ln.startswith("sim_bridge: stats ")][-1]
     return json.loads(line.split("sim_bridge: stats ", 1)[1])
+
+
+def _kill(p: subprocess.Popen) -> None:
+    """After a failure: the vehicle never outlives the measurement."""
+    if p.poll() is None:
+        p.kill()
+        p.communicate()
 
 
 def bench_realtime(seconds: float) -> dict:
@@ -60,27 +68,30 @@ def bench_realtime(seconds: float) -> dict:
     mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
     mav.robust_parsing = True
     p = _start(port)
-    data, peer = sock.recvfrom(65535)
-    sock.settimeout(0.01)
-    sock.sendto(M.MAVLink_command_long_message(1, 1, 511, 0, 331, 4000, 0, 0, 0, 0, 0)
-                .pack(mav), peer)  # fmt: skip  # ODOMETRY at 250 Hz
-    n_odo = 0
-    end = time.monotonic() + 1.0  # settle, then count only what arrives in the window
-    while time.monotonic() < end:
-        try:
-            sock.recvfrom(65535)
-        except TimeoutError:
-            pass
-    cpu0, wall0 = process_cpu_s(p.pid), time.monotonic()
-    while time.monotonic() - wall0 < seconds:
-        try:
-            data, _ = sock.recvfrom(65535)
-        except TimeoutError:
-            continue
-        n_odo += sum(m.get_type() == "ODOMETRY" for m in mav.parse_buffer(data) or [])
-    cpu1, wall1 = process_cpu_s(p.pid), time.monotonic()
-    stats = _stop(p)
-    sock.close()
+    try:
+        data, peer = sock.recvfrom(65535)
+        sock.settimeout(0.01)
+        sock.sendto(M.MAVLink_command_long_message(1, 1, 511, 0, 331, 4000, 0, 0, 0, 0, 0)
+                    .pack(mav), peer)  # fmt: skip  # ODOMETRY at 250 Hz
+        n_odo = 0
+        end = time.monotonic() + 1.0  # settle, then count only what arrives in the window
+        while time.monotonic() < end:
+            try:
+                sock.recvfrom(65535)
+            except TimeoutError:
+                pass
+        cpu0, wall0 = process_cpu_s(p.pid), time.monotonic()
+        while time.monotonic() - wall0 < seconds:
+            try:
+                data, _ = sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            n_odo += sum(m.get_type() == "ODOMETRY" for m in mav.parse_buffer(data) or [])
+        cpu1, wall1 = process_cpu_s(p.pid), time.monotonic()
+        stats = _stop(p)
+    finally:
+        _kill(p)
+        sock.close()
     return {
         "cpu_share_pct": 100 * (cpu1 - cpu0) / (wall1 - wall0),
         "odometry_rate_hz": round(n_odo / (wall1 - wall0), 1),
@@ -110,24 +121,27 @@ def bench_lockstep(steps: int, only_odometry: bool, separate_cpus: bool = True) 
     )
     spin = ["--lockstep-spin-s", repr(LOCKSTEP_SPIN_S)] if pin else []
     p = _start(port, "--lockstep", "--start", "hover", *spin)
-    if pin:
-        os.sched_setaffinity(p.pid, {cpus[-1]})
-        os.sched_setaffinity(0, {cpus[0]})
-    q = [1.0, 0.0, 0.0, 0.0]
-    odom = client.wait_odometry()
-    if only_odometry:
-        for msg_id in STREAMS_OFF:
-            client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1)
-    t0 = time.monotonic()
-    for _ in range(steps):
-        client.attitude_target(odom, q, HOVER_THRUST)
+    try:
+        if pin:
+            os.sched_setaffinity(p.pid, {cpus[-1]})
+            os.sched_setaffinity(0, {cpus[0]})
+        q = [1.0, 0.0, 0.0, 0.0]
         odom = client.wait_odometry()
-    wall = time.monotonic() - t0
-    sim_s = odom.time_usec * 1e-6
-    client.close()
-    stats = _stop(p)
-    if pin:
-        os.sched_setaffinity(0, set(cpus))
+        if only_odometry:
+            for msg_id in STREAMS_OFF:
+                client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1)
+        t0 = time.monotonic()
+        for _ in range(steps):
+            client.attitude_target(odom, q, HOVER_THRUST)
+            odom = client.wait_odometry()
+        wall = time.monotonic() - t0
+        sim_s = odom.time_usec * 1e-6
+        stats = _stop(p)
+    finally:
+        client.close()
+        _kill(p)
+        if pin:
+            os.sched_setaffinity(0, set(cpus))
     return {
         "separate_cpus": pin,
         "other_streams": "off" if only_odometry else "default rates",

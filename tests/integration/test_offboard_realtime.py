@@ -51,6 +51,12 @@ def test_short_real_time_flight(tmp_path):
     stats_line = (r.run_dir / "vehicle.log").read_text().rsplit("sim_bridge: stats ", 1)[1]
     vstats = json.loads(stats_line.splitlines()[0])
     assert vstats["setpoint_apply_delay_p50_ms"] == 0.0, vstats
+    # the vehicle's CPU time over the flight phase, read by offboard from its /proc at
+    # the flight's two ends: a window of the flight's length (it closes on the tick
+    # after the last FLY tick), and less than the vehicle's whole run (start-up too)
+    window, fly_cpu = s["flight_cpu_vehicle_window_s"], s["flight_cpu_vehicle_s"]
+    assert abs(window - s["flight_wall_s"]) < 0.1, s
+    assert 0.0 < fly_cpu < s["cpu_vehicle_s"], s
 
 
 def test_sigterm_in_flight_ends_in_hold_with_complete_logs(tmp_path):
