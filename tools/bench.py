@@ -240,7 +240,7 @@ def run_many(names: list[str], quick: bool, runs: int, out: Path) -> list[dict]:
     """``runs`` fresh processes (``--run-one``), one after the other."""
     results = []
     for i in range(1, runs + 1):
-        path = out / f"run{i}.json"
+        path = (out / f"run{i}.json").resolve()
         path.unlink(missing_ok=True)
         cmd = [
             sys.executable,

@@ -208,6 +208,25 @@ def _latency(page: Page) -> list[str]:
             f"{page.agg((*p, 'e2e_vehicle_measured_ms', 'p99'))} | "
             f"{page.agg((*p, 'state_age_p50_ms'))} |"
         )
+    out += [
+        "",
+        "Both processes' CPU share over the same flights (offboard's own CPU time, and",
+        "the vehicle's read from its /proc/PID/stat as the flight phase begins and",
+        "ends), with the vehicle's physics lateness over its whole run (airborne from",
+        "its first step):",
+        "",
+        "| rate | offboard CPU, % of a core | vehicle CPU, % of a core | vehicle physics"
+        " lateness p99, ms |",
+        "|---|---|---|---|",
+    ]
+    for rate in (RT250, RT500):
+        if _has(page, "offboard", rate):
+            p = (*o, rate)
+            out.append(
+                f"| {page.key(p)} | {page.agg((*p, 'offboard_cpu_share_flying_pct'))} | "
+                f"{page.agg((*p, 'vehicle_cpu_share_flying_pct'))} | "
+                f"{page.agg((*p, 'vehicle_physics_lateness_ms', 'p99'))} |"
+            )
     fl = ("aggregate", "comparisons", "e2e_floor")
     if get_path(page.data, fl):
         out += [
