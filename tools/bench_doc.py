@@ -88,18 +88,27 @@ def _targets(page: Page) -> list[str]:
     ]
     for i, t in enumerate(page.data["targets"]):
         p = ("targets", i)
-        verdict = "met" if t["met"] else f"**{page.val((*p, 'verdict'))}**"
+        verdict = page.val((*p, "verdict"))
         if t["runs_measured"]:
-            spread = f"{page.val((*p, 'median_of_runs'))} [{page.val((*p, 'min_of_runs'))}.." + (
-                f"{page.val((*p, 'max_of_runs'))}]"
-            )
+            lo, hi = page.val((*p, "min_of_runs")), page.val((*p, "max_of_runs"))
+            spread = f"{page.val((*p, 'median_of_runs'))} [{lo}..{hi}]"
             worst = page.val((*p, "worst"))
-            if not t["met"] and t["runs_missed"]:
-                verdict += (
-                    f" in {page.val((*p, 'runs_missed'))} of {page.val((*p, 'runs_measured'))}"
+            whys = []
+            if t["runs_missed"]:
+                whys.append(
+                    f"missed in {page.val((*p, 'runs_missed'))} of "
+                    f"{page.val((*p, 'runs_measured'))} measured runs"
                 )
+            if t["runs_measured"] < t["runs_total"]:
+                whys.append(
+                    f"measured in {page.val((*p, 'runs_measured'))} of "
+                    f"{page.val((*p, 'runs_total'))} runs"
+                )
+            if not t["met"]:
+                verdict = f"**{verdict}**: " + "; ".join(whys)
         else:
             spread = worst = "not measured"
+            verdict = f"**{verdict}**"
         out.append(
             f"| {page.val((*p, 'what'))} | {page.val((*p, 'issue'))} | {page.val((*p, 'op'))} "
             f"{page.val((*p, 'limit'), 'g')} {page.val((*p, 'unit'))} | {spread} | {worst} | "

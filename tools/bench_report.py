@@ -122,14 +122,13 @@ def judge(target: Target, runs: list[dict]) -> dict:
     measured = len(nums)
     if measured == 0:
         verdict = "not measured"
-    elif measured < len(runs):
-        verdict = "not met (not measured in every run)"
-    else:
-        verdict = "met" if all(ok) else "not met"
+    else:  # a run that did not measure it cannot show it met
+        verdict = "met" if measured == len(runs) and all(ok) else "not met"
     return {
         **asdict(target),
         "path": list(target.path),
         "runs": values,
+        "runs_total": len(runs),
         "runs_measured": measured,
         "runs_missed": sum(not x for x in ok),
         "median_of_runs": statistics.median(nums) if nums else None,

@@ -153,7 +153,7 @@ def test_a_target_missed_in_one_run_is_shown_missed_with_the_worst_value():
     assert t[share, "3"]["met"] and t[share, "3"]["limit"] == 40  # 17..19 % in the runs
     assert not t[share, "16"]["met"] and t[share, "16"]["worst"] == 19.0  # limit 15 %
     row = next(ln for ln in performance_doc(res)[0].splitlines() if "IBS-CF controller" in ln)
-    assert "**not met** in 1 of 3" in row and "| 31.5 |" in row
+    assert "**not met**: missed in 1 of 3 measured runs" in row and "| 31.5 |" in row
     plant = t["plant step (rigid body RK4 + 4 rotors)", "2"]
     assert plant["met"] and plant["verdict"] == "met"
 
@@ -162,7 +162,9 @@ def test_a_target_not_measured_in_every_run_is_not_met():
     res = _results([_run(1, 20.0, 0.2), _run(2, 20.0, None), _run(3, 20.0, 0.2)])
     t = next(x for x in res["targets"] if x["what"] == "e2e p50 measured at the vehicle, 250 Hz")
     assert t["runs_measured"] == 2 and t["worst"] == 0.2 and not t["met"]
-    assert t["verdict"] == "not met (not measured in every run)"
+    assert t["verdict"] == "not met" and t["runs_missed"] == 0  # 0.2 ms meets <= 0.25 ms
+    row = next(ln for ln in performance_doc(res)[0].splitlines() if t["what"] in ln)
+    assert "**not met**: measured in 2 of 3 runs" in row
     never = next(
         x for x in res["targets"] if x["what"] == "e2e p99 measured at the vehicle, 250 Hz"
     )
