@@ -35,8 +35,12 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
-from tools import bench_sections as micro
-from tools.bench_report import aggregate, finite_or_none, get_path, judge
+# single-core figures (the sweep's throughput is per core): no BLAS threads, set
+# before numpy is first imported
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from tools import bench_sections as micro  # noqa: E402
+from tools.bench_report import aggregate, finite_or_none, get_path, judge  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -93,11 +97,23 @@ def bench_offboard(q: bool) -> dict:
 
 
 def bench_sweep(q: bool) -> dict:
-    """Batched in-process throughput beside the scalar path, and Dask's overhead
-    (tools/bench_sweep.py)."""
+    """Batched in-process throughput beside the scalar path, and Dask's own overhead
+    (tools/bench_sweep.py). --full runs bench_sweep's full set; quick mode a lighter
+    one than ``python -m tools.bench_sweep`` (the scalar path and two batch sizes,
+    the largest included; 64 runs for Dask; two repeats each), since the whole
+    benchmark is repeated --runs times."""
     from tools.bench_sweep import bench_sweep as sweep
+    from tools.bench_sweep import dask_overhead, throughput
 
-    res = sweep(quick=q, mc=False)
+    if not q:
+        res = sweep(quick=False, mc=False)
+    else:
+        res = {"throughput": throughput(2.0, [128, 512], 2)}
+        res["throughput"]["duration_s"] = 2.0
+        try:
+            res["dask"] = dask_overhead(2.0, 64, 32, repeats=2)
+        except ImportError as exc:
+            res["dask"] = {"skipped": f"{exc.name} missing: pip install -e '.[sweep]'"}
     batched = [
         v["veh_s_per_wall_s"]
         for k, v in res["throughput"].items()

@@ -299,6 +299,48 @@ def _lockstep(page: Page) -> list[str]:
     return out
 
 
+def _sweep(page: Page) -> list[str]:
+    if not _has(page, "sweep", "throughput"):
+        return []
+    t = (*A, "sweep", "throughput")
+    out = [
+        "## Sweeps: batched and scalar in process, Dask",
+        "",
+        "Simulated vehicle-seconds per second of one process on one core (section",
+        "`sweep`, tools/bench_sweep.py; the paper scenario, IBS-CF), per wall second and",
+        "per CPU second (the wall figure drops with the machine's load, the CPU figure",
+        "much less):",
+        "",
+        "| path | per wall second | per CPU second | x scalar (wall) |",
+        "|---|---|---|---|",
+    ]
+    for k, v in get_path(page.data, t).items():
+        if isinstance(v, dict) and "veh_s_per_wall_s" in v:
+            ratio = page.agg((*t, k, "ratio_to_scalar_wall")) if "ratio_to_scalar_wall" in v else ""
+            out.append(
+                f"| {page.key((*t, k))} | {page.agg((*t, k, 'veh_s_per_wall_s'))} | "
+                f"{page.agg((*t, k, 'veh_s_per_cpu_s'))} | {ratio} |"
+            )
+    d = (*A, "sweep", "dask")
+    if _has(page, "sweep", "dask", "overhead"):
+        out += [
+            "",
+            f"Dask on a one-worker LocalCluster, the same {page.agg((*d, 'runs'))} runs"
+            f" called directly and as tasks: its own overhead (wall of the tasks seen"
+            f" from the client over their wall inside the worker) "
+            f"{page.agg((*A, 'sweep', 'dask_overhead_pct'))} %; cluster start-up "
+            f"{page.agg((*d, 'cluster_startup_s'))} s.",
+        ]
+    if _has(page, "monte_carlo", "wall_s"):
+        mc = (*A, "monte_carlo")
+        out += [
+            "",
+            f"The Monte Carlo spec `{page.val((*mc, 'spec'))}` from scratch with the default"
+            f" LocalCluster: {page.agg((*mc, 'wall_s'))} s.",
+        ]
+    return [*out, ""]
+
+
 def _growth(page: Page) -> list[str]:
     if not _has(page, "growth", "duration_spread_pct"):
         return []
@@ -375,6 +417,7 @@ def _build(results: dict) -> tuple[Page, str]:
             *_rotorpy(page),
             *_latency(page),
             *_lockstep(page),
+            *_sweep(page),
             *_growth(page),
             "## The whole table",
             "",
