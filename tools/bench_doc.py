@@ -348,11 +348,12 @@ def _growth(page: Page) -> list[str]:
     return [
         "## How cost grows",
         "",
-        "Wall time per simulated second of the in-process loop varies by "
-        f"{page.agg((*g, 'duration_spread_pct'))} % from the shortest to the longest run",
-        "(section `growth`): linear in the simulated duration. Per physics step it falls",
-        "as the physics rate rises, because the controller's fixed rate shares its cost",
-        "among more steps; at high rates it tends to the plant step alone.",
+        "Wall time per simulated second of the in-process loop, from the shortest to the",
+        f"longest run of section `growth`, varies by {page.agg((*g, 'duration_spread_pct'))} %:",
+        "cost linear in the simulated duration shows no more than the machine's noise",
+        "there. Per physics step the cost should fall as the physics rate rises (the",
+        "controller's fixed rate shares its cost among more steps) towards the plant",
+        "step alone: `wall_per_physics_step_us` in section `growth` below.",
         "",
     ]
 
