@@ -32,8 +32,12 @@ ONBOARD = "sim_bridge/fc/onboard.py"
 OFF_SP = "offboard/link/setpoints.py"
 OFF_TM = "offboard/link/telemetry.py"
 SIM_SP = "sim_bridge/fc/setpoints.py"
+AP_SP = "sim_bridge/fc/ardupilot_setpoints.py"
+AP_CMDR = "sim_bridge/fc/ardupilot_commander.py"
+OFF_AP = "offboard/link/autopilot.py"
 SIM_TM = "sim_bridge/link/telemetry.py"
 SERVER = "sim_bridge/link/server.py"
+PX4_PERSONA = "sim_bridge/personas/px4.py"
 SESSION = "offboard/link/session.py"
 MODES = "sim_bridge/fc/modes.py"
 
@@ -951,12 +955,13 @@ CATALOGUE: tuple[Mutant, ...] = (
         "frames",
         "attitude setpoint q sent and read as [x, y, z, w] (both ends)",
         (
-            E(
-                OFF_SP,
-                "list(attitude_q_ned_frd(out.x1d_rad)),",
-                "[*attitude_q_ned_frd(out.x1d_rad)[1:], attitude_q_ned_frd(out.x1d_rad)[0]],",
-            ),
+            E(OFF_SP, "                list(q),", "                [*q[1:], q[0]],"),
             E(SIM_SP, "qv = [float(v) for v in q]", "qv = [float(v) for v in (*q[1:], q[0])]"),
+            E(
+                AP_SP,
+                "qv = tuple(float(v) for v in q)",
+                "qv = tuple(float(v) for v in (*q[1:], q[0]))",
+            ),
         ),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),
@@ -1236,12 +1241,40 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_fc_commander.py", "tests/unit/test_offboard_conversions.py"),
     ),
     Mutant(
+        "proto_ap_guided_number",
+        "protocol",
+        "ArduCopter GUIDED as mode 15 instead of 4 (mode.h), at both ends",
+        (
+            E(AP_CMDR, "    GUIDED = 4\n", "    GUIDED = 15\n"),
+            E(
+                OFF_AP,
+                "APM_STABILIZE, APM_ALT_HOLD, APM_AUTO, APM_GUIDED = 0, 2, 3, 4",
+                "APM_STABILIZE, APM_ALT_HOLD, APM_AUTO, APM_GUIDED = 0, 2, 3, 15",
+            ),
+        ),
+        ("tests/unit/test_ardupilot_persona.py",),
+    ),
+    Mutant(
+        "proto_ap_attitude_thrust_ignore_bits_swapped",
+        "protocol",
+        "SET_ATTITUDE_TARGET read with the attitude-ignore (128) and thrust-ignore (64) "
+        "bits swapped (GCS_MAVLink_Copter.cpp)",
+        (
+            E(
+                AP_SP,
+                "THROTTLE_IGNORE, ATTITUDE_IGNORE = 64, 128",
+                "THROTTLE_IGNORE, ATTITUDE_IGNORE = 128, 64",
+            ),
+        ),
+        ("tests/unit/test_ardupilot_persona.py",),
+    ),
+    Mutant(
         "proto_set_mode_params_swapped",
         "protocol",
         "DO_SET_MODE main mode in param3, sub mode in param2 (both ends)",
         (
             E(
-                SERVER,
+                PX4_PERSONA,
                 "main = int(p[1]) if _finite(p[1]) else 0\n"
                 "                sub = int(p[2]) if _finite(p[2]) else 0",
                 "main = int(p[2]) if _finite(p[2]) else 0\n"
