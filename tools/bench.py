@@ -91,7 +91,8 @@ def bench_offboard(q: bool) -> dict:
         case("realtime_500hz", lambda: realtime_flight(scen, 500.0))
     case("lockstep_whole_command", lockstep_whole_command)
     lk = out["lockstep_whole_command"]
-    for k in ("achieved_rate_hz", "rate_error_pct", "tick_lateness_ms", "state_age_p50_ms"):
+    grid = ("achieved_rate_hz", "rate_error_pct", "deadline_rate_hz", "tick_lateness_ms")
+    for k in (*grid, "state_age_p50_ms"):
         lk.pop(k, None)  # lockstep has no wall-clock grid: these say nothing there
     return out
 

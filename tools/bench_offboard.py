@@ -71,6 +71,7 @@ def figures(run: dict) -> dict:
     return {
         "achieved_rate_hz": t["achieved_rate_hz"],
         "rate_error_pct": 100 * (t["achieved_rate_hz"] / t["target_rate_hz"] - 1),
+        "deadline_rate_hz": t.get("deadline_rate_hz"),  # skipped (overrun) deadlines too
         "tick_lateness_ms": {
             "p50": t["lateness_p50_ms"],
             "p99": t["lateness_p99_ms"],
