@@ -68,6 +68,7 @@ def figures(run: dict) -> dict:
     s, v = run["summary"], run["vehicle_stats"]
     t = s["timing_flight"]
     e = s.get("e2e_latency") or {}  # offboard's estimate beside the vehicle's measurement
+    ev = e.get("vehicle") or {}  # the vehicle's measurement on both clocks
     return {
         "achieved_rate_hz": t["achieved_rate_hz"],
         "rate_error_pct": 100 * (t["achieved_rate_hz"] / t["target_rate_hz"] - 1),
@@ -85,6 +86,10 @@ def figures(run: dict) -> dict:
             "p50": e.get("measured_p50_ms"),
             "p99": e.get("measured_p99_ms"),
             "clock": e.get("measured_clock"),
+        },
+        "e2e_vehicle_measured_by_clock_ms": {
+            c: {"p50": ev.get(f"{c}_p50_ms"), "p99": ev.get(f"{c}_p99_ms")}
+            for c in ("wall", "vehicle")
         },
         "flight_time_s": s["flight_time_s"],
         "flight_wall_s": s["flight_wall_s"],
