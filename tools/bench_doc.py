@@ -199,12 +199,13 @@ def _latency(page: Page) -> list[str]:
         "State sampled at the vehicle to setpoint in effect there, motors level, real",
         "time, flight phase only. The estimate is offboard's (state age + its own send",
         "time + half the best TIMESYNC round trip); the measurement is the bundled",
-        "vehicle's own, per setpoint (`e2e_latency` in the run's summary.json; not",
+        "vehicle's own, per setpoint (`e2e_latency` in the run's summary.json, on the",
+        "clock offboard's summary names; both clocks are in the table at the end; not",
         "measured where the vehicle does not report it). ms, median [min..max] of runs:",
         "",
         "| rate | estimate p50 | estimate p99 | vehicle-measured p50 | vehicle-measured p99 |"
-        " state age p50 |",
-        "|---|---|---|---|---|---|",
+        " its clock | state age p50 |",
+        "|---|---|---|---|---|---|---|",
     ]
     for rate in (RT250, RT500):
         if not _has(page, "offboard", rate):
@@ -215,6 +216,7 @@ def _latency(page: Page) -> list[str]:
             f"{page.agg((*p, 'e2e_estimate_ms', 'p99'))} | "
             f"{page.agg((*p, 'e2e_vehicle_measured_ms', 'p50'))} | "
             f"{page.agg((*p, 'e2e_vehicle_measured_ms', 'p99'))} | "
+            f"{page.val((*p, 'e2e_vehicle_measured_ms', 'clock'))} | "
             f"{page.agg((*p, 'state_age_p50_ms'))} |"
         )
     out += [

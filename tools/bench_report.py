@@ -155,6 +155,9 @@ def format_value(v: Any, spec: str = "s3") -> str:
         return "yes" if v else "no"
     if isinstance(v, str):
         return v
+    if isinstance(v, dict) and set(v) == {"runs"}:  # a label that differs by run
+        seen = [x for i, x in enumerate(v["runs"]) if x is not None and x not in v["runs"][:i]]
+        return " / ".join(format_value(x, spec) for x in seen) or "n/a"
     if isinstance(v, int | float):
         if spec.startswith("s") and spec[1:].isdigit():
             if isinstance(v, int) or v == 0 or not math.isfinite(v):
