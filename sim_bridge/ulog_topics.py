@@ -148,8 +148,16 @@ class VehicleULog:
         self._status: tuple | None = None
         self._takeoff_us = 0
 
+    def truth_row(
+        self, t_s: float, x: list[float], w_cmd: tuple[float, ...], dist: tuple[float, ...]
+    ) -> None:
+        """Queue sim_truth: the row truth.csv gets (the state at t_s, the rotor
+        command and disturbance over the step from t_s)."""
+        self.writer.write(TRUTH, (round(t_s * 1e6), *x[:17], *w_cmd, *dist))
+
     def sample(self, v, server) -> None:  # noqa: ANN001 - Vehicle, VehicleServer
-        """Queue the topics due at the vehicle's current step (a truth row)."""
+        """Queue the topics due at the vehicle's current step (a truth row; sim_truth
+        itself comes from :meth:`truth_row` once the step is integrated)."""
         w = self.writer.write
         t_s = v.t_s
         t_us = round(t_s * 1e6)
@@ -168,7 +176,6 @@ class VehicleULog:
                 p.rotor_speed_max_rad_s - (p.rotor_speed_min_rad_s),
             )
         due = self._due
-        w(TRUTH, (t_us, *v.x[:17], *v.w_cmd, *v.dist))
         if t_us >= due[ATT_GT] or t_us >= due[RATES_GT] or t_us >= due[LPOS_GT]:
             st = v.state_ned()  # the groundtruth topics
             if _take(due, ATT_GT, t_us):
