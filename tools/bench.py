@@ -3,13 +3,18 @@
     python -m tools.bench                     # quick mode, 3 runs
     python -m tools.bench --runs 5 --full     # full mode, 5 runs
     python -m tools.bench --only controller,plant --runs 1
-    python -m tools.bench --doc docs/performance.md
+    python -m tools.bench --runs 3 --once monte_carlo --doc docs/performance.md
+
+The last command writes docs/performance.md (quick mode, 3 runs, the 1,000-run
+Monte Carlo in the first run only: it alone takes minutes).
 
 The whole benchmark is run ``--runs`` times (default 3), each run a fresh
-process (nothing cached or warmed between runs). Every figure is reported as
-the median of the runs with the min..max across runs; a figure that is itself a
-median over repeats inside a run keeps its within-run p25..p75. A target is met
-only if every run measured it and the worst run meets it. Comparisons are
+process (nothing cached or warmed between runs); a section named in --once runs
+in the first of them only. Every figure is reported as the median of the runs
+with the min..max across runs; a figure that is itself a median over repeats
+inside a run keeps its within-run p25..p75. A target is met only if every run
+that ran its section measured it and the worst run meets it; every target is
+listed, one whose section did not run as not run. Comparisons are
 ratios of two things measured in the same run, alternating, so they hold on a
 noisy shared machine.
 
@@ -17,7 +22,9 @@ Prints the targets and the table, writes runs/bench/bench.json (every run's
 figures, the aggregate, the targets, the machine and each run's load average)
 and, with --doc, the Markdown page (docs/performance.md), written from that
 JSON only (tools/bench_report.py). Not part of the test suite's pass/fail
-(tests/unit/test_bench.py smoke-runs it and checks the page's rules).
+(tests/unit/test_bench.py smoke-runs it and checks the page's rules). Every
+process a measurement starts ends with it, on Ctrl-C and SIGTERM too
+(tools/bench_procs.py).
 """
 
 from __future__ import annotations
@@ -27,7 +34,6 @@ import dataclasses
 import json
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -40,6 +46,8 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from tools import bench_sections as micro  # noqa: E402
+from tools.bench_doc import FULL_ONLY  # noqa: E402
+from tools.bench_procs import interrupt_on_sigterm, run_bounded  # noqa: E402
 from tools.bench_report import aggregate, finite_or_none, get_path, judge  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -149,7 +157,6 @@ SECTIONS: dict[str, Callable[[bool], dict]] = {
     "sweep": bench_sweep,
     "monte_carlo": bench_monte_carlo,
 }
-FULL_ONLY = ("monte_carlo",)  # slow: in --full, or when named in --only
 
 
 def comparisons(sections: dict) -> dict:
@@ -233,6 +240,7 @@ def run_once(names: list[str], quick: bool) -> dict:
     out: dict = {
         "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         "loadavg_start": list(os.getloadavg()),
+        "sections_selected": names,
         "sections": {},
     }
     t_run = time.perf_counter()
@@ -253,26 +261,24 @@ def run_once(names: list[str], quick: bool) -> dict:
 
 
 # --------------------------------------------------------------- N runs
-def run_many(names: list[str], quick: bool, runs: int, out: Path) -> list[dict]:
-    """``runs`` fresh processes (``--run-one``), one after the other."""
+def run_many(
+    names: list[str], quick: bool, runs: int, out: Path, once: tuple[str, ...] = ()
+) -> list[dict]:
+    """``runs`` fresh processes (``--run-one``), one after the other; the sections
+    in ``once`` in the first only. Each run and whatever it starts end before the
+    next begins (tools/bench_procs.py), on Ctrl-C too."""
     results = []
     for i in range(1, runs + 1):
+        sel = [n for n in names if i == 1 or n not in once]
         path = (out / f"run{i}.json").resolve()
         path.unlink(missing_ok=True)
-        cmd = [
-            sys.executable,
-            "-m",
-            "tools.bench",
-            "--run-one",
-            str(path),
-            "--only",
-            ",".join(names),
-        ]
+        cmd = [sys.executable, "-m", "tools.bench", "--run-one", str(path), "--only", ",".join(sel)]
         cmd += [] if quick else ["--full"]
         print(f"[bench] run {i} of {runs}", file=sys.stderr, flush=True)
-        rc = subprocess.run(cmd, cwd=REPO).returncode
+        done = run_bounded(cmd, cwd=REPO, capture=False, grace_s=30)
         r = json.loads(path.read_text()) if path.exists() else {"sections": {}}
-        r.update(run=i, exit_code=rc)
+        r.update(run=i, exit_code=done.returncode, processes_left_behind=len(done.left_behind))
+        r.setdefault("sections_selected", sel)
         results.append(r)
     return results
 
@@ -284,6 +290,8 @@ def command_line(args: argparse.Namespace) -> str:
     parts.append(f"--runs {args.runs}")
     if args.only:
         parts.append(f"--only {args.only}")
+    if args.once:
+        parts.append(f"--once {args.once}")
     if args.out != "runs/bench":
         parts.append(f"--out {args.out}")
     if args.doc:
@@ -309,7 +317,7 @@ def combine(runs: list[dict], args: argparse.Namespace, names: list[str], t0: fl
                 "sections": aggregate([r.get("sections") for r in runs]),
                 "comparisons": aggregate([r.get("comparisons") for r in runs]),
             },
-            "targets": [judge(t, runs) for t in TARGETS if t.path[0] in names],
+            "targets": [judge(t, runs) for t in TARGETS],  # every one, run or not
         }
     )
 
@@ -326,6 +334,12 @@ def main(argv: list[str] | None = None) -> int:
         help=f"comma-separated sections of: {', '.join(SECTIONS)} (default: all; "
         f"{', '.join(FULL_ONLY)} only in --full)",
     )
+    ap.add_argument(
+        "--once",
+        default="",
+        help="comma-separated sections to run in the first run only (added to the "
+        "selection; their targets are judged on that run), e.g. monte_carlo",
+    )
     ap.add_argument("--out", default="runs/bench", help="folder for bench.json (runs/bench)")
     ap.add_argument("--doc", metavar="FILE", help="also write the Markdown page (its folder too)")
     ap.add_argument("--run-one", metavar="JSON", help=argparse.SUPPRESS)  # one run, this process
@@ -333,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
     names = [s for s in args.only.split(",") if s] or [
         s for s in SECTIONS if args.full or s not in FULL_ONLY
     ]
+    once = tuple(s for s in args.once.split(",") if s)
+    names += [s for s in once if s not in names]
     unknown = [s for s in names if s not in SECTIONS]
     if unknown:
         print(
@@ -343,6 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 1:
         print("bench: --runs must be at least 1", file=sys.stderr)
         return 2
+    interrupt_on_sigterm()
     if args.run_one:
         Path(args.run_one).write_text(json.dumps(run_once(names, not args.full), indent=1))
         return 0
@@ -351,7 +368,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = combine(run_many(names, not args.full, args.runs, out), args, names, t0)
+    try:
+        runs = run_many(names, not args.full, args.runs, out, once)
+    except KeyboardInterrupt as exc:
+        print(f"bench: interrupted ({exc or 'Ctrl-C'}); every process it started has ended",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    results = combine(runs, args, names, t0)
     (out / "bench.json").write_text(json.dumps(results, indent=1))
     print(summary_text(results))
     if args.doc:

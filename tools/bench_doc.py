@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from tools.bench_report import Page, Target, get_path, render_table, unsourced_numbers
 
+FULL_ONLY = ("monte_carlo",)  # slow: tools/bench.py runs them in --full, or when named
+
 RT250, RT500, LK = "realtime_250hz", "realtime_500hz", "lockstep_whole_command"
 TARGETS: tuple[Target, ...] = (
     # issue 2: the controller and the plant in process
@@ -43,7 +45,7 @@ TARGETS: tuple[Target, ...] = (
     Target("offboard lockstep: the 20 s paper flight at 250 Hz, wall time", "4",
            ("offboard", LK, "flight_wall_s"), "<=", 2.5, "s"),
     # issue 12: sweeps
-    Target("batched in-process throughput (best batch size)", "12",
+    Target("batched in-process throughput, one core (best batch size)", "12",
            ("sweep", "best_batched_veh_s_per_wall_s"), ">=", 300, "vehicle-s per s"),
     Target("Dask's own overhead over the batched loop", "12",
            ("sweep", "dask_overhead_pct"), "<=", 15, "%"),
@@ -60,6 +62,8 @@ TARGETS: tuple[Target, ...] = (
            ("offboard", RT500, "e2e_vehicle_measured_ms", "p99"), "<=", 0.5, "ms"),
     Target("state age p50, 250 Hz (the target is with phase lock; today's scheduler)", "16",
            ("offboard", RT250, "state_age_p50_ms"), "<=", 0.1, "ms"),
+    Target("state age p50, 500 Hz (the target is with phase lock; today's scheduler)", "16",
+           ("offboard", RT500, "state_age_p50_ms"), "<=", 0.1, "ms"),
     Target("tick lateness p99, 250 Hz", "16",
            ("offboard", RT250, "tick_lateness_ms", "p99"), "<=", 0.1, "ms"),
     Target("tick lateness p99, 500 Hz", "16",
@@ -89,7 +93,15 @@ def _targets(page: Page) -> list[str]:
     for i, t in enumerate(page.data["targets"]):
         p = ("targets", i)
         verdict = page.val((*p, "verdict"))
-        if t["runs_measured"]:
+        section = page.val((*p, "path", 0))
+        if t["verdict"] == "not run":
+            spread = worst = "not run"
+            how = "`--full`" if t["path"][0] in FULL_ONLY else "the default selection"
+            verdict = (
+                f"**{verdict}**: section `{section}` was not selected (it runs in {how},"
+                f" or add `--once {section}`)"
+            )
+        elif t["runs_measured"]:
             lo, hi = page.val((*p, "min_of_runs")), page.val((*p, "max_of_runs"))
             spread = f"{page.val((*p, 'median_of_runs'))} [{lo}..{hi}]"
             worst = page.val((*p, "worst"))
@@ -106,6 +118,11 @@ def _targets(page: Page) -> list[str]:
                 )
             if not t["met"]:
                 verdict = f"**{verdict}**: " + "; ".join(whys)
+            if t["runs_total"] < t["runs_of_invocation"]:
+                verdict += (
+                    f" (section `{section}` ran in {page.val((*p, 'runs_total'))} of the"
+                    f" {page.val((*p, 'runs_of_invocation'))} runs: `--once`)"
+                )
         else:
             spread = worst = "not measured"
             verdict = f"**{verdict}**"
@@ -363,7 +380,8 @@ def _growth(page: Page) -> list[str]:
 def _machine(page: Page) -> list[str]:
     m = ("machine",)
     out = [
-        f"Written by `{page.val(('command',))}`, started {page.val(('started_utc',))} UTC,"
+        f"Written by `{page.val(('command',))}` (run from the repository's root, it"
+        f" regenerates this page), started {page.val(('started_utc',))} UTC,"
         f" finished {page.val(('finished_utc',))} UTC ({page.val(('wall_s',), '.0f')} s in"
         f" all). Runs of the whole benchmark: {page.val(('runs_requested',))}, each a fresh"
         f" process, in {page.val(('mode',))} mode.",
@@ -404,8 +422,10 @@ def _build(results: dict) -> tuple[Page, str]:
             "How to read it: a figure is the median of the runs with the min..max across",
             "runs in brackets (inside a run it is itself a median over repeats; the table",
             "at the end gives the within-run p25..p75 too). A target is met only if every",
-            "run measured it and the worst run meets it (the max for an upper bound, the",
-            "min for a lower bound); otherwise it is shown not met with the worst value.",
+            "run that ran its section measured it and the worst run meets it (the max for",
+            "an upper bound, the min for a lower bound); otherwise it is shown not met with",
+            "the worst value. Every target of the issues is listed: one whose section this",
+            "command did not run says so.",
             "Comparisons are ratios of two things measured in the same run, alternating.",
             "Absolute figures move with the machine's load (see the load averages above);",
             "the ratios much less. This page is written only by `python -m tools.bench",

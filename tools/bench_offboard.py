@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import json
 import socket
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from tools.bench_procs import run_bounded
 
 REPO = Path(__file__).resolve().parent.parent
 FLIGHT_ONLY = ["--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures"]
@@ -39,12 +40,15 @@ def free_port() -> int:
 def run_offboard(args: list[str]) -> dict:
     """``python -m offboard`` with ``args`` (plus a free port and a temporary log
     folder): its summary.json, the bundled vehicle's statistics (its last stats
-    line) and the command's wall time from process start to exit."""
+    line) and the command's wall time from process start to exit. offboard and its
+    vehicle end with the measurement, whatever ends it (tools/bench_procs.py)."""
     with tempfile.TemporaryDirectory() as d:
         cmd = [sys.executable, "-m", "offboard", "--udp", str(free_port()), "--log-dir", d, *args]
         t0 = time.monotonic()
-        p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+        p = run_bounded(cmd, cwd=REPO, timeout_s=300)  # the vehicle ends with it
         wall = time.monotonic() - t0
+        if p.left_behind:  # a vehicle that outlived its offboard loaded what came next
+            raise RuntimeError(f"offboard left {p.left_behind} running")
         runs = list(Path(d).glob("*/summary.json"))
         if p.returncode != 0 or not runs:
             print(p.stdout, p.stderr, sep="\n", file=sys.stderr)

@@ -5,9 +5,10 @@ Rules (issue 10):
 
 - a figure is the median of the runs with the min..max across runs beside it
   (within a run it is itself usually a median over repeats, with p25..p75);
-- a target is met only if every run measured it and the worst run meets it (the
-  max for an upper bound, the min for a lower bound, the largest magnitude for
-  "within"); otherwise it is shown not met, with the worst value;
+- a target is met only if every run that ran its section measured it and the
+  worst run meets it (the max for an upper bound, the min for a lower bound, the
+  largest magnitude for "within"); otherwise it is shown not met, with the worst
+  value; every target is listed, one whose section no run ran as "not run";
 - the page has no number of its own: everything on it is formatted from the
   bench.json of the same invocation through :class:`Page`, which records the
   JSON path of every piece it inserts (tests/unit/test_bench.py checks the page
@@ -103,8 +104,16 @@ class Target:
     unit: str
 
 
+def ran(section: str, run: dict) -> bool:
+    """Whether ``run`` ran ``section`` (a run that failed to start ran what it selected)."""
+    return section in run.get("sections_selected", run.get("sections", {}))
+
+
 def judge(target: Target, runs: list[dict]) -> dict:
-    """The target against every run: per-run values, worst, verdict."""
+    """The target against every run that ran its section (all of them, but for a
+    section run in the first run only, --once): per-run values, worst, verdict
+    ("not run" when no run ran its section)."""
+    runs_all, runs = runs, [r for r in runs if ran(target.path[0], r)]
     values = [get_path(r.get("sections", {}), target.path) for r in runs]
     values = [v if _is_num(v) else None for v in values]
     nums = [v for v in values if v is not None]
@@ -120,7 +129,9 @@ def judge(target: Target, runs: list[dict]) -> dict:
     else:
         raise ValueError(f"unknown target op {target.op!r}")
     measured = len(nums)
-    if measured == 0:
+    if not runs:
+        verdict = "not run"
+    elif measured == 0:
         verdict = "not measured"
     else:  # a run that did not measure it cannot show it met
         verdict = "met" if measured == len(runs) and all(ok) else "not met"
@@ -128,7 +139,8 @@ def judge(target: Target, runs: list[dict]) -> dict:
         **asdict(target),
         "path": list(target.path),
         "runs": values,
-        "runs_total": len(runs),
+        "runs_total": len(runs),  # the runs that ran its section
+        "runs_of_invocation": len(runs_all),
         "runs_measured": measured,
         "runs_missed": sum(not x for x in ok),
         "median_of_runs": statistics.median(nums) if nums else None,

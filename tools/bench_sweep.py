@@ -22,7 +22,6 @@ import dataclasses
 import json
 import os
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -36,6 +35,7 @@ from quadcore.airframe import VehicleParams  # noqa: E402
 from quadcore.config import load_config  # noqa: E402
 from quadcore.scenario import load_scenario  # noqa: E402
 from tools.batched_loop import run_batched  # noqa: E402
+from tools.bench_procs import run_bounded  # noqa: E402
 from tools.closed_loop import RunSetup  # noqa: E402
 
 VEHICLE_FILE = "configs/vehicle/paper_plus.yaml"
@@ -181,12 +181,16 @@ def monte_carlo(out: Path) -> dict:
     load0 = os.getloadavg()
     cmd = [sys.executable, "-m", "tools.sweep", MC_SPEC, "--out", str(out), "--restart"]
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    # its Dask workers end with it (Ctrl-C: the sweep stops cleanly); threads may
+    # run in this process (Dask's client), hence no preexec_fn
+    r = run_bounded(cmd, timeout_s=3600, grace_s=30, die_with_parent=False)
     wall = time.perf_counter() - t0
     return {
         "spec": MC_SPEC,
-        "wall_s": wall,
+        "wall_s": wall if r.returncode == 0 else None,  # a failed sweep meets no target
+        "command_wall_s": wall,
         "exit_code": r.returncode,
+        "processes_left_behind": len(r.left_behind),
         "loadavg_before": load0,
         "loadavg_after": os.getloadavg(),
         "out": str(out),
@@ -263,9 +267,10 @@ def render(res: dict) -> str:
     if "monte_carlo" in res:
         m = res["monte_carlo"]
         lines.append(
-            f"  {m['spec']}: {m['wall_s']:.1f} s wall (exit {m['exit_code']}), load "
+            f"  {m['spec']}: {m['command_wall_s']:.1f} s wall (exit {m['exit_code']}), load "
             f"{m['loadavg_before'][0]:.1f} -> {m['loadavg_after'][0]:.1f}; target <= "
-            f"{TARGET_MC_S:g} s: {'met' if m['wall_s'] <= TARGET_MC_S else 'MISSED'}"
+            f"{TARGET_MC_S:g} s: "
+            f"{'met' if m['wall_s'] is not None and m['wall_s'] <= TARGET_MC_S else 'MISSED'}"
         )
     return "\n".join(lines)
 

@@ -17,7 +17,7 @@ from quadcore.scenario import load_scenario
 from sim_bridge.dynamics.plant import QuadrotorPlant
 from tools.bench import combine, main
 from tools.bench_baselines import NumpyIBSCF, NumpyPlant
-from tools.bench_doc import performance_doc
+from tools.bench_doc import TARGETS, performance_doc
 from tools.bench_plain import PlainIBSCF, PlainPlant
 from tools.bench_report import aggregate, unsourced_numbers
 
@@ -128,7 +128,9 @@ def _run(i: int, ibs_cf_us: float, e2e_meas_ms: float | None) -> dict:
 
 
 def _results(runs: list[dict]) -> dict:
-    args = argparse.Namespace(full=False, runs=len(runs), only="", out="runs/bench", doc=None)
+    args = argparse.Namespace(
+        full=False, runs=len(runs), only="", once="", out="runs/bench", doc=None
+    )
     return combine(runs, args, ["controller", "plant", "offboard", "growth"], 0.0)
 
 
@@ -169,6 +171,28 @@ def test_a_target_not_measured_in_every_run_is_not_met():
         x for x in res["targets"] if x["what"] == "e2e p99 measured at the vehicle, 250 Hz"
     )
     assert never["verdict"] == "not measured" and not never["met"]
+
+
+def test_every_target_is_listed_and_a_section_run_once_is_judged_on_its_run():
+    runs = [_run(1, 20.0, 0.2), _run(2, 20.0, 0.2), _run(3, 20.0, 0.2)]
+    runs[0]["sections"]["monte_carlo"] = {"wall_s": 170.0}  # --once monte_carlo
+    for r in runs:
+        r["sections_selected"] = list(r["sections"])
+    res = _results(runs)
+    assert [(t["what"], t["issue"]) for t in res["targets"]] == [(t.what, t.issue) for t in TARGETS]
+    t = {x["what"]: x for x in res["targets"]}
+    mc = t["the 1,000-run Monte Carlo spec, wall time"]
+    assert mc["met"] and mc["runs_total"] == 1 and mc["runs_of_invocation"] == 3
+    lines = performance_doc(res)[0].splitlines()
+    row = next(ln for ln in lines if mc["what"] in ln)
+    assert "| met (section `monte_carlo` ran in 1 of the 3 runs: `--once`) |" in row
+    sweep = t["Dask's own overhead over the batched loop"]  # no run ran section sweep
+    assert sweep["verdict"] == "not run" and not sweep["met"]
+    row = next(ln for ln in lines if sweep["what"] in ln)
+    assert "| not run | not run | **not run**: section `sweep` was not selected" in row
+    runs[0]["sections"]["monte_carlo"]["wall_s"] = 290.0  # a miss in its one run is a miss
+    mc = next(x for x in _results(runs)["targets"] if x["what"] == mc["what"])
+    assert mc["verdict"] == "not met" and mc["worst"] == 290.0
 
 
 def test_the_page_has_no_number_that_is_not_in_the_json():

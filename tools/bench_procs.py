@@ -1,0 +1,148 @@
+"""The benchmark's child processes never outlive their measurement.
+
+A measured command (a whole ``offboard`` run, the Monte Carlo sweep, one run of
+the benchmark) is started by :func:`run_bounded` in a process group of its own,
+so that it and everything it starts (the bundled ``sim_bridge``, Dask workers)
+can be ended together:
+
+- on a timeout, Ctrl-C or SIGTERM the group gets SIGINT once (what a Ctrl-C at
+  a terminal would send it: offboard and sim_bridge stop cleanly), then SIGKILL
+  after a grace period;
+- after the command has exited, whatever it left in its group (a stray vehicle:
+  a bug of the command) is killed and counted, so a measurement that leaks a
+  process says so (``left_behind``) instead of loading the next one;
+- with ``die_with_parent`` the child gets SIGTERM if the process that started it
+  dies (Linux ``PR_SET_PDEATHSIG``), even by SIGKILL.
+
+:func:`interrupt_on_sigterm` makes SIGTERM end this process as Ctrl-C does, so
+the same clean-up runs (tests/unit/test_bench_procs.py).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+PR_SET_PDEATHSIG = 1
+
+
+@dataclass
+class Finished:
+    """A command run to its end: exit code, output (None when not captured), and
+    the processes it left in its group that were killed after it exited."""
+
+    returncode: int
+    stdout: str | None
+    stderr: str | None
+    left_behind: list[str]
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the group clean-up still holds
+        pass
+
+
+def group_members(pgid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of the live processes of process group ``pgid``
+    (Linux /proc; zombies excluded: they hold nothing)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            if fields[0] == "Z" or int(fields[2]) != pgid:
+                continue
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError, ValueError):
+            continue
+        out.append((int(d.name), cmd.strip()))
+    return out
+
+
+def _signal_group(pgid: int, sig: int) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def _kill_group(pgid: int, wait_s: float = 2.0) -> list[str]:
+    """SIGKILL what is left of group ``pgid``; its members' command lines."""
+    left = group_members(pgid)
+    if left:
+        _signal_group(pgid, signal.SIGKILL)
+        end = time.monotonic() + wait_s
+        while group_members(pgid) and time.monotonic() < end:
+            time.sleep(0.02)
+    return [cmd for _pid, cmd in left]
+
+
+def run_bounded(
+    cmd: list[str],
+    *,
+    cwd: Path | None = None,
+    timeout_s: float | None = None,
+    capture: bool = True,
+    grace_s: float = 10.0,
+    die_with_parent: bool = True,
+    env: dict[str, str] | None = None,
+) -> Finished:
+    """``cmd`` to its end in a process group of its own (see the module docstring).
+    Raises subprocess.TimeoutExpired after ``timeout_s``, and re-raises Ctrl-C,
+    once the whole group has ended either way. ``die_with_parent`` needs a fork
+    without other threads running (preexec_fn): leave it off in a process that
+    may have started threads (Dask)."""
+    # output to files, not pipes: a process left behind holding a pipe would keep
+    # the read from ending after the command has exited
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        p = subprocess.Popen(
+            cmd,
+            cwd=cwd,
+            env=env,
+            stdout=out if capture else None,
+            stderr=err if capture else None,
+            text=True,
+            start_new_session=True,
+            preexec_fn=_die_with_parent if die_with_parent else None,
+        )
+        try:
+            p.wait(timeout=timeout_s)
+        except BaseException:  # timeout, Ctrl-C, SIGTERM (interrupt_on_sigterm): end it all
+            try:
+                _signal_group(p.pid, signal.SIGINT)
+                p.wait(timeout=grace_s)
+            except (subprocess.TimeoutExpired, KeyboardInterrupt):  # a second Ctrl-C: kill now
+                pass
+            finally:
+                _kill_group(p.pid)
+                p.kill()
+                p.wait()
+            raise
+        left = _kill_group(p.pid)
+        if left:
+            print(f"bench: {cmd[:4]} left {left} running: killed", file=sys.stderr, flush=True)
+        texts = []
+        for f in (out, err):
+            f.seek(0)
+            texts.append(f.read() if capture else None)
+    return Finished(p.returncode, texts[0], texts[1], left)
+
+
+def interrupt_on_sigterm() -> None:
+    """SIGTERM raises KeyboardInterrupt here, as Ctrl-C does, so that every
+    ``finally`` and :func:`run_bounded` ends what this process started."""
+
+    def handler(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    signal.signal(signal.SIGTERM, handler)
