@@ -359,7 +359,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 1:
         print("bench: --runs must be at least 1", file=sys.stderr)
         return 2
-    interrupt_on_sigterm()
     if args.run_one:
         Path(args.run_one).write_text(json.dumps(run_once(names, not args.full), indent=1))
         return 0
@@ -391,4 +390,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    interrupt_on_sigterm()  # SIGTERM ends it as Ctrl-C does: every child with it
     sys.exit(main())

@@ -9,7 +9,7 @@ measured figures only through it.
 
 from __future__ import annotations
 
-from tools.bench_report import Page, Target, get_path, render_table, unsourced_numbers
+from tools.bench_report import Page, Target, get_path, ran, render_table, unsourced_numbers
 
 FULL_ONLY = ("monte_carlo",)  # slow: tools/bench.py runs them in --full, or when named
 
@@ -85,6 +85,22 @@ def _has(page: Page, *path) -> bool:
     return get_path(page.data, (*A, *path)) is not None
 
 
+def _errors(page: Page, target: dict) -> str:
+    """Why runs that ran a target's section did not measure it: the error the
+    section (or its case) recorded nearest to the target's figure."""
+    found = []
+    for j, run in enumerate(page.data["runs"]):
+        path = ("runs", j, "sections", *target["path"])
+        if not ran(target["path"][0], run) or isinstance(get_path(page.data, path), int | float):
+            continue
+        for n in range(len(target["path"]), 0, -1):
+            err = ("runs", j, "sections", *target["path"][:n], "error")
+            if isinstance(get_path(page.data, err), str):
+                found.append(f"run {page.val(('runs', j, 'run'))}: {page.val(err)}")
+                break
+    return f" ({'; '.join(found)})" if found else ""
+
+
 def _targets(page: Page) -> list[str]:
     out = [
         "| what | issue | target | median [min..max] of runs | worst run | |",
@@ -117,7 +133,7 @@ def _targets(page: Page) -> list[str]:
                     f"{page.val((*p, 'runs_total'))} runs"
                 )
             if not t["met"]:
-                verdict = f"**{verdict}**: " + "; ".join(whys)
+                verdict = f"**{verdict}**: " + "; ".join(whys) + _errors(page, t)
             if t["runs_total"] < t["runs_of_invocation"]:
                 verdict += (
                     f" (section `{section}` ran in {page.val((*p, 'runs_total'))} of the"
@@ -125,7 +141,7 @@ def _targets(page: Page) -> list[str]:
                 )
         else:
             spread = worst = "not measured"
-            verdict = f"**{verdict}**"
+            verdict = f"**{verdict}**{_errors(page, t)}"
         out.append(
             f"| {page.val((*p, 'what'))} | {page.val((*p, 'issue'))} | {page.val((*p, 'op'))} "
             f"{page.val((*p, 'limit'), 'g')} {page.val((*p, 'unit'))} | {spread} | {worst} | "

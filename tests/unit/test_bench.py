@@ -171,6 +171,13 @@ def test_a_target_not_measured_in_every_run_is_not_met():
         x for x in res["targets"] if x["what"] == "e2e p99 measured at the vehicle, 250 Hz"
     )
     assert never["verdict"] == "not measured" and not never["met"]
+    # a case that failed in a run: the row says why, in that run's own words
+    runs = [_run(1, 20.0, 0.2), _run(2, 20.0, 0.2)]
+    runs[1]["sections"]["offboard"]["realtime_500hz"] = {"error": "RuntimeError: exit 6"}
+    text, marked, page = performance_doc(_results(runs))
+    row = next(ln for ln in text.splitlines() if "tick lateness p99, 500 Hz" in ln)
+    assert row.endswith("; measured in 1 of 2 runs (run 2: RuntimeError: exit 6) |")
+    assert unsourced_numbers(marked, page) == []
 
 
 def test_every_target_is_listed_and_a_section_run_once_is_judged_on_its_run():

@@ -109,11 +109,11 @@ def _start_bench_like() -> tuple[subprocess.Popen, int]:
     return p, grandchild
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_the_benchmark_stopped_by_a_signal_ends_what_it_measures(sig):
+def test_the_benchmark_stopped_by_sigterm_ends_what_it_measures():
+    # (Ctrl-C of the real benchmark: tests/integration/test_bench_interrupt.py)
     bench, grandchild = _start_bench_like()
     child = [pid for pid in descendants(bench.pid) if pid != grandchild]
-    bench.send_signal(sig)
+    bench.send_signal(signal.SIGTERM)
     assert bench.wait(timeout=10) == 130
     assert gone_soon(grandchild) and not [pid for pid in child if alive(pid)]
 
@@ -122,6 +122,10 @@ def test_the_benchmark_killed_outright_takes_its_command_with_it():
     bench, grandchild = _start_bench_like()
     child = [pid for pid in descendants(bench.pid) if pid != grandchild]
     assert len(child) == 1
-    bench.kill()  # no clean-up runs in it: the measured command gets SIGTERM from the kernel
-    bench.wait(timeout=10)
-    assert gone_soon(child[0])  # PR_SET_PDEATHSIG
+    try:
+        bench.kill()  # no clean-up runs in it: the measured command gets SIGTERM from the kernel
+        bench.wait(timeout=10)
+        assert gone_soon(child[0])  # PR_SET_PDEATHSIG
+    finally:  # the command's own child is the command's to end (offboard stops its vehicle)
+        if alive(grandchild):
+            os.kill(grandchild, signal.SIGKILL)
