@@ -411,8 +411,9 @@ def _machine(page: Page) -> list[str]:
         "Load average (the kernel's one, five and fifteen minute figures) at the start and the",
         "end of each run:",
         "",
-        "| run | started (UTC) | load at start | load at end | wall s | exit code |",
-        "|---|---|---|---|---|---|",
+        "| run | started (UTC) | load at start | load at end | wall s | exit code |"
+        " processes it left running (killed) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for i, _r in enumerate(page.data["runs"]):
         p = ("runs", i)
@@ -422,7 +423,8 @@ def _machine(page: Page) -> list[str]:
         ]
         out.append(
             f"| {page.val((*p, 'run'))} | {page.val((*p, 'started_utc'))} | {load[0]} | "
-            f"{load[1]} | {page.val((*p, 'wall_s'), '.0f')} | {page.val((*p, 'exit_code'))} |"
+            f"{load[1]} | {page.val((*p, 'wall_s'), '.0f')} | {page.val((*p, 'exit_code'))} | "
+            f"{page.val((*p, 'processes_left_behind'))} |"
         )
     return out
 

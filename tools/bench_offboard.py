@@ -28,7 +28,6 @@ from tools.bench_procs import run_bounded
 
 REPO = Path(__file__).resolve().parent.parent
 FLIGHT_ONLY = ["--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures"]
-STATS_PREFIX = "sim_bridge: stats "
 
 
 def free_port() -> int:
@@ -39,8 +38,8 @@ def free_port() -> int:
 
 def run_offboard(args: list[str]) -> dict:
     """``python -m offboard`` with ``args`` (plus a free port and a temporary log
-    folder): its summary.json, the bundled vehicle's statistics (its last stats
-    line) and the command's wall time from process start to exit. offboard and its
+    folder): its summary.json, the bundled vehicle's statistics (its
+    vehicle/stats.json) and the command's wall time from process start to exit. offboard and its
     vehicle end with the measurement, whatever ends it (tools/bench_procs.py)."""
     with tempfile.TemporaryDirectory() as d:
         cmd = [sys.executable, "-m", "offboard", "--udp", str(free_port()), "--log-dir", d, *args]
@@ -54,11 +53,10 @@ def run_offboard(args: list[str]) -> dict:
             print(p.stdout, p.stderr, sep="\n", file=sys.stderr)
             last = [ln for ln in (p.stdout + p.stderr).splitlines() if ln.strip()][-1:]
             raise RuntimeError(f"offboard exit {p.returncode}: {' '.join(last)}")
-        vlog = runs[0].parent / "vehicle.log"
-        stats = [ln for ln in vlog.read_text().splitlines() if ln.startswith(STATS_PREFIX)]
+        vstats = runs[0].parent / "vehicle" / "stats.json"  # written as the vehicle stops
         return {
             "summary": json.loads(runs[0].read_text()),
-            "vehicle_stats": json.loads(stats[-1][len(STATS_PREFIX) :]) if stats else {},
+            "vehicle_stats": json.loads(vstats.read_text()) if vstats.exists() else {},
             "command_wall_s": wall,
         }
 

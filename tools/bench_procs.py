@@ -128,6 +128,11 @@ def run_bounded(
                 p.kill()
                 p.wait()
             raise
+        # a helper that ends on its parent's exit (multiprocessing's resource
+        # tracker) may take a moment: only what is still there after it is left behind
+        end = time.monotonic() + 1.0
+        while group_members(p.pid) and time.monotonic() < end:
+            time.sleep(0.05)
         left = _kill_group(p.pid)
         if left:
             print(f"bench: {cmd[:4]} left {left} running: killed", file=sys.stderr, flush=True)
