@@ -14,6 +14,9 @@ can be ended together:
 - with ``die_with_parent`` the child gets SIGTERM if the process that started it
   dies (Linux ``PR_SET_PDEATHSIG``), even by SIGKILL.
 
+Groups nest: a benchmark run is one group, and each offboard run inside it
+another, ended by the run_bounded of that run (and with it, if it is killed).
+
 :func:`interrupt_on_sigterm` makes SIGTERM end this process as Ctrl-C does, so
 the same clean-up runs (tests/unit/test_bench_procs.py).
 """
@@ -53,8 +56,10 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
 
 def group_members(pgid: int) -> list[tuple[int, str]]:
     """(pid, command line) of the live processes of process group ``pgid``
-    (Linux /proc; zombies excluded: they hold nothing)."""
-    out = []
+    (Linux /proc, else none known; zombies excluded: they hold nothing)."""
+    out: list[tuple[int, str]] = []
+    if not Path("/proc/self/stat").exists():
+        return out
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
