@@ -80,6 +80,12 @@ def test_short_real_time_flight(tmp_path):
     vstats = json.loads((r.run_dir / "vehicle" / "stats.json").read_text())
     on_arrival = sum(d == 0.0 for d in sps["apply_delay_ms"])  # within the step under way
     assert vstats["e2e_latency"]["setpoints"] >= on_arrival > 0
+    # the vehicle's CPU time over the flight phase, read by offboard from its /proc at
+    # the flight's two ends: a window of the flight's length (it closes on the tick
+    # after the last FLY tick), and less than the vehicle's whole run (start-up too)
+    window, fly_cpu = s["flight_cpu_vehicle_window_s"], s["flight_cpu_vehicle_s"]
+    assert abs(window - s["flight_wall_s"]) < 0.1, s
+    assert 0.0 < fly_cpu < s["cpu_vehicle_s"], s
 
 
 @pytest.mark.slow
