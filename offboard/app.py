@@ -46,12 +46,13 @@ from offboard.link.telemetry import StateSample, decode_odometry, decode_rotor_s
 from offboard.link.transport import Transport, UdpTransport
 from offboard.reference import RefSample
 from offboard.runlog import RunLog, diag_columns, diag_values, read_ticks
-from offboard.timing.clock import Clock, WallClock, set_timer_slack
+from offboard.timing.clock import Clock, WallClock
 from offboard.timing.latency import LatencyCompensator, TimingStats
 from offboard.timing.scheduler import TickScheduler
 from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, vehicle_command
 from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import ConfigError, load_config, to_dict
+from quadcore.io.realtime import set_timer_slack
 from quadcore.scenario import ScenarioSpec, load_scenario
 
 ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often

@@ -13,7 +13,7 @@ import sys
 from offboard.config import DEFAULT_CONFIG, OUTPUT_LEVELS, load_offboard_config, replace_nested
 from offboard.link.session import ExitCode
 from quadcore.config import ConfigError
-from quadcore.signing import SigningKeyError, load_signing_key
+from quadcore.io.keyfile import SigningKeyError, load_signing_key
 
 
 class _Parser(argparse.ArgumentParser):

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import yaml
 
-from quadcore.tlog import TlogWriter
+from quadcore.io.tlog import TlogWriter
 
 BASE_COLUMNS = (
     "k phase t_ctrl_s t_scenario_s vehicle_time_us lateness_ms state_age_ms e2e_ms compute_us "
@@ -104,7 +104,7 @@ class RunLog:
         self._events.write(f"{t_s:12.6f} {text}\n")
 
     def drain(self) -> None:
-        """Write the queued .tlog records (quadcore.tlog): call when idle."""
+        """Write the queued .tlog records (quadcore.io.tlog): call when idle."""
         if self.tlog:
             self.tlog.drain()
 

@@ -14,7 +14,7 @@ import traceback
 from typing import Any
 
 from quadcore.config import ConfigError, from_mapping, load_yaml, resolve_path
-from quadcore.signing import SigningKeyError
+from quadcore.io.keyfile import SigningKeyError
 from sim_bridge.config import SimBridgeConfig
 
 DEFAULT_CONFIG = "configs/sim_bridge/default.yaml"

@@ -18,8 +18,8 @@ from collections.abc import Callable  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from quadcore.frames import frame_msgid, split_frames  # noqa: E402
-from quadcore.sockets import wait_readable  # noqa: E402
+from quadcore.io.sockets import wait_readable  # noqa: E402
+from quadcore.wire.datagram import frame_msgid, split_frames  # noqa: E402
 
 M = mavlink
 

@@ -1,6 +1,6 @@
 """Logs: a .tlog of all MAVLink traffic and a truth CSV of the simulated vehicle.
 
-.tlog (quadcore.tlog): both directions, readable by pymavlink's
+.tlog (quadcore.io.tlog): both directions, readable by pymavlink's
 ``mavutil.mavlink_connection('x.tlog')`` and mavlogdump. The timestamp is
 passed in by the shell (wall clock in real time; a fixed epoch + simulated
 time in lockstep, so lockstep logs are repeatable).
@@ -23,7 +23,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import IO
 
-from quadcore.tlog import TlogWriter
+from quadcore.io.tlog import TlogWriter
 from sim_bridge.ulog_topics import VehicleULog
 
 TRUTH_COLUMNS = (

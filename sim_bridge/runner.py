@@ -11,10 +11,8 @@ The only place that reads the wall clock (injected, so tests may replace it).
 
 from __future__ import annotations
 
-import ctypes
 import gc
 import json
-import math
 import random
 import time
 from collections import deque
@@ -22,9 +20,11 @@ from collections.abc import Callable
 
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config, resolve_path
-from quadcore.frames import frame_msgid, frame_source
+from quadcore.io.keyfile import load_signing_key
+from quadcore.io.realtime import set_timer_slack
 from quadcore.scenario import ScenarioSpec
-from quadcore.signing import load_signing_key
+from quadcore.stats import percentile
+from quadcore.wire.datagram import frame_msgid, frame_source
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
@@ -62,15 +62,6 @@ ANSWER_RATE_PER_SOURCE_HZ = 500.0
 ANSWER_RATE_TOTAL_HZ = 1500.0
 
 
-def set_timer_slack_ns(ns: int = 1) -> bool:
-    """prctl(PR_SET_TIMERSLACK): sleeps wake closer to their deadline (Linux)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(29, ctypes.c_ulong(ns), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
-
-
 def _sets_handshake_rate(msg: M.MAVLink_message) -> bool:
     """SET_MESSAGE_INTERVAL (COMMAND_LONG/INT) for a handshake message."""
     return (
@@ -85,13 +76,6 @@ def build_vehicle(cfg: SimBridgeConfig) -> Vehicle:
     scenario = load_config(resolve_path(cfg.scenario_config), ScenarioSpec)
     start = cfg.start_condition or scenario.start.condition
     return Vehicle(params, scenario, cfg.fc, start)
-
-
-def _percentile(sorted_vals: list[float], p: float) -> float:
-    if not sorted_vals:
-        return math.nan
-    i = min(len(sorted_vals) - 1, max(0, math.ceil(p / 100.0 * len(sorted_vals)) - 1))
-    return sorted_vals[i]
 
 
 class Runner:
@@ -264,7 +248,7 @@ class Runner:
         (COMMAND_ACK, TIMESYNC, PING, parameters) leave at once; a motors or
         thrust_torque setpoint takes effect at its arrival (the step under way is
         split there), the others from the next physics step on."""
-        set_timer_slack_ns(1)
+        set_timer_slack(1)
         v, server = self.vehicle, self.server
         dt = v.dt
         self._t0 = self.monotonic() - v.k * dt
@@ -474,11 +458,11 @@ class Runner:
             "lockstep_steps": self.lockstep_steps,
             "lockstep_wait_s": round(self.lockstep_wait_s, 6),
             "lockstep_integrate_s": round(self.lockstep_integrate_s, 6),
-            "lateness_p50_ms": _percentile(late, 50) * 1e3 if late else None,
-            "lateness_p99_ms": _percentile(late, 99) * 1e3 if late else None,
+            "lateness_p50_ms": percentile(late, 50) * 1e3 if late else None,
+            "lateness_p99_ms": percentile(late, 99) * 1e3 if late else None,
             "lateness_max_ms": late[-1] * 1e3 if late else None,
-            "setpoint_apply_delay_p50_ms": _percentile(apply, 50) * 1e3 if apply else None,
-            "setpoint_apply_delay_p99_ms": _percentile(apply, 99) * 1e3 if apply else None,
+            "setpoint_apply_delay_p50_ms": percentile(apply, 50) * 1e3 if apply else None,
+            "setpoint_apply_delay_p99_ms": percentile(apply, 99) * 1e3 if apply else None,
             "overruns": self.overruns,
             "codec": vars(self.codec.stats),
             "signing": self.codec.signing.stats.as_dict() if self.codec.signing else None,

@@ -441,8 +441,9 @@ def bench_lateness(q: bool) -> dict:
     timer slack 1 ns) at 250, 500, 1000 Hz, against a bare time.sleep loop on
     the same absolute deadlines with the kernel's default 50 us slack,
     alternating per rate."""
-    from offboard.timing.clock import WallClock, set_timer_slack
+    from offboard.timing.clock import WallClock
     from offboard.timing.scheduler import TickScheduler
+    from quadcore.io.realtime import set_timer_slack
 
     seconds = 1.0 if q else 5.0
     out = {}

@@ -394,7 +394,7 @@ def run_vehicle_fuzz(
     mav.robust_parsing = True  # keyless: parses signed frames without judging them
     probe_mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
     if signing_key_file:
-        from quadcore.signing import load_signing_key
+        from quadcore.io.keyfile import load_signing_key
 
         sg = probe_mav.signing
         sg.secret_key, sg.sign_outgoing, sg.link_id = load_signing_key(signing_key_file), True, 5

@@ -22,7 +22,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from offboard.link.signing import DEFAULT_UNSIGNED_IDS, VerifyingMAVLink
-from quadcore.frames import split_frames
+from quadcore.wire.datagram import split_frames
 
 mavlink = mavlink2  # constants and message classes (MAV_CMD_*, MAVLink_*_message)
 

@@ -1,6 +1,6 @@
 """MAVLink 2 message signing for offboard (sans-I/O, on pymavlink).
 
-With a key (``--signing-key-file``, loaded by :func:`quadcore.signing.load_signing_key`)
+With a key (``--signing-key-file``, loaded by :func:`quadcore.io.keyfile.load_signing_key`)
 offboard signs every frame it sends and verifies every frame it receives:
 
 - **signed, good**: the SHA-256 signature over key + frame matches and the

@@ -15,7 +15,7 @@ import collections
 import socket
 from typing import Protocol
 
-from quadcore.sockets import wait_readable
+from quadcore.io.sockets import wait_readable
 
 
 class Transport(Protocol):
@@ -78,7 +78,7 @@ class UdpTransport:
             self.peer = addr  # type: ignore[assignment]
 
     def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
-        """quadcore.sockets.wait_readable on this socket."""
+        """quadcore.io.sockets.wait_readable on this socket."""
         return wait_readable(self.sock, timeout_s, spin_s)
 
     def statistics(self) -> dict[str, int]:

@@ -1,14 +1,12 @@
 """Clocks. Only the composition root (offboard/app.py) builds a WallClock;
-everything below it gets a clock passed in.
+everything below it gets a clock passed in. (The timer slack is
+:func:`quadcore.io.realtime.set_timer_slack`.)
 """
 
 from __future__ import annotations
 
-import ctypes
 import time
 from typing import Protocol
-
-PR_SET_TIMERSLACK = 29
 
 
 class Clock(Protocol):
@@ -42,12 +40,3 @@ class FakeClock:
 
     def advance(self, dt_s: float) -> None:
         self.t += dt_s
-
-
-def set_timer_slack(ns: int) -> bool:
-    """prctl(PR_SET_TIMERSLACK, ns) (Linux): tighter sleeps (PERFORMANCE_NOTES)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False

@@ -15,6 +15,7 @@ from collections import deque
 
 from offboard.controllers import VehicleState
 from quadcore.airframe import VehicleParams
+from quadcore.stats import percentile
 
 
 class TimesyncEstimator:
@@ -40,14 +41,6 @@ class TimesyncEstimator:
         if self.offset_s is None:
             return None
         return vehicle_time_s - self.offset_s
-
-
-def percentile(xs, q: float) -> float:
-    if not xs:
-        return math.nan
-    s = sorted(xs)
-    i = min(len(s) - 1, max(0, int(math.ceil(q / 100.0 * len(s))) - 1))
-    return s[i]
 
 
 class TimingStats:

@@ -20,7 +20,7 @@ from dataclasses import dataclass  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from quadcore.frames import split_frames  # noqa: E402
+from quadcore.wire.datagram import split_frames  # noqa: E402
 from sim_bridge.link.signing import ACCEPTED, SigningPolicy  # noqa: E402
 
 SYSID, COMPID = 1, 1

@@ -1,7 +1,7 @@
 """MAVLink 2 signing policy of the vehicle (pure: bytes and numbers in, verdicts out).
 
 With a key (``--signing-key-file``, ``link.signing_key_file``; loaded by
-:func:`quadcore.signing.load_signing_key`) the vehicle signs every frame it sends
+:func:`quadcore.io.keyfile.load_signing_key`) the vehicle signs every frame it sends
 (pymavlink's ``MAVLink.signing`` on the transmit side) and each received frame gets
 one verdict, checked in this order:
 

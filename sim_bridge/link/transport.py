@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import socket
 
-from quadcore.frames import frame_source
-from quadcore.sockets import wait_readable
+from quadcore.io.sockets import wait_readable
+from quadcore.wire.datagram import frame_source
 
 Address = tuple[str, int]
 
@@ -110,7 +110,7 @@ class UdpTransport:
         return out
 
     def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
-        """quadcore.sockets.wait_readable on this socket."""
+        """quadcore.io.sockets.wait_readable on this socket."""
         return wait_readable(self.sock, timeout_s, spin_s)
 
     def send(self, data: bytes, to: Address | None = None) -> None:

@@ -21,7 +21,7 @@ import time
 import pytest
 
 from offboard.link.session import ExitCode
-from quadcore.signing import write_key_file
+from quadcore.io.keyfile import write_key_file
 from tests.integration.offboard_faults_common import Flight, wait_for_event
 from tests.integration.offboard_run import short_scenario
 from tools.fuzz_mavlink import VEHICLE_TELEMETRY, generate_frames

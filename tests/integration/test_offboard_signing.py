@@ -11,7 +11,7 @@ import struct
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from quadcore.signing import key_from_text, write_key_file
+from quadcore.io.keyfile import key_from_text, write_key_file
 from tests.helpers import SimBridge, free_udp_port
 from tests.integration.offboard_run import run_offboard, short_scenario
 

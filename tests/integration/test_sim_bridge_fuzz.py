@@ -67,7 +67,7 @@ def test_fuzz_running_vehicle_short():
 def test_fuzz_running_vehicle_with_signing(tmp_path):
     """With signing on, the fuzz frames are dropped by the signing policy (counted),
     while the signed probes are still answered."""
-    from quadcore.signing import write_key_file
+    from quadcore.io.keyfile import write_key_file
     from tools.fuzz_mavlink import run_vehicle_fuzz
 
     key = write_key_file(tmp_path / "key", "fuzz passphrase")

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from quadcore.frames import frame_msgid, split_frames
+from quadcore.wire.datagram import frame_msgid, split_frames
 from sim_bridge.lockstep_client import LockstepClient, M
 from tests.helpers import SimBridge, free_udp_port
 

@@ -14,7 +14,7 @@ import subprocess
 import sys
 import time
 
-from quadcore.signing import write_key_file
+from quadcore.io.keyfile import write_key_file
 from sim_bridge.link.signing import signing_timestamp
 from tests.helpers import REPO, Client, SimBridge, mavutil
 

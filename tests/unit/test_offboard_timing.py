@@ -10,10 +10,11 @@ from hypothesis import strategies as st
 
 from offboard.controllers import VehicleState
 from offboard.timing.clock import FakeClock
-from offboard.timing.latency import LatencyCompensator, TimesyncEstimator, TimingStats, percentile
+from offboard.timing.latency import LatencyCompensator, TimesyncEstimator, TimingStats
 from offboard.timing.scheduler import TickScheduler
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config
+from quadcore.stats import percentile
 from tests.helpers import REPO
 
 VEHICLE = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from quadcore.signing import SigningKeyError, key_from_text, load_signing_key, write_key_file
+from quadcore.io.keyfile import SigningKeyError, key_from_text, load_signing_key, write_key_file
 
 
 def test_hex_key_is_used_as_is(tmp_path):

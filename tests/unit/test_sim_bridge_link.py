@@ -177,7 +177,7 @@ def test_codec_signing_verdict_once_per_frame_on_both_paths():
 
 
 def test_prioritise_owner_first_then_sources_round_robin():
-    from quadcore.frames import frame_source
+    from quadcore.wire.datagram import frame_source
     from sim_bridge.link.transport import prioritise
 
     hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 4)
@@ -195,7 +195,7 @@ def test_prioritise_owner_first_then_sources_round_robin():
 
 
 def test_answer_rate_limit_per_source_and_total():
-    from quadcore.frames import frame_msgid
+    from quadcore.wire.datagram import frame_msgid
     from sim_bridge.link.transport import AnswerRateLimit
 
     lim = AnswerRateLimit(per_source_hz=10, total_hz=15)
