@@ -203,12 +203,12 @@ class Runner:
         """Decode one datagram; its sender becomes a peer only if it held an
         accepted frame (not for garbage, nor for rejected unsigned frames)."""
         msgs = self.codec.decode(data, self.server.fast_drop)
-        fd = self.codec.fast_dropped
-        if fd is not None:
-            self.server.note_fast_drop(*fd[1:])
+        dropped = self.codec.fast_dropped
+        for frame, msgid, sysid, compid in dropped:
+            self.server.note_fast_drop(msgid, sysid, compid)
             if self.logs:
-                self.logs.tlog.write(self._link_time_unix(t_sim), fd[0])
-        if (msgs or fd is not None) and addr is not None:
+                self.logs.tlog.write(self._link_time_unix(t_sim), frame)
+        if (msgs or dropped) and addr is not None:
             self.transport.learn(addr)
         if self.logs:
             for m in msgs:

@@ -3,13 +3,16 @@
 No sockets and no clock here: :meth:`MavCodec.encode` turns a pymavlink
 message object into bytes (sequence numbers, CRC, MAVLink 2 framing, and the
 signature when signing is on) and :meth:`MavCodec.decode` turns received
-bytes into message objects. Messages are built with :attr:`MavCodec.mav`
+bytes into message objects (:class:`quadcore.wire.datagram.DatagramDecoder`,
+the pipeline the vehicle uses too). Messages are built with :attr:`MavCodec.mav`
 (``codec.mav.heartbeat_encode(...)``), never hand-packed.
 
-With a signing key (:mod:`offboard.link.signing`) every frame sent is signed
+With a signing key (:mod:`quadcore.wire.signing`) every frame sent is signed
 and every frame received must carry a good signature on an increasing stream
-timestamp, except the unsigned allowlist; rejections are counted by kind in
-:meth:`MavCodec.statistics` (``signing``), apart from ``bad_frames`` (CRC,
+timestamp, except the unsigned allowlist (``link.signing_unsigned_ids``,
+default RADIO_STATUS only: unlike the vehicle, offboard does not accept unsigned
+HEARTBEATs, which decide its view of mode and arming); rejections are counted by
+kind in :meth:`MavCodec.statistics` (``signing``), apart from ``bad_frames`` (CRC,
 framing, garbage). Frames of message ids the dialect does not know are
 dropped and counted (``unknown_ids``): pymavlink hands them out before any
 CRC or signature check.
@@ -21,12 +24,11 @@ from __future__ import annotations
 # pymavlink 2.4.x has no ESC_STATUS (291) in any dialect.
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from offboard.link.signing import DEFAULT_UNSIGNED_IDS, VerifyingMAVLink
-from quadcore.wire.datagram import split_frames
+from quadcore.wire.datagram import DatagramDecoder
+from quadcore.wire.signing import MSG_ID_RADIO_STATUS, SigningVerifier
 
 mavlink = mavlink2  # constants and message classes (MAV_CMD_*, MAVLink_*_message)
-
-_SIGNATURE_REJECT = "Invalid signature"
+DEFAULT_UNSIGNED_IDS = (MSG_ID_RADIO_STATUS,)
 
 
 class MavCodec:
@@ -38,18 +40,21 @@ class MavCodec:
         unix_time_s: float = 0.0,
         unsigned_ids: tuple[int, ...] = DEFAULT_UNSIGNED_IDS,
     ) -> None:
-        if signing_key is None:
-            self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        else:
-            self.mav = VerifyingMAVLink(
-                sysid, compid, signing_key, unix_time_s, unsigned_ids=unsigned_ids
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.verifier: SigningVerifier | None = None
+        if signing_key is not None:
+            self.verifier = SigningVerifier(
+                signing_key, self.mav.signing, unix_time_s, unsigned_ids
             )
         self.signing = signing_key is not None
-        self.mav.robust_parsing = True
-        self.bad_frames = 0
-        self.unknown_ids = 0
+        rx = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)  # keyless
+        self.decoder = DatagramDecoder(mavlink2, rx, self.verifier)
         self.encoded = 0
-        self.decoded = 0
+
+    @property
+    def decoded(self) -> int:
+        """Messages accepted so far."""
+        return self.decoder.stats.messages
 
     def encode(self, msg: mavlink2.MAVLink_message) -> bytes:
         self.encoded += 1
@@ -58,48 +63,17 @@ class MavCodec:
         return frame
 
     def decode(self, data: bytes) -> list[mavlink2.MAVLink_message]:
-        out = []
-        frames = split_frames(data)
-        if frames is not None:  # whole frames: each straight to pymavlink's decode
-            msgs = []
-            for frame in frames:
-                try:
-                    msgs.append(self.mav.decode(bytearray(frame)))
-                except mavlink2.MAVError as exc:  # as robust parsing reports it
-                    msgs.append(mavlink2.MAVLink_bad_data(frame, exc.message))
-                except Exception:
-                    self.bad_frames += 1
-        else:  # anything else: pymavlink's byte-wise parser resynchronises
-            try:
-                msgs = self.mav.parse_buffer(data) or []
-            except Exception:  # robust parsing turns MAVError into BAD_DATA; anything
-                self.bad_frames += 1  # else pymavlink raises on hostile bytes is a bad frame
-                msgs = []
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                if getattr(m, "reason", "") != _SIGNATURE_REJECT:  # counted by kind
-                    self.bad_frames += 1
-            elif isinstance(m, mavlink2.MAVLink_unknown):
-                # an id the dialect lacks: pymavlink returns it before any CRC or
-                # signature check, so it is never trusted (nor used)
-                self.unknown_ids += 1
-            else:
-                out.append(m)
-        self.decoded += len(out)
-        # a datagram carries whole frames: drop a partial tail so that it cannot
-        # swallow the next datagram
-        self.mav.buf = bytearray()
-        self.mav.buf_index = 0
-        self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
-        return out
+        """The accepted messages of one datagram; the rest is counted."""
+        return self.decoder.decode(data)
 
     def statistics(self) -> dict:
+        d = self.decoder.stats
         out: dict = {
             "encoded": self.encoded,
-            "decoded": self.decoded,
-            "bad_frames": self.bad_frames,
-            "unknown_ids": self.unknown_ids,
+            "decoded": d.messages,
+            "bad_frames": d.bad_frames,
+            "unknown_ids": d.unknown_ids,
         }
-        if self.signing:
-            out["signing"] = self.mav.signing_stats.as_dict()
+        if self.verifier is not None:
+            out["signing"] = self.verifier.stats.as_dict()
         return out

@@ -6,7 +6,7 @@ one per MAVLink channel: receivers (MAVProxy, QGroundControl, pymavlink's mavuti
 count a gap in it as lost frames. Decoding is robust:
 garbage, bad CRCs, truncated frames and MAVLink 1 frames never raise; they
 are counted in :class:`CodecStats`. With a signing key, every frame sent is
-signed and received frames go through the signing policy (link/signing.py).
+signed and received frames are judged by :mod:`quadcore.wire.signing`.
 """
 
 from __future__ import annotations
@@ -20,15 +20,19 @@ from dataclasses import dataclass  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from quadcore.wire.datagram import split_frames  # noqa: E402
-from sim_bridge.link.signing import ACCEPTED, SigningPolicy  # noqa: E402
+from quadcore.wire.datagram import DatagramDecoder  # noqa: E402
+from quadcore.wire.signing import MSG_ID_HEARTBEAT, MSG_ID_RADIO_STATUS, SigningVerifier  # noqa: E402
 
 SYSID, COMPID = 1, 1
-_CRC_EXTRA = [bytes([i]) for i in range(256)]
+# unsigned frames the vehicle accepts with signing on: HEARTBEAT, as ArduPilot lets a GCS
+# be seen before it signs, and RADIO_STATUS, which SiK radios inject unsigned
+UNSIGNED_ALLOWED = frozenset({MSG_ID_HEARTBEAT, MSG_ID_RADIO_STATUS})
 
 
 @dataclass
 class CodecStats:
+    """What the codec sent and received (``statistics()["codec"]`` of the runner)."""
+
     rx_messages: int = 0
     rx_bad: int = 0  # bad CRC, unknown id, garbage bytes
     rx_mavlink1: int = 0  # MAVLink 1 frames (accepted)
@@ -45,9 +49,9 @@ class _Sink:
 
 
 class Codec:
-    """``signing_key``: sign every frame sent and pass received frames through
-    :class:`sim_bridge.link.signing.SigningPolicy` (rejected ones are dropped and
-    counted there); None: no signing (signatures on received frames are ignored)."""
+    """``signing_key``: sign every frame sent and judge received frames with
+    :class:`quadcore.wire.signing.SigningVerifier` (rejected ones are dropped and counted
+    there); None: no signing (signatures on received frames are ignored)."""
 
     def __init__(
         self,
@@ -58,15 +62,30 @@ class Codec:
     ) -> None:
         self.mav = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
-        self.rx = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
-        self.rx.robust_parsing = True  # keyless: decodes signed frames, the policy judges
-        self.stats = CodecStats()
-        self.signing: SigningPolicy | None = None
-        self._tx_seq: dict[object, int] = {}  # link -> sequence number of its next frame
-        # (frame, msgid, sysid, compid) the last decode() fast-dropped, else None
-        self.fast_dropped: tuple[bytes, int, int, int] | None = None
+        self.signing: SigningVerifier | None = None
         if signing_key is not None:
-            self.signing = SigningPolicy(signing_key, self.mav.signing, unix_time_s)
+            self.signing = SigningVerifier(
+                signing_key, self.mav.signing, unix_time_s, UNSIGNED_ALLOWED
+            )
+        # keyless: decodes signed frames, the verifier judges them
+        rx = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
+        self.decoder = DatagramDecoder(mavlink, rx, self.signing)
+        self.tx_messages = 0
+        self.tx_encode_errors = 0
+        self._tx_seq: dict[object, int] = {}  # link -> sequence number of its next frame
+
+    @property
+    def stats(self) -> CodecStats:
+        d = self.decoder.stats
+        return CodecStats(
+            d.messages, d.bad_frames + d.unknown_ids, d.mavlink1, self.tx_messages,
+            self.tx_encode_errors, d.fast_dropped,
+        )  # fmt: skip
+
+    @property
+    def fast_dropped(self) -> list[tuple[bytes, int, int, int]]:
+        """(frame, msgid, sysid, compid) of each frame the last decode() dropped unparsed."""
+        return self.decoder.dropped
 
     def encode(self, msg: mavlink.MAVLink_message, link: object = None) -> bytes | None:
         """One MAVLink 2 frame of ``msg`` for ``link`` (any hashable naming the peer
@@ -80,86 +99,18 @@ class Codec:
         try:
             frame = msg.pack(self.mav)
         except Exception:  # struct.error / OverflowError on an out-of-range field
-            self.stats.tx_encode_errors += 1
+            self.tx_encode_errors += 1
             return None
         self._tx_seq[link] = (seq + 1) & 0xFF
-        self.stats.tx_messages += 1
+        self.tx_messages += 1
         return frame
 
     def decode(
         self, data: bytes, drop: Callable[[int, int, int], bool] | None = None
     ) -> list[mavlink.MAVLink_message]:
-        """All valid MAVLink 2 messages in ``data``; everything else is counted.
-
-        Fast path (load): a datagram that is exactly one MAVLink 2 frame of a known
-        id is CRC-checked and, with signing, judged by the policy *before* pymavlink
-        parses it, so rejected frames cost a few us instead of ~30 us. If ``drop`` (a
-        pure predicate on msgid, sysid, compid) says the caller would ignore it, it
-        is not parsed at all: counted, kept in ``fast_dropped`` for the caller (log,
-        counters) and not returned."""
-        self.fast_dropped = None
-        judged = False  # the signing verdict of this (single-frame) datagram is made
-        if (drop is not None or self.signing is not None) and len(data) >= 12 and (data[0] == 0xFD):
-            n = 12 + data[1]
-            if len(data) == (n + 13 if data[2] & 1 else n):
-                msgid = data[7] | data[8] << 8 | data[9] << 16
-                cls = mavlink.mavlink_map.get(msgid)
-                dropping = cls is not None and drop is not None and drop(msgid, data[5], data[6])
-                if cls is not None and (dropping or self.signing is not None):
-                    crc = mavlink.x25crc(data[1 : n - 2])
-                    crc.accumulate(_CRC_EXTRA[cls.crc_extra])
-                    if crc.crc != data[n - 2] | data[n - 1] << 8:
-                        self.stats.rx_bad += 1
-                        return []
-                    if self.signing is not None:
-                        if self.signing.verdict(data, msgid, data[5], data[6]) not in ACCEPTED:
-                            return []
-                        judged = True
-                    if dropping:
-                        self.stats.rx_messages += 1
-                        self.stats.rx_fast_dropped += 1
-                        self.fast_dropped = (data, msgid, data[5], data[6])
-                        return []
-        out = []
-        frames = split_frames(data)
-        if frames is not None:  # whole frames: each straight to pymavlink's decode
-            msgs = []
-            for frame in frames:
-                try:
-                    msgs.append(self.rx.decode(bytearray(frame)))
-                except Exception:  # MAVError: bad CRC, length or payload
-                    self.stats.rx_bad += 1
-        else:  # anything else: pymavlink's byte-wise parser resynchronises
-            try:
-                msgs = self.rx.parse_buffer(data) or []
-            except Exception:  # pymavlink raises on some malformed input; never crash
-                self.stats.rx_bad += 1
-                self._reset_parser()
-                return out
-        for m in msgs:
-            if isinstance(m, mavlink.MAVLink_bad_data) or m.get_type() in ("BAD_DATA", "UNKNOWN"):
-                self.stats.rx_bad += 1
-                continue
-            if (
-                self.signing is not None
-                and not judged
-                and self.signing.verdict(
-                    m.get_msgbuf(), m.get_msgId(), m.get_srcSystem(), m.get_srcComponent()
-                )
-                not in ACCEPTED
-            ):
-                continue
-            if m.get_msgbuf()[:1] == b"\xfe":
-                self.stats.rx_mavlink1 += 1  # accepted, as PX4 does, but counted
-            self.stats.rx_messages += 1
-            out.append(m)
-        # A datagram holds whole frames: drop any partial tail so it cannot
-        # swallow the next datagram.
-        self._reset_parser()
-        return out
-
-    def _reset_parser(self) -> None:
-        self.rx.buf = bytearray()
-        self.rx.buf_index = 0
-        self.rx.expected_length = mavlink.HEADER_LEN_V1 + 2
-        self.rx.have_prefix_error = False
+        """All valid MAVLink messages in ``data``; everything else is counted
+        (:class:`quadcore.wire.datagram.DatagramDecoder`). A frame that ``drop`` (a pure
+        predicate on msgid, sysid, compid) says the caller would ignore is CRC-checked
+        and judged by the signing verifier but not parsed (a few us instead of ~30 us
+        under load): counted, kept in :attr:`fast_dropped` and not returned."""
+        return self.decoder.decode(data, drop)

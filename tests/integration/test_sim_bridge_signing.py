@@ -15,7 +15,7 @@ import sys
 import time
 
 from quadcore.io.keyfile import write_key_file
-from sim_bridge.link.signing import signing_timestamp
+from quadcore.wire.signing import signing_timestamp
 from tests.helpers import REPO, Client, SimBridge, mavutil
 
 M = mavutil.mavlink

@@ -124,18 +124,19 @@ def test_codec_fast_path_drops_only_checked_frames_the_caller_would_ignore():
     cmd = M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
     c = Codec()
     drop = lambda msgid, sysid, compid: msgid == 82 and sysid == 66  # noqa: E731
-    assert c.decode(_frame(sp), drop) == [] and c.fast_dropped[1:] == (82, 66, 1)
+    assert c.decode(_frame(sp), drop) == [] and c.fast_dropped[0][1:] == (82, 66, 1)
     assert c.stats.rx_fast_dropped == 1 and c.stats.rx_messages == 1
     bad = bytearray(_frame(sp))
     bad[12] ^= 0x40  # payload bit: CRC no longer matches
-    assert c.decode(bytes(bad), drop) == [] and c.fast_dropped is None
+    assert c.decode(bytes(bad), drop) == [] and c.fast_dropped == []
     assert c.stats.rx_bad == 1
     (m,) = c.decode(_frame(sp, sysid=255), drop)  # not dropped: parsed normally
-    assert m.get_type() == "SET_ATTITUDE_TARGET" and c.fast_dropped is None
+    assert m.get_type() == "SET_ATTITUDE_TARGET" and c.fast_dropped == []
     (m,) = c.decode(_frame(cmd), drop)
     assert m.get_type() == "COMMAND_LONG"
-    two = _frame(sp) + _frame(sp)  # more than one frame: the normal path
-    assert len(c.decode(two, drop)) == 2
+    two = _frame(sp) + _frame(cmd) + _frame(sp, sysid=255)  # judged frame by frame
+    assert [m.get_type() for m in c.decode(two, drop)] == ["COMMAND_LONG", "SET_ATTITUDE_TARGET"]
+    assert len(c.fast_dropped) == 1 and c.stats.rx_fast_dropped == 2
 
 
 def test_codec_fast_path_respects_signing():
@@ -143,11 +144,11 @@ def test_codec_fast_path_respects_signing():
     sp = M.MAVLink_set_attitude_target_message(0, 1, 1, 0x07, [1, 0, 0, 0], 0, 0, 0, 0.5)
     c = Codec(signing_key=key, unix_time_s=1.7e9)
     always = lambda *_: True  # noqa: E731
-    assert c.decode(_frame(sp), always) == [] and c.fast_dropped is None  # unsigned
+    assert c.decode(_frame(sp), always) == [] and c.fast_dropped == []  # unsigned
     assert c.signing.stats.unsigned_rejected == 1
-    assert c.decode(_frame(sp, key=bytes(32)), always) == [] and c.fast_dropped is None
+    assert c.decode(_frame(sp, key=bytes(32)), always) == [] and c.fast_dropped == []
     assert c.signing.stats.bad_signature == 1
-    assert c.decode(_frame(sp, key=key), always) == [] and c.fast_dropped is not None
+    assert c.decode(_frame(sp, key=key), always) == [] and len(c.fast_dropped) == 1
     assert c.signing.stats.signed_ok == 1
 
 
@@ -167,11 +168,13 @@ def test_codec_signing_verdict_once_per_frame_on_both_paths():
     key = bytes(range(32))
     cmd = M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
     c = Codec(signing_key=key, unix_time_s=1.7e9)
-    (m,) = c.decode(_frame(cmd, key=key))  # single frame: judged on the fast path
+    (m,) = c.decode(_frame(cmd, key=key))  # a whole frame: judged from its header
     assert m.get_type() == "COMMAND_LONG"
     both = _frame(cmd, sysid=70, key=key) + _frame(cmd, sysid=71, key=key)
-    assert len(c.decode(both)) == 2  # two frames: judged after parsing
-    assert c.signing.stats.as_dict()["signed_ok"] == 3
+    assert len(c.decode(both)) == 2
+    garbage_then_frame = b"\x00\x01" + _frame(cmd, sysid=72, key=key)
+    assert len(c.decode(garbage_then_frame)) == 1  # byte-wise parser: judged after parsing
+    assert c.signing.stats.as_dict()["signed_ok"] == 4
     assert c.signing.stats.replayed == 0
     assert c.decode(_frame(cmd)) == [] and c.signing.stats.unsigned_rejected == 1
 

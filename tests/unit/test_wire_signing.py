@@ -1,4 +1,5 @@
-"""The vehicle's signing policy (sim_bridge/link/signing.py) on hand-made frames."""
+"""The signature verifier both processes use (quadcore/wire/signing.py) on hand-made frames,
+with the vehicle's allowlist (HEARTBEAT and RADIO_STATUS unsigned)."""
 
 from __future__ import annotations
 
@@ -10,14 +11,18 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 M = mavlink
 
-from sim_bridge.link.signing import NEW_STREAM_WINDOW, SigningPolicy, signing_timestamp  # noqa: E402
+from quadcore.wire.signing import (  # noqa: E402
+    NEW_STREAM_WINDOW,
+    SigningVerifier,
+    signing_timestamp,
+)
 
 KEY, OTHER = bytes(range(32)), bytes(range(1, 33))
 NOW = 1.8e9
 
 
-def _policy(**kw) -> SigningPolicy:  # noqa: ANN003
-    return SigningPolicy(KEY, M.MAVLink(None, 1, 1).signing, NOW, **kw)
+def _policy(**kw) -> SigningVerifier:  # noqa: ANN003
+    return SigningVerifier(KEY, M.MAVLink(None, 1, 1).signing, NOW, {0, 109}, **kw)
 
 
 def _signed(key: bytes, ts: int, msg=None, sysid=255, link_id=3) -> tuple:  # noqa: ANN001

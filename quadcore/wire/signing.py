@@ -1,31 +1,35 @@
-"""MAVLink 2 signing policy of the vehicle (pure: bytes and numbers in, verdicts out).
+"""MAVLink 2 signature verification, one implementation for both processes (pure:
+bytes and numbers in, verdicts out).
 
-With a key (``--signing-key-file``, ``link.signing_key_file``; loaded by
-:func:`quadcore.io.keyfile.load_signing_key`) the vehicle signs every frame it sends
-(pymavlink's ``MAVLink.signing`` on the transmit side) and each received frame gets
-one verdict, checked in this order:
+With a key (``--signing-key-file``, loaded by :func:`quadcore.io.keyfile.load_signing_key`)
+a process signs every frame it sends (pymavlink's ``MAVLink.signing`` on the transmit
+side, set up here) and gives each received frame one verdict, checked in this order:
 
 1. **unsigned** (MAVLink 2 without the signed flag, and every MAVLink 1 frame):
-   ``unsigned_allowed`` if its message id is in the allowlist (``UNSIGNED_ALLOWED``:
-   HEARTBEAT 0, as ArduPilot lets a GCS be seen before it signs, and RADIO_STATUS
-   109, which SiK radios inject unsigned), else ``unsigned_rejected``;
+   ``unsigned_allowed`` if its message id is in the allowlist, else
+   ``unsigned_rejected``. The lists differ by side: the vehicle allows HEARTBEAT 0
+   (as ArduPilot lets a GCS be seen before it signs) and RADIO_STATUS 109 (SiK radios
+   inject it unsigned); offboard only RADIO_STATUS (``link.signing_unsigned_ids``): a
+   heartbeat decides offboard's view of mode and arming, and a signing vehicle signs
+   its own;
 2. **bad signature**: the 6-byte SHA-256 signature over key + frame (up to and
    including link id and timestamp) does not match: ``bad_signature``. A frame that
    claims a signature and fails is never accepted, even if its id is allowlisted;
 3. **replayed**: the signature is good but the 48-bit timestamp does not increase on
    its stream (link id, sysid, compid), or a new stream starts more than 60 s behind
-   the vehicle's own timestamp (a recording of an earlier session): ``replayed``;
+   our own timestamp (a recording of an earlier session): ``replayed``;
 4. a new stream when ``max_streams`` streams are known already: ``streams_full``
-   (only key holders can create streams, so this is a bound, not a defence);
-5. otherwise ``signed_ok``; the stream's timestamp is stored and the vehicle's own
-   timestamp becomes max(own, received).
+   (only key holders can create streams, so this is a bound on memory, not a defence);
+5. otherwise ``signed_ok``; the stream's timestamp is stored and our own timestamp
+   becomes max(own, received).
 
 Unlike pymavlink 2.4.50's ``MAVLink.check_signature`` the signature is verified
 *before* the stream timestamp is stored, so a forged frame with a huge timestamp
 cannot poison the replay window and lock the genuine sender out; and each kind of
 rejection is counted on its own. Timestamps are 10 us units since 2015-01-01 (the
-MAVLink definition); the shell advances the vehicle's timestamp with the wall clock
-(:meth:`SigningPolicy.advance_clock`), pymavlink adds one per signed frame.
+MAVLink definition) and start from the wall clock (as MAVProxy does), so that they
+keep increasing across restarts; pymavlink adds one per signed frame sent, and
+:meth:`SigningVerifier.advance_clock` lets a long-running process follow the wall clock.
 """
 
 from __future__ import annotations
@@ -35,9 +39,10 @@ from dataclasses import dataclass
 
 MAVLINK_EPOCH_UNIX_S = 1420070400  # 2015-01-01T00:00:00Z
 NEW_STREAM_WINDOW = 60 * 100_000  # 60 s in 10 us units (pymavlink, MAVLink C library)
-UNSIGNED_ALLOWED = frozenset({0, 109})  # HEARTBEAT, RADIO_STATUS
-SIGNED_FLAG = 0x01
-SIGNATURE_LEN = 13
+MAX_STREAMS = 64  # (link id, sysid, compid) streams remembered
+MSG_ID_HEARTBEAT, MSG_ID_RADIO_STATUS = 0, 109
+SIGNED_FLAG = 0x01  # incompat_flags bit of a signed MAVLink 2 frame
+SIGNATURE_LEN = 13  # link id (1) + timestamp (6) + signature (6)
 VERDICTS = ("signed_ok", "unsigned_allowed", "unsigned_rejected", "bad_signature", "replayed",
             "streams_full")  # fmt: skip
 ACCEPTED = frozenset({"signed_ok", "unsigned_allowed"})
@@ -50,6 +55,8 @@ def signing_timestamp(unix_time_s: float) -> int:
 
 @dataclass
 class SigningStats:
+    """Received frames by verdict."""
+
     signed_ok: int = 0
     unsigned_allowed: int = 0
     unsigned_rejected: int = 0
@@ -57,42 +64,45 @@ class SigningStats:
     replayed: int = 0
     streams_full: int = 0
 
+    @property
+    def rejected(self) -> int:
+        return self.unsigned_rejected + self.bad_signature + self.replayed + self.streams_full
+
     def as_dict(self) -> dict[str, int]:
         d = dict(vars(self))
-        d["rejected"] = (
-            self.unsigned_rejected + self.bad_signature + self.replayed + (self.streams_full)
-        )
+        d["rejected"] = self.rejected
         return d
 
 
-class SigningPolicy:
-    """Verdicts on received frames (module docstring); ``tx`` is the transmit-side
-    pymavlink ``MAVLinkSigning`` whose timestamp is the vehicle's own."""
+class SigningVerifier:
+    """Verdicts on received frames (module docstring). ``tx_signing`` is the transmit
+    side's pymavlink ``MAVLinkSigning``: it is set up to sign with ``key``, and its
+    timestamp is our own."""
 
     def __init__(
         self,
         key: bytes,
         tx_signing: object,
         unix_time_s: float,
+        unsigned_allowed: frozenset[int] | tuple[int, ...] = (MSG_ID_RADIO_STATUS,),
         link_id: int = 0,
-        unsigned_allowed: frozenset[int] = UNSIGNED_ALLOWED,
-        max_streams: int = 64,
+        max_streams: int = MAX_STREAMS,
     ) -> None:
         if len(key) != 32:
             raise ValueError("a MAVLink signing key has 32 bytes")
         self.key = bytes(key)
         self.tx = tx_signing
-        self.tx.secret_key = self.key
+        self.tx.secret_key = self.key  # as pymavlink's mavutil setup_signing does
         self.tx.sign_outgoing = True
         self.tx.link_id = link_id
         self.tx.timestamp = signing_timestamp(unix_time_s)
-        self.unsigned_allowed = unsigned_allowed
+        self.unsigned_allowed = frozenset(unsigned_allowed)
         self.max_streams = max_streams
         self.streams: dict[tuple[int, int, int], int] = {}
         self.stats = SigningStats()
 
     def advance_clock(self, unix_time_s: float) -> None:
-        """The vehicle's timestamp follows the wall clock (never goes back)."""
+        """Our timestamp follows the wall clock (never goes back)."""
         ts = signing_timestamp(unix_time_s)
         if ts > self.tx.timestamp:
             self.tx.timestamp = ts
@@ -127,3 +137,14 @@ class SigningPolicy:
         if ts > self.tx.timestamp:
             self.tx.timestamp = ts
         return "signed_ok"
+
+
+__all__ = [
+    "ACCEPTED",
+    "MAX_STREAMS",
+    "NEW_STREAM_WINDOW",
+    "VERDICTS",
+    "SigningStats",
+    "SigningVerifier",
+    "signing_timestamp",
+]
