@@ -499,7 +499,7 @@ def bench_lateness(q: bool) -> dict:
 def bench_vehicle(q: bool) -> dict:
     """The sim_bridge process: CPU share and physics lateness in real time (1 kHz
     physics, ODOMETRY at 250 Hz, default streams), and the lockstep real-time
-    factor driven by a minimal 250 Hz client (sim_bridge/lockstep_client.py)."""
+    factor driven by a minimal 250 Hz client (tools/lockstep_client.py)."""
     from tools.bench_sim_bridge import bench_lockstep, bench_realtime
 
     steps = 1250 if q else 5000

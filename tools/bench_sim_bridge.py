@@ -22,7 +22,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from offboard.vehicle_process import LOCKSTEP_SPIN_S  # noqa: E402
-from sim_bridge.lockstep_client import LockstepClient  # noqa: E402
+from tools.lockstep_client import LockstepClient  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 M = mavlink

@@ -11,8 +11,8 @@ import time
 import pytest
 
 from quadcore.wire.datagram import frame_msgid, split_frames
-from sim_bridge.lockstep_client import LockstepClient, M
 from tests.helpers import SimBridge, free_udp_port
+from tools.lockstep_client import LockstepClient, M
 
 pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 

@@ -1,8 +1,10 @@
-"""A minimal client of the lockstep handshake (reference implementation).
+"""A minimal client of sim_bridge's lockstep handshake (reference implementation).
 
-Used by the tests and tools/bench_sim_bridge.py; docs/sim_bridge.md describes
-the protocol. Each call to :meth:`LockstepClient.step` waits for the ODOMETRY
-of the next control period and answers it with one setpoint.
+Used by the tests and tools/bench_sim_bridge.py (not part of the vehicle, so it lives
+with the tools); docs/sim_bridge.md describes the protocol. Datagrams are decoded by
+the pipeline both processes use (:class:`quadcore.wire.datagram.DatagramDecoder`).
+Each call to :meth:`LockstepClient.step` waits for the ODOMETRY of the next control
+period and answers it with one setpoint.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from collections.abc import Callable  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from quadcore.io.sockets import wait_readable  # noqa: E402
-from quadcore.wire.datagram import frame_msgid, split_frames  # noqa: E402
+from quadcore.wire.datagram import DatagramDecoder  # noqa: E402
 
 M = mavlink
 
@@ -42,9 +44,12 @@ class LockstepClient:
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(5.0)
         self.mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.mav.robust_parsing = True
+        # the other streams are skipped by their headers, neither checked nor parsed
+        rx = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.decoder = DatagramDecoder(M, rx, check_dropped=False)
         self.peer: tuple[str, int] | None = None
         self.decode_ids = decode_ids
+        self._drop = None if decode_ids is None else (lambda i, _s, _c: i not in decode_ids)
         self.inbox: deque[M.MAVLink_message] = deque()  # received, not yet consumed
 
     def send(self, msg: M.MAVLink_message) -> None:
@@ -66,19 +71,7 @@ class LockstepClient:
             data, addr = self.sock.recvfrom(65535)
             self.peer = addr
             found = None
-            frames = split_frames(data)
-            if frames is None:  # not whole frames: let pymavlink resynchronise
-                msgs = self.mav.parse_buffer(data) or []
-            else:
-                if self.decode_ids is not None:
-                    frames = [f for f in frames if frame_msgid(f) in self.decode_ids]
-                msgs = []
-                for f in frames:
-                    try:
-                        msgs.append(self.mav.decode(bytearray(f)))
-                    except M.MAVError:
-                        continue  # a corrupt frame: skipped, like robust parsing does
-            for m in msgs:
+            for m in self.decoder.decode(data, self._drop):
                 if found is None and pred(m):
                     found = m
                 else:
