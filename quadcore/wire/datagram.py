@@ -94,8 +94,8 @@ class DatagramDecoder:
        client that does not count them.)
     3. Every parsed message: ids the dialect lacks and pymavlink's BAD_DATA are counted
        and dropped; with signing, a message not judged in 2 gets its verdict now.
-    4. A datagram holds whole frames: the parser's partial tail is dropped after each
-       one, so that it cannot swallow the next datagram.
+    4. A datagram holds whole frames: after the byte-wise parser, its partial tail is
+       dropped, so that it cannot swallow the next datagram.
 
     ``mav`` is a keyless pymavlink ``MAVLink`` of ``dialect`` (the verifier judges
     signatures; pymavlink only strips them).
@@ -115,13 +115,17 @@ class DatagramDecoder:
         """The accepted messages of one datagram (see the class docstring)."""
         self.dropped = []
         out: list = []
+        n = len(data)
+        if n >= 12 and data[0] == MAGIC_V2 and n == 12 + data[1] + (13 if data[2] & 1 else 0):
+            self._frame(data, drop, out)  # one whole MAVLink 2 frame: the usual datagram
+            return out
         frames = split_frames(data)
         if frames is None:
             self._parse_stream(data, out)
+            self._reset_parser()
         else:
             for frame in frames:
                 self._frame(frame, drop, out)
-        self._reset_parser()
         return out
 
     def _frame(self, frame: bytes, drop, out: list) -> None:  # noqa: ANN001
