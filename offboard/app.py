@@ -41,7 +41,7 @@ from offboard.controllers import (
 )
 from offboard.link.codec import MavCodec
 from offboard.link.session import ExitCode, Phase, Session
-from offboard.link.setpoints import Normalisation, SetpointEncoder
+from offboard.link.setpoints import SetpointEncoder
 from offboard.link.telemetry import StateSample, decode_odometry, decode_rotor_speeds
 from offboard.link.transport import Transport, UdpTransport
 from offboard.reference import RefSample
@@ -54,6 +54,7 @@ from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import ConfigError, load_config, to_dict
 from quadcore.io.realtime import set_timer_slack
 from quadcore.scenario import ScenarioSpec, load_scenario
+from quadcore.wire.scales import WireScales
 
 ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often
 
@@ -133,7 +134,7 @@ class OffboardApp:
             lockstep=cfg.lockstep,
         )
         self.encoder = SetpointEncoder(
-            self.codec.mav, cfg.output, Normalisation.from_vehicle(self.vehicle), target
+            self.codec.mav, cfg.output, WireScales.from_vehicle(self.vehicle), target
         )
         self.encoder.lockstep = cfg.lockstep
         self.compensator = LatencyCompensator(self.vehicle)

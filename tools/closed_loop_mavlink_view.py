@@ -26,11 +26,12 @@ import math
 from offboard.controllers import ControlOutput, VehicleState
 from offboard.controllers.common import ControllerParams
 from offboard.link.codec import MavCodec
-from offboard.link.setpoints import Normalisation, SetpointEncoder
+from offboard.link.setpoints import SetpointEncoder
 from offboard.link.telemetry import decode_odometry, decode_rotor_speeds
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import enu_to_ned, flu_to_frd, q_enu_flu_to_ned_frd, quat_conj, quat_rotate
 from quadcore.scenario import ScenarioSpec
+from quadcore.wire.scales import WireScales, motor_speed_from_u
 from sim_bridge.dynamics.plant import QuadrotorPlant
 from sim_bridge.fc.setpoints import SetpointStats, motors_from_hil_actuator_controls
 from sim_bridge.link.codec import Codec as VehicleCodec
@@ -43,13 +44,10 @@ class MavlinkEdges:
     def __init__(self, vehicle: VehicleParams) -> None:
         self.vehicle_codec = VehicleCodec()  # sysid 1 / compid 1, as sim_bridge
         self.client_codec = MavCodec(245, 191)
-        self.encoder = SetpointEncoder(
-            self.client_codec.mav, "motors", Normalisation.from_vehicle(vehicle), (1, 1)
-        )
+        self.scales = WireScales.from_vehicle(vehicle)
+        self.encoder = SetpointEncoder(self.client_codec.mav, "motors", self.scales, (1, 1))
         self.encoder.lockstep = True
         self.stats = SetpointStats()
-        self.w_min = vehicle.rotor_speed_min_rad_s
-        self.w_max = vehicle.rotor_speed_max_rad_s
 
     def _roundtrip_to_client(self, msg):
         (decoded,) = self.client_codec.decode(self.vehicle_codec.encode(msg))
@@ -77,8 +75,7 @@ class MavlinkEdges:
         msg = self.encoder.encode(out, time_usec)
         (decoded,) = self.vehicle_codec.decode(self.client_codec.encode(msg))
         sp = motors_from_hil_actuator_controls(list(decoded.controls), self.stats)
-        lo, hi = self.w_min, self.w_max
-        return tuple(lo + u * (hi - lo) for u in sp.u_norm)  # as sim_bridge/fc/onboard.py
+        return motor_speed_from_u(sp.u_norm, self.scales)  # as sim_bridge/fc/onboard.py
 
 
 def run_closed_loop_mavlink(

@@ -5,7 +5,7 @@ exact text replacements (:class:`Edit`: ``old`` must occur exactly ``count``
 times in ``path``). Where a law exists in several places (the unrolled RK4
 plant step and its ``derivative()``, the numpy twins of tools/bench_baselines.py,
 the latency compensator's copy of eqs 1-3, the vehicle's expanded frame
-conversion, both ends of the MAVLink wire), the mutant changes every copy, as
+conversion, the encoder and decoder of a wire scale), the mutant changes every copy, as
 the misunderstanding would: tests that compare copies with each other
 (:data:`COPY_ORACLES`) are deselected by default, so that the physics,
 protocol and law tests must catch it on their own.
@@ -35,6 +35,7 @@ SIM_TM = "sim_bridge/link/telemetry.py"
 SERVER = "sim_bridge/link/server.py"
 SESSION = "offboard/link/session.py"
 MODES = "sim_bridge/fc/modes.py"
+SCALES = "quadcore/wire/scales.py"  # the actuator setpoint scales of both ends
 
 # tests that check one copy of a law against another (not against physics or a
 # spec): deselected while mutants run, so that they never count as the kill
@@ -920,10 +921,9 @@ CATALOGUE: tuple[Mutant, ...] = (
             E(VEH, "(x[10], -x[11], -x[12]))", "(x[10], x[11], -x[12]))"),
             E(
                 ONBOARD,
-                "U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)",
-                "U = (self.thrust_norm * self.thrust_max_N, tx, ty, -tz)",
+                "return (thrust_N_from_norm(thrust_norm, self.scales), tx, -ty, -tz)",
+                "return (thrust_N_from_norm(thrust_norm, self.scales), tx, ty, -tz)",
             ),
-            E(ONBOARD, "-(c[1] * self.tq_rp_N_m),", "(c[1] * self.tq_rp_N_m),"),
         ),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),
@@ -962,21 +962,16 @@ CATALOGUE: tuple[Mutant, ...] = (
         (E(OFF_SP, "r = flu_to_frd(out.rates_cmd_flu)", "r = out.rates_cmd_flu"),),
         ("tests/unit/test_frames_wire.py", "tests/unit/test_offboard_conversions.py"),
     ),
-    # ================================================= normalisation (both ends)
+    # ================================================= normalisation (the one definition)
     Mutant(
         "norm_torque_rp_scale",
         "normalisation",
-        "TQ_RP = 2 b l w_max^2 on both ends (not b l w_max^2)",
+        "TQ_RP = 2 b l w_max^2 (not b l w_max^2), for both ends",
         (
             E(
-                OFF_SP,
+                SCALES,
                 "v.thrust_coeff_N_s2 * v.arm_length_m * w2,",
                 "2.0 * v.thrust_coeff_N_s2 * v.arm_length_m * w2,",
-            ),
-            E(
-                ONBOARD,
-                "self.tq_rp_N_m = params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2",
-                "self.tq_rp_N_m = 2.0 * params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2",
             ),
         ),
         ("tests/unit/test_wire_scales.py",),
@@ -984,36 +979,24 @@ CATALOGUE: tuple[Mutant, ...] = (
     Mutant(
         "norm_torque_yaw_scale",
         "normalisation",
-        "TQ_Y = d w_max^2 on both ends (not 2 d w_max^2)",
-        (
-            E(OFF_SP, "2.0 * v.drag_coeff_N_m_s2 * w2,", "v.drag_coeff_N_m_s2 * w2,"),
-            E(
-                ONBOARD,
-                "self.tq_y_N_m = 2.0 * params.drag_coeff_N_m_s2 * w_max**2",
-                "self.tq_y_N_m = params.drag_coeff_N_m_s2 * w_max**2",
-            ),
-        ),
+        "TQ_Y = d w_max^2 (not 2 d w_max^2), for both ends",
+        (E(SCALES, "2.0 * v.drag_coeff_N_m_s2 * w2,", "v.drag_coeff_N_m_s2 * w2,"),),
         ("tests/unit/test_wire_scales.py",),
     ),
     Mutant(
         "norm_thrust_in_rotor_speed",
         "normalisation",
-        "thrust_torque thrust linear in rotor speed (sqrt(U1/T_max)) on both ends",
+        "thrust control linear in rotor speed (sqrt(U1/T_max)), encoded and decoded",
         (
             E(
-                OFF_SP,
-                "_clamp(U[0] / n.thrust_max_N, 0.0, 1.0),",
-                "_clamp(math.sqrt(max(U[0], 0.0) / n.thrust_max_N), 0.0, 1.0),",
+                SCALES,
+                "return clamp_finite(U1_N / s.thrust_max_N, 0.0, 1.0)",
+                "return clamp_finite(math.sqrt(max(U1_N, 0.0) / s.thrust_max_N), 0.0, 1.0)",
             ),
             E(
-                ONBOARD,
-                "self.thrust_norm = setpoint.thrust_norm\n                return self._mix()",
-                "self.thrust_norm = setpoint.thrust_norm**2\n                return self._mix()",
-            ),
-            E(
-                ONBOARD,
-                "setpoint.thrust_norm * self.thrust_max_N,",
-                "setpoint.thrust_norm**2 * self.thrust_max_N,",
+                SCALES,
+                "return thrust_norm * s.thrust_max_N",
+                "return thrust_norm**2 * s.thrust_max_N",
             ),
         ),
         ("tests/unit/test_wire_scales.py",),
@@ -1021,18 +1004,18 @@ CATALOGUE: tuple[Mutant, ...] = (
     Mutant(
         "norm_motor_w_min_ignored",
         "normalisation",
-        "motor command u = w / w_max on both ends (w_min ignored)",
+        "motor command u = w / w_max, encoded and decoded (w_min ignored)",
         (
             E(
-                OFF_SP,
-                "tuple(_clamp((w - n.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
-                "tuple(_clamp(w / n.w_max_rad_s + 0.0 * span, 0.0, 1.0) for w in w_rad_s)",
+                SCALES,
+                "return tuple(clamp_finite((w - s.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
+                "return tuple(clamp_finite(w / s.w_max_rad_s + 0.0 * span, 0.0, 1.0) "
+                "for w in w_rad_s)",
             ),
             E(
-                ONBOARD,
-                "lo + u * (hi - lo) for u in setpoint.u_norm",
-                "u * hi for u in setpoint.u_norm",
-                2,
+                SCALES,
+                "return tuple(lo + u * (hi - lo) for u in u_norm)",
+                "return tuple(u * hi for u in u_norm)",
             ),
         ),
         ("tests/unit/test_wire_scales.py",),
@@ -1040,20 +1023,19 @@ CATALOGUE: tuple[Mutant, ...] = (
     Mutant(
         "norm_motor_linear_in_thrust",
         "normalisation",
-        "motor command linear in w^2 (thrust) on both ends",
+        "motor command linear in w^2 (thrust), encoded and decoded",
         (
             E(
-                OFF_SP,
-                "tuple(_clamp((w - n.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
-                "tuple(_clamp((w * w - n.w_min_rad_s**2) "
-                "/ (span * (n.w_max_rad_s + n.w_min_rad_s)), "
+                SCALES,
+                "return tuple(clamp_finite((w - s.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)",
+                "return tuple(clamp_finite((w * w - s.w_min_rad_s**2) "
+                "/ (span * (s.w_max_rad_s + s.w_min_rad_s)), "
                 "0.0, 1.0) for w in w_rad_s)",
             ),
             E(
-                ONBOARD,
-                "lo + u * (hi - lo) for u in setpoint.u_norm",
-                "(lo * lo + u * (hi * hi - lo * lo)) ** 0.5 for u in setpoint.u_norm",
-                2,
+                SCALES,
+                "return tuple(lo + u * (hi - lo) for u in u_norm)",
+                "return tuple((lo * lo + u * (hi * hi - lo * lo)) ** 0.5 for u in u_norm)",
             ),
         ),
         ("tests/unit/test_wire_scales.py", "tests/unit/test_offboard_conversions.py"),
@@ -1064,9 +1046,9 @@ CATALOGUE: tuple[Mutant, ...] = (
         "collective thrust U1 / T_max, MPC_THR_HOVER ignored",
         (
             E(
-                OFF_SP,
-                "return _clamp(U1_N / n.weight_N * n.hover_thrust_norm, 0.0, 1.0)",
-                "return _clamp(U1_N / n.thrust_max_N + 0.0 * n.hover_thrust_norm, 0.0, 1.0)",
+                SCALES,
+                "return clamp_finite(U1_N / s.weight_N * s.hover_thrust_norm, 0.0, 1.0)",
+                "return clamp_finite(U1_N / s.thrust_max_N + 0.0 * s.hover_thrust_norm, 0.0, 1.0)",
             ),
         ),
         ("tests/unit/test_offboard_conversions.py", "tests/unit/test_wire_scales.py"),
@@ -1077,8 +1059,8 @@ CATALOGUE: tuple[Mutant, ...] = (
         "MPC_THR_HOVER missing: falls back to 0.5, not m g / T_max",
         (
             E(
-                OFF_SP,
-                "weight / v.thrust_max_N if hover_thrust_norm is None else hover_thrust_norm,",
+                SCALES,
+                "nominal_hover_thrust_norm(v) if hover_thrust_norm is None else hover_thrust_norm,",
                 "0.5 if hover_thrust_norm is None else hover_thrust_norm,",
             ),
         ),
@@ -1087,12 +1069,12 @@ CATALOGUE: tuple[Mutant, ...] = (
     Mutant(
         "vehicle_hover_thrust_in_speed",
         "normalisation",
-        "vehicle's MPC_THR_HOVER as a rotor-speed fraction sqrt(m g / T_max)",
+        "MPC_THR_HOVER (the vehicle's, and the nominal fallback) as sqrt(m g / T_max)",
         (
             E(
-                ONBOARD,
-                "params.mass_kg * params.gravity_m_s2 / params.thrust_max_N\n",
-                "(params.mass_kg * params.gravity_m_s2 / params.thrust_max_N) ** 0.5\n",
+                SCALES,
+                "return v.mass_kg * v.gravity_m_s2 / v.thrust_max_N\n",
+                "return (v.mass_kg * v.gravity_m_s2 / v.thrust_max_N) ** 0.5\n",
             ),
         ),
         ("tests/unit/test_wire_scales.py",),

@@ -12,21 +12,24 @@ output level. ENU/FLU -> NED/FRD conversion happens here and nowhere else.
 - attitude: SET_ATTITUDE_TARGET (82), type_mask 0x07: q = q_ned_frd of x1d;
   rates 0 (ignored); thrust as for rates.
 
-TQ_RP = b l_a w_max^2 and TQ_Y = 2 d w_max^2 (nominal vehicle). ``hover_thrust``
-is the vehicle's MPC_THR_HOVER, read over MAVLink: this is what makes the
-thrust right on a real PX4 (whose thrust is normalised by its own hover
-value). The time field of each message is the vehicle time of the state it
-answers (time_usec; time_boot_ms for SET_ATTITUDE_TARGET).
+The scales (TQ_RP, TQ_Y, thrust_max, the motor span, MPC_THR_HOVER) are
+:mod:`quadcore.wire.scales`, the one definition the vehicle decodes with too;
+``hover_thrust`` is the vehicle's MPC_THR_HOVER, read over MAVLink. The time field of
+each message is the vehicle time of the state it answers (time_usec; time_boot_ms for
+SET_ATTITUDE_TARGET).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 from offboard.controllers import ControlOutput
-from quadcore.airframe import VehicleParams
 from quadcore.rotations import flu_to_frd, q_enu_flu_to_ned_frd, quat_from_euler
+from quadcore.wire.scales import (
+    WireScales,
+    collective_thrust_norm,
+    motor_u_from_speed,
+    thrust_norm_from_N,
+    torque_controls_from_frd,
+)
 
 Vec3 = tuple[float, float, float]
 ATT_MASK_ATTITUDE = 0x07  # ignore the three body rates: attitude + thrust
@@ -40,60 +43,13 @@ SETPOINT_TYPES = (
 )
 
 
-def _clamp(v: float, lo: float, hi: float) -> float:
-    if not math.isfinite(v):
-        return lo if lo >= 0.0 else 0.0
-    return lo if v < lo else hi if v > hi else v
-
-
-@dataclass(frozen=True)
-class Normalisation:
-    """The vehicle's setpoint scales (from the nominal vehicle + MPC_THR_HOVER)."""
-
-    w_min_rad_s: float
-    w_max_rad_s: float
-    thrust_max_N: float
-    torque_rp_max_N_m: float  # TQ_RP
-    torque_yaw_max_N_m: float  # TQ_Y
-    weight_N: float  # m g
-    hover_thrust_norm: float  # MPC_THR_HOVER
-
-    @classmethod
-    def from_vehicle(cls, v: VehicleParams, hover_thrust_norm: float | None = None):
-        w2 = v.rotor_speed_max_rad_s**2
-        weight = v.mass_kg * v.gravity_m_s2
-        return cls(
-            v.rotor_speed_min_rad_s,
-            v.rotor_speed_max_rad_s,
-            v.thrust_max_N,
-            v.thrust_coeff_N_s2 * v.arm_length_m * w2,
-            2.0 * v.drag_coeff_N_m_s2 * w2,
-            weight,
-            weight / v.thrust_max_N if hover_thrust_norm is None else hover_thrust_norm,
-        )
-
-
 # ------------------------------------------------------------ pure conversions
-def motor_commands_norm(w_rad_s: tuple[float, ...], n: Normalisation) -> tuple[float, ...]:
-    """Rotor speeds -> u in [0, 1], linear in speed."""
-    span = n.w_max_rad_s - n.w_min_rad_s
-    return tuple(_clamp((w - n.w_min_rad_s) / span, 0.0, 1.0) for w in w_rad_s)
-
-
-def thrust_torque_norm(U: tuple[float, ...], n: Normalisation) -> tuple[float, float, float, float]:
+def thrust_torque_norm(U: tuple[float, ...], n: WireScales) -> tuple[float, float, float, float]:
     """(U1 N, U2..U4 N m FLU) -> (roll, pitch, yaw torque FRD in [-1, 1], thrust in [0, 1])."""
-    tx, ty, tz = flu_to_frd((U[1], U[2], U[3]))
     return (
-        _clamp(tx / n.torque_rp_max_N_m, -1.0, 1.0),
-        _clamp(ty / n.torque_rp_max_N_m, -1.0, 1.0),
-        _clamp(tz / n.torque_yaw_max_N_m, -1.0, 1.0),
-        _clamp(U[0] / n.thrust_max_N, 0.0, 1.0),
+        *torque_controls_from_frd(flu_to_frd((U[1], U[2], U[3])), n),
+        thrust_norm_from_N(U[0], n),
     )
-
-
-def collective_thrust_norm(U1_N: float, n: Normalisation) -> float:
-    """PX4 SET_ATTITUDE_TARGET thrust: U1 / (m g) * hover thrust, in [0, 1]."""
-    return _clamp(U1_N / n.weight_N * n.hover_thrust_norm, 0.0, 1.0)
 
 
 def attitude_q_ned_frd(x1d_rad: Vec3) -> tuple[float, float, float, float]:
@@ -105,7 +61,7 @@ def attitude_q_ned_frd(x1d_rad: Vec3) -> tuple[float, float, float, float]:
 class SetpointEncoder:
     """Builds the message of one output level through pymavlink (never packs)."""
 
-    def __init__(self, mav, level: str, norm: Normalisation, target: tuple[int, int]) -> None:
+    def __init__(self, mav, level: str, norm: WireScales, target: tuple[int, int]) -> None:
         self.mav = mav
         self.level = level
         self.norm = norm
@@ -115,7 +71,7 @@ class SetpointEncoder:
     def encode(self, out: ControlOutput, vehicle_time_usec: int):
         lvl = self.level
         if lvl == "motors":
-            u = motor_commands_norm(out.rotor_speeds_rad_s, self.norm)
+            u = motor_u_from_speed(out.rotor_speeds_rad_s, self.norm)
             controls = [*u, *([0.0] * (16 - len(u)))]
             flags = HIL_FLAG_LOCKSTEP if self.lockstep else 0
             return self.mav.hil_actuator_controls_encode(

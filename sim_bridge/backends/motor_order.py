@@ -31,6 +31,7 @@ import math
 import sys
 
 from quadcore.airframe import VehicleParams, rotor_geometry
+from quadcore.wire.scales import nominal_hover_thrust_norm
 
 # motor i+1: (x_frd, y_frd, spin): spin +1 = CCW seen from above (our s_i)
 PX4_NONE_IRIS = ((0.1515, 0.245, 1.0), (-0.1515, -0.1875, 1.0),
@@ -106,7 +107,7 @@ def px4_airframe_params(params: VehicleParams) -> list[str]:
         ]
     lines += [f"param set PWM_MAIN_FUNC{i + 1} {101 + i}" for i in range(4)]
     lines.append("param set THR_MDL_FAC 1.0  # thrust ~ command^2: the ESC commands speed")
-    hover = params.mass_kg * params.gravity_m_s2 / params.thrust_max_N
+    hover = nominal_hover_thrust_norm(params)
     lines.append(f"param set MPC_THR_HOVER {hover:.4f}  # m g / max thrust")
     return lines
 

@@ -8,6 +8,7 @@ Setpoint -> actuator semantics (docs/sim_bridge.md):
 - MotorsSetpoint: w_cmd_i = w_min + u_i (w_max - w_min), no loops.
 - ThrustTorqueSetpoint: tau_frd = (c0 TQ_RP, c1 TQ_RP, c2 TQ_Y), U1 = c3 thrust_max_N,
   TQ_RP = b l_a w_max^2, TQ_Y = 2 d w_max^2; mixed.
+(The scales are quadcore.wire.scales, the definition offboard encodes with.)
 - RatesSetpoint: rate loop -> mixer; AttitudeSetpoint: attitude -> rate -> mixer;
   PositionSetpoint: position/velocity -> attitude -> rate -> mixer.
 - Disarmed: rotors at w_min. Armed on the ground in Hold/Land: idle (w_min).
@@ -16,6 +17,13 @@ Setpoint -> actuator semantics (docs/sim_bridge.md):
 from __future__ import annotations
 
 from quadcore.airframe import Mixer, VehicleParams
+from quadcore.wire.scales import (
+    WireScales,
+    motor_speed_from_u,
+    nominal_hover_thrust_norm,
+    thrust_N_from_norm,
+    torque_frd_from_controls,
+)
 from sim_bridge.config import FcSpec
 from sim_bridge.fc.commander import Commander
 from sim_bridge.fc.loops import AttitudeControl, PositionControl, RateControl, StateNed, yaw_of
@@ -52,11 +60,10 @@ class OnboardControl:
         self.rate_ctl = RateControl(fc.gains, params)
         r = fc.gains.max_rate_rad_s
         self.max_rate_rad_s = (r.x, r.y, r.z)
-        w_max = params.rotor_speed_max_rad_s
-        self.tq_rp_N_m = params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2
-        self.tq_y_N_m = 2.0 * params.drag_coeff_N_m_s2 * w_max**2
+        # its own MPC_THR_HOVER is the physics value (offboard may fall back to it)
+        self.scales = WireScales.from_vehicle(params, nominal_hover_thrust_norm(params))
         self.thrust_max_N = params.thrust_max_N
-        self.hover_thrust_norm = params.mass_kg * params.gravity_m_s2 / params.thrust_max_N
+        self.hover_thrust_norm = self.scales.hover_thrust_norm  # MPC_THR_HOVER
         self.w_idle = (params.rotor_speed_min_rad_s,) * 4
         self.reset()
 
@@ -97,18 +104,12 @@ class OnboardControl:
             if isinstance(setpoint, MotorsSetpoint):
                 self._chain("motors")
                 if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
-                    lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
-                    self._motors = (setpoint, tuple(lo + u * (hi - lo) for u in setpoint.u_norm))
+                    self._motors = (setpoint, motor_speed_from_u(setpoint.u_norm, self.scales))
                 self.w_cmd = self._motors[1]
                 return self.w_cmd
             if isinstance(setpoint, ThrustTorqueSetpoint):
                 self._chain("thrust_torque")
-                c = setpoint.torque_norm_frd
-                self.torque_frd = (
-                    c[0] * self.tq_rp_N_m,
-                    c[1] * self.tq_rp_N_m,
-                    c[2] * self.tq_y_N_m,
-                )
+                self.torque_frd = torque_frd_from_controls(setpoint.torque_norm_frd, self.scales)
                 self.thrust_norm = setpoint.thrust_norm
                 return self._mix()
             if isinstance(setpoint, RatesSetpoint):
@@ -169,24 +170,23 @@ class OnboardControl:
         thrust_torque) commands in OFFBOARD, as :meth:`update` computes them (pure);
         None for the levels that go through the loops (rates, attitude, position)."""
         if isinstance(setpoint, MotorsSetpoint):
-            lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
-            return tuple(lo + u * (hi - lo) for u in setpoint.u_norm)
+            return motor_speed_from_u(setpoint.u_norm, self.scales)
         if isinstance(setpoint, ThrustTorqueSetpoint):
-            c = setpoint.torque_norm_frd
-            U = (
-                setpoint.thrust_norm * self.thrust_max_N,
-                c[0] * self.tq_rp_N_m,
-                -(c[1] * self.tq_rp_N_m),
-                -(c[2] * self.tq_y_N_m),
-            )  # FRD -> FLU moments, as _mix
-            return self.mixer.rotor_speeds(U)[0]
+            tau_frd = torque_frd_from_controls(setpoint.torque_norm_frd, self.scales)
+            return self.mixer.rotor_speeds(self._U_flu(setpoint.thrust_norm, tau_frd))[0]
         return None
 
+    def _U_flu(self, thrust_norm: float, tau_frd: Vec3) -> tuple[float, float, float, float]:
+        """(U1 [N], U2..U4 [N m] FLU) of a thrust control and FRD torques."""
+        tx, ty, tz = tau_frd
+        return (thrust_N_from_norm(thrust_norm, self.scales), tx, -ty, -tz)  # FRD -> FLU
+
     def _mix(self) -> tuple[float, ...]:
-        """quadcore.airframe.Mixer: saturation gives up yaw first, then roll/pitch,
-        then shifts the collective (attitude over thrust), as PX4's mixer does."""
-        tx, ty, tz = self.torque_frd
-        U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)  # FRD -> FLU moments
-        w_cmd, self.saturated = self.mixer.rotor_speeds(U)
+        """The inverse mixer (quadcore.airframe.Mixer.rotor_speeds): when rotors
+        saturate, roll/pitch are kept, the collective is shifted to make room for them
+        and yaw gives way (roll/pitch > thrust > yaw, as PX4's mixer without airmode)."""
+        w_cmd, self.saturated = self.mixer.rotor_speeds(
+            self._U_flu(self.thrust_norm, self.torque_frd)
+        )
         self.w_cmd = w_cmd
         return w_cmd

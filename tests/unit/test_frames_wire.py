@@ -18,11 +18,12 @@ import pytest
 
 from offboard.controllers import ControlOutput
 from offboard.link.codec import MavCodec
-from offboard.link.setpoints import Normalisation, SetpointEncoder
+from offboard.link.setpoints import SetpointEncoder
 from offboard.link.telemetry import decode_odometry
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config
 from quadcore.scenario import load_scenario
+from quadcore.wire.scales import WireScales
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.fc import setpoints as sp
 from sim_bridge.fc.modes import Mode
@@ -100,7 +101,7 @@ def _out(x1d=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0)) -> ControlOutput:
 
 def test_offboard_attitude_and_rates_setpoints_are_ned_frd_w_first():
     client, vehicle = MavCodec(245, 191), MavCodec(1, 1)
-    norm = Normalisation.from_vehicle(PARAMS)
+    norm = WireScales.from_vehicle(PARAMS)
 
     def sent(level, out):
         msg = SetpointEncoder(client.mav, level, norm, (1, 1)).encode(out, 1_000_000)

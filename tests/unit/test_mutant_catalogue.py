@@ -40,10 +40,10 @@ def test_the_catalogue_spans_every_layer():
     # a law written in several places is mutated in all of them
     twins = [m for m in CATALOGUE if {e.path for e in m.edits} >= {"tools/bench_baselines.py"}]
     assert len(twins) >= 20
-    both_ends = [
-        m for m in CATALOGUE if m.layer == "normalisation" and len({e.path for e in m.edits}) > 1
-    ]
-    assert len(both_ends) >= 4
+    # a wire scale has one home, which both ends use: its mutants edit it there
+    scales = [m for m in CATALOGUE if m.layer == "normalisation"]
+    assert len(scales) >= 6
+    assert all({e.path for e in m.edits} == {"quadcore/wire/scales.py"} for m in scales)
 
 
 def _tree(tmp_path: Path, text: str) -> Path:

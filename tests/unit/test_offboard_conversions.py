@@ -13,11 +13,8 @@ from offboard.link.codec import MavCodec
 from offboard.link.setpoints import (
     ATT_MASK_ATTITUDE,
     ATT_MASK_RATES,
-    Normalisation,
     SetpointEncoder,
     attitude_q_ned_frd,
-    collective_thrust_norm,
-    motor_commands_norm,
     thrust_torque_norm,
 )
 from offboard.link.telemetry import (
@@ -38,10 +35,11 @@ from quadcore.rotations import (
     quat_from_euler,
     quat_rotate,
 )
+from quadcore.wire.scales import WireScales, collective_thrust_norm, motor_u_from_speed
 from tests.helpers import REPO
 
 VEHICLE = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)
-NORM = Normalisation.from_vehicle(VEHICLE)
+NORM = WireScales.from_vehicle(VEHICLE)
 angle = st.floats(-1.2, 1.2)
 yaw = st.floats(-3.1, 3.1)
 small = st.floats(-20.0, 20.0)
@@ -67,7 +65,7 @@ def test_collective_thrust_matches_the_vehicle_normalisation(U1):
 
 def test_collective_thrust_uses_the_vehicles_hover_thrust():
     # On a real PX4 with hover thrust 0.5, the weight maps to 0.5 whatever the airframe.
-    n = Normalisation.from_vehicle(VEHICLE, hover_thrust_norm=0.5)
+    n = WireScales.from_vehicle(VEHICLE, hover_thrust_norm=0.5)
     assert collective_thrust_norm(n.weight_N, n) == pytest.approx(0.5)
     assert collective_thrust_norm(1e6, n) == 1.0
     assert collective_thrust_norm(-3.0, n) == 0.0
@@ -106,7 +104,7 @@ def test_thrust_torque_signs_are_frd():
 @settings(max_examples=200, deadline=None)
 @given(w=st.lists(st.floats(0.0, 900.0), min_size=4, max_size=4))
 def test_motor_command_is_linear_in_speed(w):
-    u = motor_commands_norm(tuple(w), NORM)
+    u = motor_u_from_speed(tuple(w), NORM)
     back = [NORM.w_min_rad_s + ui * (NORM.w_max_rad_s - NORM.w_min_rad_s) for ui in u]
     assert back == pytest.approx(w, abs=1e-9)
     assert all(0.0 <= ui <= 1.0 for ui in u)

@@ -10,11 +10,12 @@ The contract (docs/offboard.md "Output levels", docs/sim_bridge.md "Setpoints"):
   advertises MPC_THR_HOVER = m g / thrust_max; offboard sends U1 / (m g) *
   MPC_THR_HOVER, falling back to the nominal m g / thrust_max without it.
 
-Both ends could share a misunderstanding of a scale and still fly each other
-(the round trip would be exact), so each end is checked alone: offboard's
-numbers against the definitions computed here from the vehicle parameters, and
-the vehicle's through its physics (the accelerations the rotor commands produce
-in the plant, converted back to force and moments with m and I).
+Both ends use one definition (quadcore/wire/scales.py), so a misunderstanding of a
+scale would still let them fly each other (the round trip would be exact); each end
+is therefore checked alone: offboard's numbers against the definitions computed here
+from the vehicle parameters, and the vehicle's through its physics (the accelerations
+the rotor commands produce in the plant, converted back to force and moments with m
+and I).
 """
 
 from __future__ import annotations
@@ -25,15 +26,11 @@ import math
 import numpy as np
 import pytest
 
-from offboard.link.setpoints import (
-    Normalisation,
-    collective_thrust_norm,
-    motor_commands_norm,
-    thrust_torque_norm,
-)
+from offboard.link.setpoints import thrust_torque_norm
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config
 from quadcore.scenario import load_scenario
+from quadcore.wire.scales import WireScales, collective_thrust_norm, motor_u_from_speed
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.fc import setpoints as sp
 from sim_bridge.fc.modes import Mode
@@ -82,7 +79,7 @@ def applied_wrench(veh: Vehicle, w) -> tuple[float, np.ndarray]:
 @pytest.mark.parametrize("v", VEHICLES, ids=IDS)
 def test_offboard_thrust_torque_controls_are_the_documented_ratios(v):
     tq_rp, tq_y, t_max = definitions(v)
-    n = Normalisation.from_vehicle(v)
+    n = WireScales.from_vehicle(v)
     U = (0.4 * t_max, 0.3 * tq_rp, -0.2 * tq_rp, 0.1 * tq_y)  # FLU
     c = thrust_torque_norm(U, n)
     # FRD: roll as is, pitch and yaw change sign
@@ -111,7 +108,7 @@ def test_vehicle_applies_thrust_torque_controls_at_the_documented_scales(v):
 def test_motor_commands_are_linear_in_speed_between_w_min_and_w_max(v):
     lo, hi = v.rotor_speed_min_rad_s, v.rotor_speed_max_rad_s
     w = (lo + 0.1 * (hi - lo), lo + 0.5 * (hi - lo), 0.75 * hi + 0.25 * lo, hi)
-    u = motor_commands_norm(w, Normalisation.from_vehicle(v))
+    u = motor_u_from_speed(w, WireScales.from_vehicle(v))
     assert u == pytest.approx((0.1, 0.5, 0.75, 1.0), rel=1e-12)
     veh = offboard_vehicle(v)
     setpoint = sp.MotorsSetpoint((0.1, 0.5, 0.75, 1.0))
@@ -142,10 +139,10 @@ def test_vehicle_hovers_at_its_advertised_mpc_thr_hover(v):
 def test_offboard_collective_thrust_uses_mpc_thr_hover_or_the_nominal_fallback(v):
     _tq_rp, _tq_y, t_max = definitions(v)
     weight = v.mass_kg * v.gravity_m_s2
-    with_param = Normalisation.from_vehicle(v, hover_thrust_norm=0.42)
+    with_param = WireScales.from_vehicle(v, hover_thrust_norm=0.42)
     assert collective_thrust_norm(weight, with_param) == pytest.approx(0.42, rel=1e-12)
     assert collective_thrust_norm(0.5 * weight, with_param) == pytest.approx(0.21, rel=1e-12)
     # no MPC_THR_HOVER from the vehicle: the nominal vehicle's m g / thrust_max
-    fallback = Normalisation.from_vehicle(v)
+    fallback = WireScales.from_vehicle(v)
     assert collective_thrust_norm(weight, fallback) == pytest.approx(weight / t_max, rel=1e-12)
     assert math.isclose(fallback.hover_thrust_norm, weight / t_max, rel_tol=1e-12)
