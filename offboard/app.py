@@ -53,7 +53,7 @@ from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, v
 from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import ConfigError, load_config, to_dict
 from quadcore.io.realtime import set_timer_slack
-from quadcore.scenario import ScenarioSpec, load_scenario
+from quadcore.scenario import ScenarioSpec, control_period, load_scenario
 from quadcore.wire.scales import WireScales
 
 ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often
@@ -67,13 +67,16 @@ class RunResult:
     summary: dict
 
 
-def control_period_s(rate_hz: float, scenario: ScenarioSpec) -> float:
-    """The period as tools/closed_loop.py computes it (n_sub physics steps), so
-    the lockstep loop and the in-process loop use the very same float."""
-    ratio = scenario.physics_rate_hz / rate_hz
-    n_sub = round(ratio)
-    if n_sub >= 1 and abs(ratio - n_sub) < 1e-9:
-        return n_sub * (1.0 / scenario.physics_rate_hz)
+def control_period_s(
+    rate_hz: float, scenario: ScenarioSpec, lockstep: bool, rate_key: str, scenario_path: str
+) -> float:
+    """In lockstep the vehicle integrates each control period in whole physics steps,
+    so the period is the one tools/closed_loop.py uses (the very same float), and a
+    rate that does not divide the physics rate is a ConfigError naming both keys
+    (quadcore.scenario.control_period). In real time the vehicle's physics runs on
+    its own clock: the period is 1 / rate."""
+    if lockstep:
+        return control_period(scenario.physics_rate_hz, rate_hz, rate_key, scenario_path).period_s
     return 1.0 / rate_hz
 
 
@@ -103,7 +106,10 @@ class OffboardApp:
                 f"does not match --controller {cfg.controller}"
             )
         self.rate_hz = cfg.scheduler.rate_hz or self.scenario.control_rate_hz
-        self.period_s = control_period_s(self.rate_hz, self.scenario)
+        rate_key = "scheduler.rate_hz" if cfg.scheduler.rate_hz else "control_rate_hz"
+        self.period_s = control_period_s(
+            self.rate_hz, self.scenario, cfg.lockstep, rate_key, str(self.scenario_path)
+        )
         self.ctrl = make_controller(self.vehicle, self.controller_params)
         self.ctrl.prepare(self.period_s)
         self.mixer = Mixer(self.vehicle)

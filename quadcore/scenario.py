@@ -9,9 +9,10 @@ ENU (z up), as in the paper.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from quadcore.config import load_config, spec
+from quadcore.config import ConfigError, load_config, spec
 
 DISTURBANCE_KINDS = ("constant", "step", "sine", "gauss_markov")
 REFERENCE_KINDS = ("helix", "hover", "point_to_point")
@@ -114,3 +115,38 @@ class ScenarioSpec:
 
 def load_scenario(path: str) -> ScenarioSpec:
     return load_config(path, ScenarioSpec)
+
+
+@dataclass(frozen=True)
+class ControlPeriod:
+    """A control period integrated in whole physics steps."""
+
+    physics_steps: int  # physics steps per control period
+    period_s: float  # physics_steps x (1 / physics rate): the float every loop uses
+
+
+def control_period(
+    physics_rate_hz: float,
+    control_rate_hz: float,
+    control_key: str = "control_rate_hz",
+    source: str | None = None,
+) -> ControlPeriod:
+    """The one rule for a loop that integrates the plant a control period at a time
+    (the in-process loop, lockstep on both sides of the wire, a simulator backend's
+    step): the control rate must divide the physics rate into a whole number of
+    physics steps. Otherwise the two sides would disagree about time (a 300 Hz
+    controller against 1 kHz physics stepped 3 ms per 3.333 ms period), so it is a
+    :class:`ConfigError` naming both keys (``source``: the scenario file that holds
+    physics_rate_hz) and the nearest rates that work."""
+    ratio = physics_rate_hz / control_rate_hz
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9:
+        lo, hi = max(1, math.floor(ratio)), max(1, math.ceil(ratio))
+        near = sorted({physics_rate_hz / lo, physics_rate_hz / hi}, reverse=True)
+        raise ConfigError(
+            f"key '{control_key}' ({control_rate_hz:g} Hz) must divide key 'physics_rate_hz'"
+            f"{f' of {source}' if source else ''} ({physics_rate_hz:g} Hz) into whole "
+            f"physics steps (ratio {ratio:.4g}); the "
+            f"nearest rates that do: {' or '.join(f'{r:.12g} Hz' for r in near)}"
+        )
+    return ControlPeriod(n, n * (1.0 / physics_rate_hz))

@@ -180,8 +180,7 @@ def main(argv: list[str] | None = None) -> int:
             max_steps = round(args.max_time_s * runner.vehicle.physics_rate_hz)
             try:
                 if runner.lockstep:
-                    n_sub = max(1, round(runner.vehicle.physics_rate_hz / runner.lockstep_rate_hz))
-                    runner.run_lockstep(max_steps=max(1, max_steps // n_sub))
+                    runner.run_lockstep(max_steps=max(1, max_steps // runner.lockstep_substeps))
                 else:
                     runner.run_realtime(max_steps=max_steps)
             finally:

@@ -22,7 +22,7 @@ from quadcore.airframe import VehicleParams
 from quadcore.config import load_config, resolve_path
 from quadcore.io.keyfile import load_signing_key
 from quadcore.io.realtime import set_timer_slack
-from quadcore.scenario import ScenarioSpec
+from quadcore.scenario import ScenarioSpec, control_period
 from quadcore.stats import percentile
 from quadcore.wire.datagram import frame_msgid, frame_source
 from sim_bridge.config import SimBridgeConfig
@@ -104,6 +104,13 @@ class Runner:
         self.logs = Logs(cfg.log.directory) if cfg.log.directory else None
         self.lockstep = cfg.lockstep.enabled
         self.lockstep_rate_hz = cfg.lockstep.rate_hz or self.vehicle.scenario.control_rate_hz
+        # lockstep: physics steps per answered control period (ConfigError unless whole)
+        self.lockstep_substeps = 1
+        if self.lockstep:
+            key = "lockstep.rate_hz" if cfg.lockstep.rate_hz else "control_rate_hz"
+            self.lockstep_substeps = control_period(
+                self.vehicle.physics_rate_hz, self.lockstep_rate_hz, key, cfg.scenario_config
+            ).physics_steps
         self.truth_div = max(1, round(self.vehicle.physics_rate_hz / cfg.log.truth_rate_hz))
         self.stop = False
         self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
@@ -383,7 +390,7 @@ class Runner:
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:
         v, server, tr = self.vehicle, self.server, self.transport
-        n_sub = max(1, round(v.physics_rate_hz / self.lockstep_rate_hz))
+        n_sub = self.lockstep_substeps
         spin_s = self.cfg.lockstep.spin_s
         pending: deque[tuple[M.MAVLink_message, tuple]] = deque()  # (message, its link)
         queue: Impairment = self.uplink  # setpoints, in simulated time

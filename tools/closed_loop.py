@@ -8,7 +8,8 @@ MAVLink loop is compared against, and the engine of tools/paper_study.py.
 Timing: at each control instant t_k = k / control_rate the controller reads
 the plant state x(t_k) and the reference at t_k; its rotor speed command is
 held over [t_k, t_k+1), integrated in physics_rate / control_rate RK4 steps
-(must be an integer). Disturbances are sampled at each physics step start.
+(a whole number: :func:`quadcore.scenario.control_period`). Disturbances are
+sampled at each physics step start.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from offboard.controllers.common import ControllerParams
 from offboard.reference import make_trajectory
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import euler_from_quat
-from quadcore.scenario import ScenarioSpec
+from quadcore.scenario import ScenarioSpec, control_period
 from sim_bridge.disturbances import Disturbances
 from sim_bridge.dynamics.plant import QuadrotorPlant
 
@@ -98,15 +99,10 @@ def run_closed_loop(
     traj = make_trajectory(scenario.reference)
     dist = Disturbances(scenario.disturbances, random.Random(scenario.seed))
     rate = control_rate_hz or scenario.control_rate_hz
-    ratio = scenario.physics_rate_hz / rate
-    n_sub = round(ratio)
-    if abs(ratio - n_sub) > 1e-9 or n_sub < 1:
-        raise ValueError(
-            f"physics rate {scenario.physics_rate_hz} Hz is not an integer multiple "
-            f"of the control rate {rate} Hz"
-        )
+    period = control_period(scenario.physics_rate_hz, rate)  # ConfigError if not whole steps
+    n_sub = period.physics_steps
     dt_phys = 1.0 / scenario.physics_rate_hz
-    dt_ctrl = n_sub * dt_phys
+    dt_ctrl = period.period_s
     n_ticks = int(round(scenario.duration_s / dt_ctrl))
     x = list(x0) if x0 is not None else initial_state(plant, scenario)
 

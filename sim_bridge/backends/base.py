@@ -4,9 +4,8 @@ rotor command path, logs and statistics. No sockets here."""
 from __future__ import annotations
 
 import json
-import math
 
-from quadcore.config import ConfigError
+from quadcore.scenario import control_period
 from sim_bridge.backends.sensors import SensorModel, wmm_field_ned_gauss
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.fc.setpoints import SetpointStats, motors_from_hil_actuator_controls
@@ -18,14 +17,9 @@ TRUTH_MODE = "External"  # truth.csv mode column: an external autopilot flies
 
 
 def substeps(physics_rate_hz: float, step_rate_hz: float, key: str) -> int:
-    """Physics steps per backend step; the step rate must divide the physics rate."""
-    n = round(physics_rate_hz / step_rate_hz)
-    if n < 1 or not math.isclose(n * step_rate_hz, physics_rate_hz, rel_tol=1e-9):
-        raise ConfigError(
-            f"{key}: {step_rate_hz:g} Hz must divide the scenario's physics rate "
-            f"{physics_rate_hz:g} Hz"
-        )
-    return n
+    """Physics steps per backend step; the step rate must divide the physics rate
+    (quadcore.scenario.control_period: a ConfigError naming ``key``)."""
+    return control_period(physics_rate_hz, step_rate_hz, key).physics_steps
 
 
 class BackendBase:

@@ -40,7 +40,7 @@ def test_backend_settings_are_checked_before_start(tmp_path):
         ),
         "sensor rate": (
             [*px4, "--config", _variant(tmp_path, "r", "px4_sitl.sensor_rate_hz", 300.0)],
-            ["px4_sitl.sensor_rate_hz", "must divide the scenario's physics rate 1000 Hz"],
+            ["px4_sitl.sensor_rate_hz", "must divide key 'physics_rate_hz' (1000 Hz)"],
         ),
         "port in use": (
             ["--backend", "px4-sitl", "--px4-port", str(busy.getsockname()[1])],

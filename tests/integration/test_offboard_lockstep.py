@@ -1,9 +1,12 @@
 """offboard against the bundled vehicle in lockstep: every controller x output
 level flies the paper helix within bounds; the MAVLink loop reproduces the
-in-process loop; the full session (arm, takeoff, settle, fly, land, disarm)."""
+in-process loop, and a rate for which it could not is refused on every side; the
+full session (arm, takeoff, settle, fly, land, disarm)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -11,9 +14,9 @@ import pytest
 
 from offboard.controllers import load_controller_params
 from quadcore.airframe import VehicleParams
-from quadcore.config import load_config
+from quadcore.config import ConfigError, load_config
 from quadcore.scenario import load_scenario
-from tests.helpers import REPO, SimBridge
+from tests.helpers import REPO, SimBridge, free_udp_port
 from tests.integration.offboard_run import run_offboard, short_scenario
 from tools.closed_loop_mavlink_view import run_closed_loop_mavlink
 
@@ -68,6 +71,29 @@ def test_lockstep_mavlink_loop_reproduces_the_in_process_loop(tmp_path, controll
     assert pos.shape == ref.pos_enu.shape == (5000, 3)
     # ticks.csv keeps 9 significant digits (5e-9 m at 5 m): well below 1e-6 m
     assert np.abs(pos - ref.pos_enu).max() < 1e-6
+
+
+def test_lockstep_refuses_a_rate_that_does_not_divide_the_physics_rate(tmp_path):
+    # 300 Hz against the scenario's 1 kHz physics: the vehicle could only step 3 ms per
+    # 3.333 ms period, so the two sides would fly two clocks and lockstep would no
+    # longer equal the in-process loop. All three refuse it the same way, naming both
+    # keys: the in-process loop, offboard (exit 2, before any run folder or vehicle)
+    # and the vehicle itself.
+    vehicle = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)
+    scenario = load_scenario(str(REPO / "configs/scenario/paper_helix.yaml"))
+    params = load_controller_params(str(REPO / "configs/controller/ibs_cf.yaml"))
+    with pytest.raises(ConfigError, match="'control_rate_hz' .300 Hz. must divide"):
+        run_closed_loop_mavlink(vehicle, params, scenario, control_rate_hz=300.0)
+    r = run_offboard("--lockstep", "--rate-hz", "300", log_dir=tmp_path / "runs")
+    assert r.rc == 2 and r.run_dir is None, r
+    for s in ("'scheduler.rate_hz' (300 Hz)", "'physics_rate_hz' of", "paper_helix.yaml"):
+        assert s in r.stderr, r
+    sim = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "--lockstep", "--lockstep-rate-hz", "300",
+         "--udp", str(free_udp_port()), "--bind-port", "0", "--gcs-port", "0"],
+        cwd=REPO, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert sim.returncode == 2 and "'lockstep.rate_hz' (300 Hz) must divide" in sim.stderr
 
 
 def test_full_session_from_the_ground_in_lockstep(tmp_path):

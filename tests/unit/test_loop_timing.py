@@ -18,8 +18,8 @@ import pytest
 
 from offboard.controllers import load_controller_params
 from quadcore.airframe import VehicleParams
-from quadcore.config import load_config
-from quadcore.scenario import load_scenario
+from quadcore.config import ConfigError, load_config
+from quadcore.scenario import control_period, load_scenario
 from sim_bridge.dynamics.plant import QuadrotorPlant
 from tools.closed_loop import run_closed_loop
 
@@ -68,3 +68,27 @@ def test_controller_integrates_with_the_control_period(kind):
     z3 = np.array([d["z3"] for d in diags])
     assert xi2[1:] - xi2[:-1] == pytest.approx(z3[1:] * T, abs=1e-12)
     assert np.abs(z3).max() > 0.1
+
+
+@pytest.mark.parametrize(("physics_hz", "control_hz", "steps"), [(1000, 250, 4), (1000, 1000, 1),
+                                                                  (1000, 1000 / 3, 3)])  # fmt: skip
+def test_the_control_period_is_whole_physics_steps(physics_hz, control_hz, steps):
+    p = control_period(physics_hz, control_hz)
+    assert p.physics_steps == steps and p.period_s == steps * (1.0 / physics_hz)
+
+
+@pytest.mark.parametrize("control_hz", [300.0, 2000.0, 999.0])
+def test_a_rate_that_does_not_divide_the_physics_rate_is_a_config_error_naming_both_keys(
+    control_hz,
+):
+    # 300 Hz against 1 kHz physics would be stepped 3 ms per 3.333 ms period
+    with pytest.raises(ConfigError) as e:
+        control_period(1000.0, control_hz, "scheduler.rate_hz", "scenario.yaml")
+    msg = str(e.value)
+    assert "'scheduler.rate_hz'" in msg and "'physics_rate_hz' of scenario.yaml" in msg
+    for hz in msg.split("do: ")[1].replace(" Hz", "").split(" or "):  # the suggestions work
+        assert control_period(1000.0, float(hz)).physics_steps >= 1
+    scenario = dataclasses.replace(SCENARIO, duration_s=0.1)
+    params = load_controller_params("configs/controller/ibs.yaml")
+    with pytest.raises(ConfigError, match="'control_rate_hz'"):
+        run_closed_loop(VEHICLE, params, scenario, control_rate_hz=control_hz)
