@@ -10,9 +10,16 @@ from __future__ import annotations
 import argparse
 import sys
 
-from offboard.config import DEFAULT_CONFIG, OUTPUT_LEVELS, load_offboard_config, replace_nested
+from offboard.config import (
+    DEFAULT_CONFIG,
+    OUTPUT_LEVELS,
+    LinkSpec,
+    SchedulerSpec,
+    load_offboard_config,
+    replace_nested,
+)
 from offboard.link.session import ExitCode
-from quadcore.config import ConfigError
+from quadcore.config import ConfigError, field_range
 from quadcore.io.keyfile import SigningKeyError, load_signing_key
 
 
@@ -22,24 +29,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(int(ExitCode.USAGE), f"offboard: error: {message}\n")
 
 
-def _rate(v: str) -> float:
-    try:
-        f = float(v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {v!r}") from None
-    if not 1.0 <= f <= 2000.0:
-        raise argparse.ArgumentTypeError(f"must be in [1, 2000] Hz, got {v}")
-    return f
+def _in_range(schema: type, name: str, kind: type, what: str, unit: str = ""):
+    """An argparse type for ``schema.name``, with the range its spec declares: a bad
+    value is a usage error naming the option (exit 2)."""
+    lo, hi = field_range(schema, name)
 
+    def parse(v: str):
+        try:
+            x = kind(v)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a {what}: {v!r}") from None
+        if not lo <= x <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo:g}, {hi:g}]{unit}, got {v}")
+        return x
 
-def _port(v: str) -> int:
-    try:
-        p = int(v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {v!r}") from None
-    if not 1 <= p <= 65535:
-        raise argparse.ArgumentTypeError(f"must be in [1, 65535], got {v}")
-    return p
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,10 +57,15 @@ def build_parser() -> argparse.ArgumentParser:
         + ". See docs/offboard.md.",
     )
     ap.add_argument("--controller", choices=("ibs", "ibs_cf"), help="default: from --config")
-    ap.add_argument("--udp", type=_port, metavar="PORT", help="UDP port to bind (14540)")
+    ap.add_argument("--udp", type=_in_range(LinkSpec, "port", int, "port number"),
+                    metavar="PORT", help="UDP port to bind (14540)")  # fmt: skip
     ap.add_argument("--vehicle", choices=("bundled", "external"), help="default bundled")
     ap.add_argument("--output", choices=OUTPUT_LEVELS, help="output level (default motors)")
-    ap.add_argument("--rate-hz", type=_rate, help="control rate (default: the scenario's)")
+    ap.add_argument(
+        "--rate-hz",
+        type=_in_range(SchedulerSpec, "rate_hz", float, "number", " Hz"),
+        help="control rate (default: the scenario's)",
+    )
     ap.add_argument("--scenario", metavar="FILE", help="scenario YAML (paper_helix.yaml)")
     ap.add_argument("--config", metavar="FILE", help=f"offboard YAML ({DEFAULT_CONFIG.name})")
     ap.add_argument("--controller-config", metavar="FILE", help="controller gains YAML")

@@ -70,6 +70,14 @@ def spec(
     return dataclasses.field(default=default, metadata=meta)
 
 
+def field_range(schema: type, name: str) -> tuple[float | None, float | None]:
+    """The (min, max) the :func:`spec` of ``schema.name`` declares: the one place a
+    range is written, for the tables and checks that must agree with the config (a
+    PX4 parameter that sets the same value, a command-line type)."""
+    meta = next(f for f in dataclasses.fields(schema) if f.name == name).metadata
+    return meta["min"], meta["max"]
+
+
 def load_yaml(path: str | Path) -> Any:
     """Parse a YAML file; syntax errors become ConfigError naming the file."""
     path = Path(path)

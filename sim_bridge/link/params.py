@@ -4,7 +4,9 @@ Names are PX4's. REAL32 values travel as floats; INT32 values travel
 "bytewise" as PX4 does (the int's 4 bytes reinterpreted as the float field);
 PARAM_SET for an INT32 also accepts a plain integral float (pymavlink/MAVProxy
 style). Read-only parameters and out-of-range values are refused: the reply
-is a PARAM_VALUE with the unchanged value plus a STATUSTEXT.
+is a PARAM_VALUE with the unchanged value plus a STATUSTEXT. The range of a parameter
+that sets an ``fc`` config value is that key's range in :class:`sim_bridge.config.FcSpec`,
+declared once.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from quadcore.config import field_range
+from sim_bridge.config import FcSpec
 from sim_bridge.fc.commander import FcParams
 
 MAV_PARAM_TYPE_INT32 = 6
@@ -47,35 +51,23 @@ class ParamTable:
         def set_obl(v: float) -> None:
             fc.offboard_loss_action = "land" if int(v) == 4 else "hold"
 
+        def fc_param(name: str, attr: str) -> ParamDef:
+            """A REAL32 parameter backed by fc.<attr>, with the range of FcSpec.<attr>."""
+            lo, hi = field_range(FcSpec, attr)
+            return ParamDef(name, MAV_PARAM_TYPE_REAL32, lambda: getattr(fc, attr), setter(attr),
+                            lo, hi)  # fmt: skip
+
         self.defs: list[ParamDef] = [
-            ParamDef(
-                "COM_OF_LOSS_T", MAV_PARAM_TYPE_REAL32,
-                lambda: fc.offboard_loss_timeout_s, setter("offboard_loss_timeout_s"), 0.05, 60.0,
-            ),
+            fc_param("COM_OF_LOSS_T", "offboard_loss_timeout_s"),
             ParamDef(
                 "COM_OBL_RC_ACT", MAV_PARAM_TYPE_INT32,
                 lambda: 4 if fc.offboard_loss_action == "land" else 5, set_obl, 4, 5, (4, 5),
             ),
-            ParamDef(
-                "COM_DISARM_LAND", MAV_PARAM_TYPE_REAL32,
-                lambda: fc.disarm_after_land_s, setter("disarm_after_land_s"), 0.0, 60.0,
-            ),
-            ParamDef(
-                "COM_DISARM_PRFLT", MAV_PARAM_TYPE_REAL32,
-                lambda: fc.disarm_preflight_s, setter("disarm_preflight_s"), 0.0, 600.0,
-            ),
-            ParamDef(
-                "MIS_TAKEOFF_ALT", MAV_PARAM_TYPE_REAL32,
-                lambda: fc.takeoff_altitude_m, setter("takeoff_altitude_m"), 0.5, 100.0,
-            ),
-            ParamDef(
-                "MPC_TKO_SPEED", MAV_PARAM_TYPE_REAL32,
-                lambda: fc.takeoff_speed_m_s, setter("takeoff_speed_m_s"), 0.1, 10.0,
-            ),
-            ParamDef(
-                "MPC_LAND_SPEED", MAV_PARAM_TYPE_REAL32,
-                lambda: fc.land_speed_m_s, setter("land_speed_m_s"), 0.1, 5.0,
-            ),
+            fc_param("COM_DISARM_LAND", "disarm_after_land_s"),
+            fc_param("COM_DISARM_PRFLT", "disarm_preflight_s"),
+            fc_param("MIS_TAKEOFF_ALT", "takeoff_altitude_m"),
+            fc_param("MPC_TKO_SPEED", "takeoff_speed_m_s"),
+            fc_param("MPC_LAND_SPEED", "land_speed_m_s"),
             ParamDef(
                 "MPC_THR_HOVER", MAV_PARAM_TYPE_REAL32, lambda: hover_thrust_norm, None, 0.0, 1.0
             ),

@@ -16,8 +16,9 @@ import math
 import random
 from dataclasses import dataclass, field
 
+from quadcore.config import field_range
 from quadcore.rotations import quat_mul, quat_normalize
-from sim_bridge.config import NoiseSpec, SimBridgeConfig
+from sim_bridge.config import FcSpec, NoiseSpec, SimBridgeConfig
 from sim_bridge.fc import setpoints as sp
 from sim_bridge.fc.commander import (
     MAV_RESULT_ACCEPTED,
@@ -58,6 +59,8 @@ SETPOINT_IDS = frozenset({93, 139, 82, 84})
 # ids _handle acts on; any other valid message is ignored (so it may be fast-dropped)
 HANDLED_IDS = SETPOINT_IDS | {76, 75, 111, 4, 21, 20, 23, 110}
 FORCE_MAGIC = 21196
+# NAV_TAKEOFF above this over home is denied: the top of MIS_TAKEOFF_ALT's range
+TAKEOFF_ALT_MAX_M = field_range(FcSpec, "takeoff_altitude_m")[1]
 SYS_STANDBY, SYS_ACTIVE, SYS_CRITICAL = 3, 4, 5
 STATUSTEXT_CHUNK = 50  # bytes of text per STATUSTEXT (MAVLink 2 chunks longer ones)
 Address = tuple[str, int]
@@ -445,8 +448,10 @@ class VehicleServer:
             alt_amsl = home_alt - st.pos_ned_m[2]
             note = None
             if _finite(p[6]):
-                if p[6] - home_alt > 100.0:
-                    self._text(SEVERITY_WARNING, "Takeoff denied: above 100 m over home")
+                if p[6] - home_alt > TAKEOFF_ALT_MAX_M:
+                    self._text(
+                        SEVERITY_WARNING, f"Takeoff denied: above {TAKEOFF_ALT_MAX_M:g} m over home"
+                    )
                     self._ack(msg, command, MAV_RESULT_DENIED)
                     return
                 climb = p[6] - alt_amsl

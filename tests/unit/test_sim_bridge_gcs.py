@@ -9,8 +9,8 @@ import math
 import struct
 
 from offboard.link.codec import MavCodec
-from quadcore.config import load_config
-from sim_bridge.config import SimBridgeConfig
+from quadcore.config import field_range, load_config
+from sim_bridge.config import FcSpec, SimBridgeConfig
 from sim_bridge.link import ftp
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.server import VehicleServer
@@ -248,3 +248,22 @@ def test_vfr_hud_as_px4_sends_it():
     st = srv.status()
     assert 0.0 <= st.thrust_norm <= 1.0
     assert srv.builder.stream(M.MAVLINK_MSG_ID_VFR_HUD, s, st).throttle == int(100 * st.thrust_norm)
+
+
+def test_parameter_and_takeoff_limits_are_the_config_ranges():
+    # each range is declared once (sim_bridge/config.py FcSpec); the parameter table
+    # and the takeoff check read it, so a value the config accepts the parameter does
+    srv = _server()
+    for name, attr in (("COM_OF_LOSS_T", "offboard_loss_timeout_s"),
+                       ("COM_DISARM_PRFLT", "disarm_preflight_s"),
+                       ("MIS_TAKEOFF_ALT", "takeoff_altitude_m"),
+                       ("MPC_LAND_SPEED", "land_speed_m_s")):  # fmt: skip
+        lo, hi = field_range(FcSpec, attr)
+        assert srv.params.set(name, hi)[1] is None and srv.params.set(name, lo)[1] is None
+        assert "out of range" in srv.params.set(name, hi + 0.01)[1]
+        assert "out of range" in srv.params.set(name, lo - 0.01)[1]
+    top = field_range(FcSpec, "takeoff_altitude_m")[1]
+    assert _command(srv, API, 400, 1) == M.MAV_RESULT_ACCEPTED
+    home = CFG.fc.home_alt_m
+    assert _takeoff(srv, home + top + 0.5)[0] == M.MAV_RESULT_DENIED
+    assert _takeoff(srv, home + top - 0.5)[0] == M.MAV_RESULT_ACCEPTED
