@@ -316,7 +316,14 @@ class Cascade:
     tuple, replaced (never mutated) after each successful step, so a step can
     be replayed from a saved state: ``ctrl.state = saved`` (and
     ``ctrl.translational.xi2``).
+
+    ``diag`` holds the subclass's steps 1-2 signals (:attr:`DIAG_ROTATIONAL`, each
+    a 3-vector, in that order), then steps 3-4's (:attr:`DIAG_TRANSLATIONAL`);
+    :meth:`diag_columns` names their components for a log, without a step.
     """
+
+    DIAG_ROTATIONAL: tuple[str, ...] = ()  # declared by the subclass
+    DIAG_TRANSLATIONAL: tuple[str, ...] = ("z3", "z4", "xi2", "a_cmd")
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
         self.vehicle = vehicle
@@ -327,6 +334,11 @@ class Cascade:
         self.rot = RotationalModel(vehicle)
         self.mixer = Mixer(vehicle)
         self.state = None  # set by the subclass's reset()
+
+    def diag_columns(self) -> list[str]:
+        """``diag_<name>_<i>`` for every component of ``diag``, in its order."""
+        names = (*self.DIAG_ROTATIONAL, *self.DIAG_TRANSLATIONAL)
+        return [f"diag_{n}_{i}" for n in names for i in range(3)]
 
     def prepare(self, dt: float) -> None:
         """Precompute what depends on the control period dt [s], so that the first

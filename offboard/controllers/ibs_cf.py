@@ -51,6 +51,8 @@ class IBSCFState(NamedTuple):
 
 
 class IBSCFController(Cascade):
+    DIAG_ROTATIONAL = ("z1", "z2", "zbar1", "xi1", "v1", "v1f", "eps", "alpha1", "alpha2", "dv1f")
+
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
         super().__init__(vehicle, params)
         self._disc_dt: float | None = None
