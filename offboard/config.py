@@ -77,6 +77,41 @@ class SessionSpec:
     restart_confirm_states: int = spec(
         default=3, min=1, max=1000, doc="consecutive such states before exit 10"
     )
+    # protocol timings (units in the names; the source of each in its doc)
+    future_state_slack_s: float = spec(
+        default=2.5, min=0.0, max=60.0,
+        doc="a state time more than link_timeout_s + this ahead is dropped: no genuine clock "
+        "jumps that far without offboard stopping on silence first (project choice)",
+    )  # fmt: skip
+    lockstep_link_slack_s: float = spec(
+        default=1.5, min=0.0, max=60.0,
+        doc="added to link_timeout_s in lockstep: a vehicle waiting for a setpoint sends one "
+        "HEARTBEAT per wall second (sim_bridge/runner.py run_lockstep)",
+    )  # fmt: skip
+    mode_shown_timeout_s: float = spec(
+        default=3.0, min=0.1, max=60.0,
+        doc="OFFBOARD accepted but not in a HEARTBEAT this long: exit 4 (PX4 and sim_bridge "
+        "send HEARTBEAT at 1 Hz and at once on a mode change)",
+    )  # fmt: skip
+    timesync_burst_spacing_s: float = spec(
+        default=0.02, min=0.001, max=1.0,
+        doc="configure: TIMESYNC requests at most this often until timesync_samples answers "
+        "(project choice: 50/s, a few ms of link time)",
+    )  # fmt: skip
+    timesync_wait_s: float = spec(
+        default=2.0, min=0.0, max=60.0,
+        doc="configure: go on after this long without timesync_samples answers (warning: "
+        "state ages unknown)",
+    )  # fmt: skip
+    timesync_period_s: float = spec(
+        default=0.5, min=0.01, max=60.0,
+        doc="while streaming: one TIMESYNC request this often; the estimator keeps the best of "
+        "its last 20 (MAVSDK sends one every 5 s, src/mavsdk/core/timesync.h)",
+    )  # fmt: skip
+    timesync_pending_max: int = spec(
+        default=50, min=1, max=100000,
+        doc="unanswered TIMESYNC requests remembered (beyond: forgotten, a bound on memory)",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -91,7 +126,11 @@ class SchedulerSpec:
 @dataclass(frozen=True)
 class CompensationSpec:
     enabled: bool = spec(doc="predict the state forward by the latency (nominal model)")
-    latency_s: float | None = spec(min=0.0, max=1.0, doc="null: the measured end-to-end p50")
+    latency_s: float | None = spec(
+        min=0.0, max=1.0,
+        doc="uplink latency the prediction assumes; null: half the best TIMESYNC round trip "
+        "(real time), the bundled vehicle's injected latency (lockstep)",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,14 @@ session:
   streams_off_ids: [30, 31, 32, 33, 24, 105, 141]
   restart_backstep_s: 0.5          # a state whose time is this far behind the newest one ...
   restart_confirm_states: 3        # ... this many times in a row: the vehicle restarted (exit 10)
+  # protocol timings (each key's source: offboard/config.py SessionSpec)
+  future_state_slack_s: 2.5        # a state time > link_timeout_s + this ahead is dropped
+  lockstep_link_slack_s: 1.5       # lockstep: link_timeout_s + this (1 HEARTBEAT per wall s)
+  mode_shown_timeout_s: 3.0        # OFFBOARD accepted but not shown in a HEARTBEAT: exit 4
+  timesync_burst_spacing_s: 0.02   # configure: TIMESYNC requests at most this often ...
+  timesync_wait_s: 2.0             # ... for at most this long (then: state ages unknown)
+  timesync_period_s: 0.5           # while streaming: one TIMESYNC request this often
+  timesync_pending_max: 50         # unanswered TIMESYNC requests remembered
 scheduler:
   rate_hz: null                    # null: the scenario's control_rate_hz
   stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
@@ -52,7 +60,7 @@ scheduler:
   timer_slack_ns: 1                # PERFORMANCE_NOTES: 50 us default slack -> ~13 us lateness
 compensation:
   enabled: false
-  latency_s: null                  # null: use the measured end-to-end latency
+  latency_s: null                  # null: half the best TIMESYNC rtt; lockstep: bundled.latency_s
 bundled:
   command: sim_bridge.cli          # python -m sim_bridge.cli (= the sim_bridge console script)
   config: null
