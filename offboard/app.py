@@ -1,7 +1,15 @@
-"""The composition root of ``offboard``: builds clock, transport, codec,
-session, scheduler, controller and logs from the config and runs the loop.
+"""The composition root of ``offboard``: builds clock, transport, codec, session,
+scheduler, controller and logs from the config, composes them and runs the loop.
 
-Two loops share one per-tick routine (:meth:`OffboardApp._tick`):
+The pieces (each testable with the in-memory transport and the fake clock):
+
+- :class:`offboard.link.pump.LinkPump`: MAVLink between the transport and the
+  session (decode, .tlog, the peer, states with their rotor speeds);
+- :class:`offboard.link.session.Session`: the phases, commands and ends;
+- :class:`offboard.tick.TickRunner`: one control tick -> a :class:`~offboard.tick.TickRecord`;
+- :class:`offboard.recorder.Recorder`: writes the record, keeps the statistics.
+
+Two loops share one per-tick routine (:meth:`OffboardApp.tick`):
 
 - real time (:meth:`OffboardApp.run_realtime`): ticks on absolute deadlines
   of the scheduler on the wall clock; between deadlines the loop waits on the
@@ -24,30 +32,22 @@ import resource
 import signal
 import time
 import traceback
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
-from offboard.config import (
-    OffboardConfig,
-    controller_config_path,
-    resolve_path,
-)
-from offboard.controllers import (
-    ControlOutput,
-    VehicleState,
-    load_controller_params,
-    make_controller,
-)
+from offboard.config import OffboardConfig, controller_config_path, resolve_path
+from offboard.controllers import load_controller_params, make_controller
 from offboard.link.codec import MavCodec
-from offboard.link.session import ExitCode, Phase, Session
+from offboard.link.phases import EndReason, ExitCode, Phase
+from offboard.link.pump import LinkPump
+from offboard.link.session import Session
 from offboard.link.setpoints import SetpointEncoder
-from offboard.link.telemetry import StateSample, decode_odometry, decode_rotor_speeds
 from offboard.link.transport import Transport, UdpTransport
-from offboard.reference import RefSample
-from offboard.runlog import RunLog, diag_columns, diag_values, read_ticks
+from offboard.recorder import Recorder
+from offboard.runlog import RunLog, read_ticks
+from offboard.tick import TickRecord, TickRunner
 from offboard.timing.clock import Clock, WallClock
-from offboard.timing.latency import LatencyCompensator, TimingStats
+from offboard.timing.latency import LatencyCompensator
 from offboard.timing.scheduler import TickScheduler
 from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, vehicle_command
 from quadcore.airframe import Mixer, VehicleParams
@@ -57,6 +57,7 @@ from quadcore.scenario import ScenarioSpec, control_period, load_scenario
 from quadcore.wire.scales import WireScales
 
 ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often
+GOLDEN = 0.6180339887  # the mid-wait poll's phase sequence (fractions of a period)
 
 
 @dataclass
@@ -91,11 +92,40 @@ class OffboardApp:
         printer=print,
         signing_key: bytes | None = None,
     ) -> None:
-        self.cfg = cfg
-        self.clock = clock
-        self.transport = transport
-        self.unix_time = unix_time
-        self.print = printer
+        self.cfg, self.clock, self.transport = cfg, clock, transport
+        self.unix_time, self.print, self.run_dir = unix_time, printer, run_dir
+        self._load_configs()
+        self.ctrl = make_controller(self.vehicle, self.controller_params)
+        self.ctrl.prepare(self.period_s)
+        link = cfg.link
+        self.codec = MavCodec(link.sysid, link.compid, signing_key, unix_time(),
+                              link.signing_unsigned_ids)  # fmt: skip
+        self.session = self._build_session()
+        target = (link.target_sysid, link.target_compid)
+        encoder = SetpointEncoder(
+            self.codec.mav, cfg.output, WireScales.from_vehicle(self.vehicle), target
+        )
+        encoder.lockstep = cfg.lockstep
+        self.compensator = LatencyCompensator(self.vehicle)
+        self.pump = LinkPump(transport, self.codec, self.session, clock, Mixer(self.vehicle),
+                             link, unix_time)  # fmt: skip
+        self.ticks = TickRunner(
+            cfg, self.session, self.ctrl, encoder, self.compensator, clock, self.pump.send,
+            self._event, controller_period_s=self.period_s,
+        )  # fmt: skip
+        self.recorder = Recorder(self.period_s)
+        self.vehicle_proc: VehicleProcess | None = None
+        self.cpu_pair: CpuPair | None = None
+        self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
+        self.scheduler: TickScheduler | None = None
+        self.overruns = 0
+        self._flight_overruns = 0
+        self._signal: int | None = None
+        self._reported_events = 0
+        self._t_start = 0.0
+
+    def _load_configs(self) -> None:
+        cfg = self.cfg
         self.scenario_path = resolve_path(cfg.scenario_config)
         self.scenario = load_scenario(str(self.scenario_path))
         self.vehicle: VehicleParams = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
@@ -110,86 +140,27 @@ class OffboardApp:
         self.period_s = control_period_s(
             self.rate_hz, self.scenario, cfg.lockstep, rate_key, str(self.scenario_path)
         )
-        self.ctrl = make_controller(self.vehicle, self.controller_params)
-        self.ctrl.prepare(self.period_s)
-        self.mixer = Mixer(self.vehicle)
-        self.codec = MavCodec(
-            cfg.link.sysid,
-            cfg.link.compid,
-            signing_key,
-            unix_time(),
-            cfg.link.signing_unsigned_ids,
-        )
-        target = (cfg.link.target_sysid, cfg.link.target_compid)
-        session_spec = cfg.session
+
+    def _build_session(self) -> Session:
+        cfg = self.cfg
+        spec = cfg.session
         if cfg.vehicle == "bundled":  # the child needs time to start (imports)
-            session_spec = dataclasses.replace(
-                session_spec,
-                heartbeat_timeout_s=max(
-                    session_spec.heartbeat_timeout_s, cfg.bundled.startup_timeout_s
-                ),
+            spec = dataclasses.replace(
+                spec,
+                heartbeat_timeout_s=max(spec.heartbeat_timeout_s, cfg.bundled.startup_timeout_s),
             )
-        self.session = Session(
-            session_spec,
-            self.codec.mav,
-            self.scenario.reference,
-            self.scenario.duration_s,
-            self.period_s,
-            self.rate_hz,
-            target,
+        return Session(
+            spec, self.codec.mav, self.scenario.reference, self.scenario.duration_s,
+            self.period_s, self.rate_hz, (cfg.link.target_sysid, cfg.link.target_compid),
             lockstep=cfg.lockstep,
-        )
-        self.encoder = SetpointEncoder(
-            self.codec.mav, cfg.output, WireScales.from_vehicle(self.vehicle), target
-        )
-        self.encoder.lockstep = cfg.lockstep
-        self.compensator = LatencyCompensator(self.vehicle)
-        self.stats = TimingStats(self.period_s)  # every streamed tick
-        self.stats_flight = TimingStats(self.period_s)  # the FLY phase only
-        self.run_dir = run_dir
-        self.log: RunLog | None = None
-        self.vehicle_proc: VehicleProcess | None = None
-        # link state
-        self.latest: StateSample | None = None
-        self.latest_rx_s: float | None = None
-        self.rotor_time_usec = -1
-        self.rotor_sum_rad_s = 0.0
-        self.rotor_seen = False
-        self.arrivals: list[tuple[float, int]] = []  # (local rx time, vehicle time_usec)
-        self.last_out: ControlOutput | None = None
-        self.last_answered_usec: int | None = None
-        self.last_fresh_tick_s: float | None = None
-        self.k_lockstep = 0
-        self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
-        self.cpu_pair: CpuPair | None = None
-        self._signal: int | None = None
-        self._reported_events = 0
-        self._last_flush_s = -math.inf
-        self.rows: dict[str, list[float]] = {"err": [], "U": [], "t": []}
-        self.rx_count = 0
-        self.invalid_states = 0  # ODOMETRY dropped by decode_odometry (frame, NaN, bounds)
-        self._flight_overruns = 0
-        self.overruns = 0
-        self._poll_phase = 0.5
-        self.scheduler: TickScheduler | None = None
-        # (time the command starts to act, U) of the recent commands, control timeline
-        self._in_flight: deque[tuple[float, tuple[float, ...]]] = deque(maxlen=256)
-        self._fly_wall: list[float | None] = [None, None]
-        self._fly_cpu = [0.0, 0.0]  # process CPU time at the first / last flight tick
-        self._t_start = 0.0
-        self._stall_pending = cfg.faults.stall_at_s is not None and cfg.faults.stall_s > 0.0
+        )  # fmt: skip
 
     # ------------------------------------------------------------ lifecycle
     def open_logs(self) -> None:
         if self.run_dir is None:
             return
-        # one step of a throw-away controller names the diag columns
-        probe = make_controller(self.vehicle, self.controller_params)
-        s = VehicleState((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
-        ref = RefSample((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0)
-        out = probe.step(s, ref, self.period_s)
-        self.log = RunLog(self.run_dir, diag_columns(out.diag), self.cfg.log.tlog)
-        self.log.write_config(
+        log = RunLog(self.run_dir, self.ctrl.diag_columns(), self.cfg.log.tlog)
+        log.write_config(
             {
                 "offboard": to_dict(self.cfg),
                 "resolved": {
@@ -203,6 +174,8 @@ class OffboardApp:
                 "nominal_vehicle": to_dict(self.vehicle),
             }
         )
+        self.recorder.open(log)
+        self.pump.tlog = log.tlog
 
     def start_vehicle(self) -> None:
         if self.cfg.vehicle != "bundled":
@@ -236,10 +209,8 @@ class OffboardApp:
 
     # ------------------------------------------------------------ helpers
     def _event(self, text: str) -> None:
-        t = self.clock.now_s()
         self.print(f"offboard: {text}", flush=True)
-        if self.log:
-            self.log.event(t, text)
+        self.recorder.event(self.clock.now_s(), text)
 
     def _report_session_events(self) -> None:
         ev = self.session.events.lines
@@ -248,294 +219,67 @@ class OffboardApp:
             self._reported_events += 1
             self._event(text)
 
-    def _send(self, msg) -> None:
-        frame = self.codec.encode(msg)
-        self.transport.send(frame)
-        if self.log and self.log.tlog:
-            self.log.tlog.write(self.unix_time(), frame)
-
-    def _receive(self, limit: int | None = None) -> bool:
-        """Drain the socket (at most ``limit`` datagrams); True if a new ODOMETRY arrived."""
-        new_state = False
-        now = self.clock.now_s()
-        target = self.cfg.link.target_sysid
-        for data, addr in self.transport.recv_all(limit):
-            from_target = False
-            for msg in self.codec.decode(data):
-                self.rx_count += 1
-                if self.log and self.log.tlog:
-                    self.log.tlog.write(self.unix_time(), bytes(msg.get_msgbuf()))
-                if msg.get_srcSystem() != target:
-                    continue
-                if not from_target:  # reply to the vehicle, not to whoever spoke last
-                    from_target = True
-                    self.transport.set_peer(addr)
-                kind = msg.get_type()
-                if kind == "ODOMETRY":
-                    sample = decode_odometry(msg, self.rotor_sum_rad_s)
-                    if sample is None:
-                        self.invalid_states += 1
-                        continue
-                    if not self.session.accept_state_time(sample.time_usec, now):
-                        continue  # duplicate / reordered / from before a vehicle restart
-                    self.latest = sample
-                    self.latest_rx_s = now
-                    self.arrivals.append((now, sample.time_usec))
-                    if len(self.arrivals) > 400:
-                        del self.arrivals[:200]
-                    self.session.on_state(sample, now)
-                    new_state = True
-                    continue
-                rs = decode_rotor_speeds(
-                    msg, actuator_output_is_rpm=self.cfg.link.actuator_output_is_rpm
-                )
-                if rs is not None:
-                    t_us, w = rs
-                    self.rotor_seen = True
-                    self.rotor_time_usec = t_us
-                    self.rotor_sum_rad_s = self.mixer.signed_speed_sum(w)
-                    if self.latest is not None and self.latest.time_usec == t_us:
-                        st = self.latest.state._replace(rotor_speed_sum_rad_s=self.rotor_sum_rad_s)
-                        self.latest = StateSample(t_us, st)
-                        self.session.latest = self.latest
-                    continue
-                self.session.on_message(msg, now)
-        return new_state
-
-    def _poll_session(self) -> None:
-        for m in self.session.poll(self.clock.now_s()):
-            self._send(m)
-        self._report_session_events()
-
-    # ------------------------------------------------------------ one tick
-    def _tick(self, k: int, deadline_s: float, wake_s: float) -> None:
-        sess = self.session
-        sample = self.latest
-        plan = sess.on_tick(k, wake_s)
-        t_start = self.clock.now_s()
-        lockstep = self.cfg.lockstep
-        if sample is None:
-            self.stats.no_state += 1
-            return
-        if lockstep:
-            age = 0.0
-        else:
-            local = sess.timesync.vehicle_to_local_s(sample.time_usec * 1e-6)
-            age = (wake_s - local) if local is not None else wake_s - self.latest_rx_s
-        stale = (not lockstep) and age > self.cfg.scheduler.stale_state_s
-        controlled = plan.control and not stale
-        out = self.last_out
-        if controlled:
-            if plan.reset_controller:
-                self.ctrl.reset()
-            state = sample.state
-            t_tick = k * self.period_s
-            uplink = self._uplink_latency_s()
-            if self.cfg.compensation.enabled and self._in_flight:
-                # predict from the sample time to when this tick's command lands,
-                # replaying the commands still in flight (eq 1-3, nominal vehicle)
-                state = self.compensator.predict_piecewise(
-                    state, list(self._in_flight), t_tick - age, t_tick + uplink
-                )
-            out = self.ctrl.step(state, plan.reference, self.period_s)
-            self.last_out = out
-            if (
-                self._stall_pending
-                and plan.t_scenario_s is not None
-                and plan.t_scenario_s >= self.cfg.faults.stall_at_s
-            ):
-                self._stall_once(plan.t_scenario_s)
-            self._in_flight.append((t_tick + uplink, out.U))
-            self.last_fresh_tick_s = wake_s
-        elif stale:
-            if (
-                sess.phase in (Phase.TAKEOFF, Phase.SETTLE, Phase.FLY)
-                and self.last_fresh_tick_s is not None
-                and wake_s - self.last_fresh_tick_s > self.cfg.session.stale_abort_s
-            ):
-                sess.request_stop(
-                    ExitCode.LINK_LOST,
-                    f"no fresh state for {wake_s - self.last_fresh_tick_s:.2f} s "
-                    "(state stream stopped)",
-                    wake_s,
-                )
-        if out is None:
-            msg = self.encoder.idle(sample.time_usec, plan.reference.yaw_rad)
-        else:
-            msg = self.encoder.encode(out, sample.time_usec)
-        self._send(msg)
-        t_sent = self.clock.now_s()
-        compute = t_sent - t_start
-        rtt = sess.timesync.rtt_s or 0.0
-        e2e = age + (t_sent - wake_s) + rtt / 2.0
-        for st in (self.stats, self.stats_flight) if plan.phase is Phase.FLY else (self.stats,):
-            st.tick_times_s.append(wake_s)
-            st.lateness_s.append(wake_s - deadline_s)
-            st.state_age_s.append(age)
-            st.e2e_s.append(e2e)
-            st.compute_s.append(compute)
-            st.stale += stale
-        if plan.phase is Phase.FLY and plan.t_scenario_s is not None and out is not None:
-            if self._fly_wall[0] is None:
-                self._fly_wall[0] = t_sent
-                self._fly_cpu[0] = time.process_time()
-            self._fly_wall[1] = t_sent
-            self._fly_cpu[1] = time.process_time()
-            s = sample.state
-            self.rows["err"].append(math.dist(s.pos_enu, plan.reference.pos_enu))
-            self.rows["U"].append(out.U)
-            self.rows["t"].append(plan.t_scenario_s)
-        if self.log:  # after the send: off the control path
-            self._log_row(k, plan, sample, out, msg, wake_s - deadline_s, age, e2e, compute, stale)
-            self.log.drain()
-
-    def _stall_once(self, t_scenario_s: float) -> None:
-        """Fault injection (faults.stall_at_s / stall_s): this tick takes stall_s."""
-        self._stall_pending = False
-        stall = self.cfg.faults.stall_s
-        self._event(f"fault injection: stalling the tick at t = {t_scenario_s:.3f} s for {stall} s")
-        self.clock.sleep_until(self.clock.now_s() + stall)
-
-    def _uplink_latency_s(self) -> float:
-        """Setpoint send -> applied at the vehicle: compensation.latency_s if set;
-        else in lockstep the bundled vehicle's injected latency (simulated time,
-        not measurable from here), in real time half the best TIMESYNC round trip."""
-        comp = self.cfg.compensation
-        if comp.latency_s is not None:
-            return comp.latency_s
-        if self.cfg.lockstep:
-            return self.cfg.bundled.latency_s if self.cfg.vehicle == "bundled" else 0.0
-        rtt = self.session.timesync.rtt_s
-        return rtt / 2.0 if rtt is not None else 0.0
-
-    def _log_row(self, k, plan, sample, out, msg, late, age, e2e, compute, stale) -> None:
-        s = sample.state
-        r = plan.reference
-        nan = math.nan
-        if out is None:
-            U, x1d, rc, w, sat, fault, diag = (
-                (nan,) * 4,
-                (nan,) * 3,
-                (nan,) * 3,
-                (nan,) * 4,
-                0,
-                0,
-                {},
-            )
-        else:
-            U, x1d, rc, w = out.U, out.x1d_rad, out.rates_cmd_flu, out.rotor_speeds_rad_s
-            sat, fault, diag = int(out.rotor_saturated), int(out.fault), out.diag
-        kind = msg.get_type()
-        if kind == "HIL_ACTUATOR_CONTROLS":
-            sp = (*msg.controls[:4], nan)
-        elif kind == "SET_ACTUATOR_CONTROL_TARGET":
-            sp = (*msg.controls[:4], msg.controls[3])
-        elif msg.type_mask & 0x80:
-            sp = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, nan, msg.thrust)
-        else:
-            sp = (*msg.q, msg.thrust)
-        self.log.row(
-            (
-                k,
-                plan.phase.value,
-                k * self.period_s,
-                nan if plan.t_scenario_s is None else plan.t_scenario_s,
-                sample.time_usec,
-                late * 1e3,
-                age * 1e3,
-                e2e * 1e3,
-                compute * 1e6,
-                int(stale),
-                int(plan.control and not stale),
-                *s.pos_enu,
-                *s.vel_enu,
-                *s.euler_rad,
-                *s.omega_flu,
-                s.rotor_speed_sum_rad_s,
-                *r.pos_enu,
-                *r.vel_enu,
-                r.yaw_rad,
-                *U,
-                *x1d,
-                *rc,
-                *w,
-                sat,
-                fault,
-                *sp,
-                *diag_values(diag, self.log.diag_cols),
-            )
-        )
-
-    def _maybe_flush(self) -> None:
-        now = self.clock.now_s()
-        if self.log and now - self._last_flush_s > 0.5:
-            self.log.flush()
-            self._last_flush_s = now
-
     def _check_signals_and_child(self) -> None:
         now = self.clock.now_s()
-        if self._signal is not None:
-            code = ExitCode.INTERRUPTED if self._signal == signal.SIGINT else ExitCode.TERMINATED
-            name = "SIGINT (Ctrl-C)" if self._signal == signal.SIGINT else "SIGTERM"
-            self.session.request_stop(code, f"{name}: going to the safe state", now)
-            self._signal = -1 if self._signal is not None else None
+        if self._signal is not None and self._signal != -1:
+            sigint = self._signal == signal.SIGINT
+            reason = EndReason.SIGINT if sigint else EndReason.SIGTERM
+            name = "SIGINT (Ctrl-C)" if sigint else "SIGTERM"
+            self.session.request_stop(reason, f"{name}: going to the safe state", now)
+            self._signal = -1
         if self.vehicle_proc is not None and self.session.heartbeat is None:
             rc = self.vehicle_proc.exited()
             if rc is not None:
-                self.session.exit_code = ExitCode.VEHICLE_START_FAILED
-                self.session.exit_reason = (
+                self.session.vehicle_exited(
                     f"the bundled vehicle exited with code {rc} before its first heartbeat:\n"
-                    + self.vehicle_proc.log_tail()
+                    + self.vehicle_proc.log_tail(),
+                    now,
                 )
-                self.session.phase = Phase.DONE
+
+    # ------------------------------------------------------------ one tick
+    def tick(self, k: int, deadline_s: float, wake_s: float) -> TickRecord | None:
+        """Control tick ``k``: run it, record it (None: no state yet, nothing sent)."""
+        rec = self.ticks.run(k, deadline_s, wake_s, self.pump.latest_rx_s)
+        if rec is None:
+            self.recorder.no_state()
+        else:
+            self.recorder.record(rec)
+        return rec
 
     # ------------------------------------------------------------ loops
     def run_realtime(self) -> None:
-        sess = self.session
-        clock = self.clock
-        sched = TickScheduler(self.period_s, clock.now_s())
+        sched = TickScheduler(self.period_s, self.clock.now_s())
         self.scheduler = sched
-        aligned_at = -math.inf
         # No cyclic garbage is made per tick (tuples, floats, messages): a gen-2
         # collection would only add millisecond pauses to the loop.
         gc.collect()
         gc.freeze()
         gc.disable()
         try:
-            self._realtime_loop(sess, clock, sched, aligned_at)
+            self._realtime_loop(sched)
         finally:
             gc.enable()
             gc.unfreeze()
 
-    def _realtime_loop(self, sess, clock, sched, aligned_at) -> None:
+    def _realtime_loop(self, sched: TickScheduler) -> None:
+        sess, clock = self.session, self.clock
+        aligned_at = -math.inf
+        poll_phase = 0.5
         while not sess.done:
             before = sched.overruns
             k, deadline = sched.next_tick(clock.now_s())
             if sess.phase is Phase.FLY:
                 self._flight_overruns += sched.overruns - before
             self.overruns = sched.overruns
-            # wait for the deadline, decoding what arrives meanwhile; poll the
-            # session once mid-wait at a varying phase (golden-ratio sequence):
-            # its TIMESYNC requests then sample every phase of the vehicle's
-            # input polling, and the best of them is the link's transit time.
-            mid_poll = deadline - self._poll_phase * self.period_s
-            self._poll_phase = (self._poll_phase + 0.6180339887) % 1.0
-            while True:
-                now = clock.now_s()
-                left = deadline - now
-                if left <= 0.0:
-                    break
-                if mid_poll is not None and now >= mid_poll:
-                    self._poll_session()
-                    mid_poll = None
-                    continue
-                wait = left if mid_poll is None else min(left, mid_poll - now)
-                if self.transport.wait_readable(wait):
-                    self._receive()
+            # poll the session once mid-wait at a varying phase (golden-ratio sequence):
+            # its TIMESYNC requests then sample every phase of the vehicle's input
+            # polling, and the best of them is the link's transit time
+            self._wait_for(deadline, deadline - poll_phase * self.period_s)
+            poll_phase = (poll_phase + GOLDEN) % 1.0
             wake = clock.now_s()
-            self._receive()
+            self.pump.receive()
             self._check_signals_and_child()
-            self._poll_session()
+            self.pump.poll_session()
             if sess.done:
                 break
             if sess.streaming:
@@ -544,13 +288,29 @@ class OffboardApp:
                     if ref is not None:
                         sched.align(ref, self.cfg.scheduler.align_margin_s, wake)
                         aligned_at = wake
-                self._tick(k, deadline, wake)
+                self.tick(k, deadline, wake)
                 self._report_session_events()
-            self._maybe_flush()
+            self.recorder.maybe_flush(clock.now_s())
+
+    def _wait_for(self, deadline: float, mid_poll: float | None) -> None:
+        """Until ``deadline``, decode what arrives; poll the session once at ``mid_poll``."""
+        clock = self.clock
+        while True:
+            now = clock.now_s()
+            left = deadline - now
+            if left <= 0.0:
+                return
+            if mid_poll is not None and now >= mid_poll:
+                self.pump.poll_session()
+                mid_poll = None
+                continue
+            wait = left if mid_poll is None else min(left, mid_poll - now)
+            if self.transport.wait_readable(wait):
+                self.pump.receive()
 
     def _arrival_phase_ref(self) -> float | None:
         """A local instant in phase with the recent state arrivals (median phase)."""
-        arr = self.arrivals[-50:]
+        arr = self.pump.arrivals
         if len(arr) < 5:
             return None
         T = self.period_s
@@ -560,28 +320,30 @@ class OffboardApp:
         return base + d[len(d) // 2]
 
     def run_lockstep(self) -> None:
-        sess = self.session
+        sess, pump = self.session, self.pump
         self.overruns = 0
+        k = 0
+        last_answered_usec: int | None = None
         while not sess.done:
             if self.transport.wait_readable(0.05, self.lockstep_spin_s):
-                self._receive(1)  # one datagram: no empty read after it
+                pump.receive(1)  # one datagram: no empty read after it
             self._check_signals_and_child()
-            self._poll_session()
+            pump.poll_session()
             if sess.done:
                 break
-            s = self.latest
+            s = sess.latest
             if (
                 sess.streaming
                 and s is not None
-                and s.time_usec != self.last_answered_usec
-                and (not self.rotor_seen or self.rotor_time_usec == s.time_usec)
+                and s.time_usec != last_answered_usec
+                and (not pump.rotor_seen or pump.rotor_time_usec == s.time_usec)
             ):
                 now = self.clock.now_s()
-                self._tick(self.k_lockstep, now, now)
-                self.last_answered_usec = s.time_usec
-                self.k_lockstep += 1
+                self.tick(k, now, now)
+                last_answered_usec = s.time_usec
+                k += 1
                 self._report_session_events()
-            self._maybe_flush()
+            self.recorder.maybe_flush(self.clock.now_s())
 
     def run(self) -> RunResult:
         """Everything: logs, vehicle, loop, safe end, summary. Never raises for
@@ -596,71 +358,81 @@ class OffboardApp:
                 f"({'lockstep' if self.cfg.lockstep else 'real time'}); waiting for an "
                 f"autopilot heartbeat on udp {self.cfg.link.bind_address}:{self.cfg.link.port}"
             )
-            try:
-                if self.cfg.lockstep:
-                    self.run_lockstep()
-                else:
-                    self.run_realtime()
-            except KeyboardInterrupt:
-                # second signal: one last safe-mode request, then leave
-                self.session.exit_code = self.session.exit_code or ExitCode.INTERRUPTED
-                self.session.exit_reason = self.session.exit_reason or "interrupted twice"
-                self._send_safe_mode_once()
-            except Exception:  # a bug: still leave the vehicle safe and the logs complete
-                self.session.exit_code = ExitCode.INTERNAL_ERROR
-                self.session.exit_reason = "internal error:\n" + traceback.format_exc()
-                self._event(self.session.exit_reason)
-                self._send_safe_mode_once()
+            self._fly()
             code = self.session.exit_code if self.session.exit_code is not None else ExitCode.OK
             reason = self.session.exit_reason
             if code is ExitCode.NO_VEHICLE:
                 reason = self._no_vehicle_message()
         finally:
-            if self.vehicle_proc is not None:
-                rc = self.vehicle_proc.stop()
-                self._event(f"bundled vehicle stopped (exit code {rc})")
-            if self.cpu_pair is not None:
-                self.cpu_pair.release()
-            try:
-                summary = self.summary(code, reason)
-            except Exception:  # never lose the logs over a statistic
-                summary = {"exit_code": int(code), "exit_name": code.name, "reason": reason,
-                           "summary_error": traceback.format_exc()}  # fmt: skip
-            summary["wall_s"] = self.clock.now_s() - self._t_start
-            summary["flight_wall_s"] = self._flight_wall_s()
-            summary["flight_cpu_offboard_s"] = self._fly_cpu[1] - self._fly_cpu[0]
-            ru_self = resource.getrusage(resource.RUSAGE_SELF)
-            ru_child = resource.getrusage(resource.RUSAGE_CHILDREN)
-            summary["cpu_offboard_s"] = ru_self.ru_utime + ru_self.ru_stime
-            summary["cpu_vehicle_s"] = ru_child.ru_utime + ru_child.ru_stime
-            if self.log:
-                self.log.write_summary(summary)
-                self.log.close()
-                if self.cfg.log.figures and self.run_dir is not None:
-                    try:
-                        from offboard.figures import write_figures
-
-                        write_figures(
-                            read_ticks(self.run_dir / "ticks.csv"),
-                            self.run_dir / "figures",
-                            f"{self.cfg.controller} ({self.cfg.output})",
-                        )
-                    except Exception as exc:  # figures are a bonus, never fatal
-                        self.print(f"offboard: figures skipped: {exc}")
+            summary = self._close(code, reason)
         return RunResult(code, reason, self.run_dir, summary)
 
-    def _flight_wall_s(self) -> float:
-        """Wall time between the first and the last FLY tick."""
-        fly = self._fly_wall
-        return fly[1] - fly[0] if fly[0] is not None else 0.0
+    def _fly(self) -> None:
+        """The loop; a second signal or a bug still leaves the vehicle safe (the safe
+        mode asked for once) and the logs complete."""
+        try:
+            if self.cfg.lockstep:
+                self.run_lockstep()
+            else:
+                self.run_realtime()
+        except KeyboardInterrupt:  # second signal: one last safe-mode request, then leave
+            self.session.abort(EndReason.INTERRUPTED_TWICE, "interrupted twice", self.clock.now_s())
+            self.pump.send(self.session.safe_mode_command())
+        except Exception:  # a bug
+            detail = "internal error:\n" + traceback.format_exc()
+            self.session.abort(EndReason.INTERNAL_ERROR, detail, self.clock.now_s())
+            self.pump.send(self.session.safe_mode_command())
+        self._report_session_events()
 
-    def _send_safe_mode_once(self) -> None:
-        """Last resort (second signal, internal error): ask for the safe mode once."""
-        self._send(self.session.safe_mode_command())
+    def _close(self, code: ExitCode, reason: str) -> dict:
+        """Stop the vehicle, write the summary and the figures, close the logs."""
+        if self.vehicle_proc is not None:
+            rc = self.vehicle_proc.stop()
+            self._event(f"bundled vehicle stopped (exit code {rc})")
+        if self.cpu_pair is not None:
+            self.cpu_pair.release()
+        try:
+            summary = self.summary(code, reason)
+        except Exception:  # never lose the logs over a statistic
+            summary = {"exit_code": int(code), "exit_name": code.name, "reason": reason,
+                       "summary_error": traceback.format_exc()}  # fmt: skip
+        summary["wall_s"] = self.clock.now_s() - self._t_start
+        summary["flight_wall_s"] = self.recorder.flight_wall_s()
+        summary["flight_cpu_offboard_s"] = self.recorder.fly_cpu[1] - self.recorder.fly_cpu[0]
+        ru_self = resource.getrusage(resource.RUSAGE_SELF)
+        ru_child = resource.getrusage(resource.RUSAGE_CHILDREN)
+        summary["cpu_offboard_s"] = ru_self.ru_utime + ru_self.ru_stime
+        summary["cpu_vehicle_s"] = ru_child.ru_utime + ru_child.ru_stime
+        log = self.recorder.log
+        if log:
+            log.write_summary(summary)
+            log.close()
+            if self.cfg.log.figures and self.run_dir is not None:
+                self._figures()
+        return summary
+
+    def _figures(self) -> None:
+        try:
+            from offboard.figures import write_figures
+
+            write_figures(
+                read_ticks(self.run_dir / "ticks.csv"),
+                self.run_dir / "figures",
+                f"{self.cfg.controller} ({self.cfg.output})",
+            )
+        except Exception as exc:  # figures are a bonus, never fatal
+            self.print(f"offboard: figures skipped: {exc}")
 
     def _no_vehicle_message(self) -> str:
         c = self.cfg
-        got = "" if self.rx_count == 0 else f" ({self.rx_count} messages, none from an autopilot)"
+        outcome = self.session.outcome
+        if outcome is not None and outcome.reason is EndReason.NO_STATE_STREAM:
+            return (
+                f"the vehicle on udp port {c.link.port} sends heartbeats but no ODOMETRY "
+                "(it did not honour SET_MESSAGE_INTERVAL for ODOMETRY)"
+            )
+        n = self.pump.rx_count
+        got = "" if n == 0 else f" ({n} messages, none from an autopilot)"
         msg = (
             f"no autopilot heartbeat on udp {c.link.bind_address}:{c.link.port} within "
             f"{c.session.heartbeat_timeout_s:g} s{got}. Start a vehicle that sends to this port, "
@@ -674,18 +446,12 @@ class OffboardApp:
                 f"{sg['unsigned_rejected']}, bad signature {sg['bad_signature']}, replayed "
                 f"{sg['replayed']}): does the vehicle sign with the same key?"
             )
-        if self.session.exit_reason == "heartbeat but no ODOMETRY state stream":
-            msg = (
-                f"the vehicle on udp port {c.link.port} sends heartbeats but no ODOMETRY "
-                "(it did not honour SET_MESSAGE_INTERVAL for ODOMETRY)"
-            )
         return msg
 
     # ------------------------------------------------------------ results
     def summary(self, code: ExitCode, reason: str) -> dict:
-        err = self.rows["err"]
-        U = self.rows["U"]
-        timing = self.stats.statistics(self.overruns)
+        flight = self.recorder.flight.summary()
+        sess = self.session
         out = {
             "exit_code": int(code),
             "exit_name": code.name,
@@ -694,46 +460,36 @@ class OffboardApp:
             "output": self.cfg.output,
             "lockstep": self.cfg.lockstep,
             "rate_hz": self.rate_hz,
-            "autopilot": self.session.autopilot,
-            "hover_thrust_norm": self.session.hover_thrust_norm,
-            "timesync_rtt_ms": (self.session.timesync.rtt_s or math.nan) * 1e3,
-            "flight_ticks": len(err),
-            "flight_time_s": self.rows["t"][-1] if self.rows["t"] else 0.0,
-            "tracking_rmse_m": (
-                _safe(lambda: math.sqrt(sum(e * e for e in err) / len(err))) if err else math.nan
-            ),
-            "tracking_max_error_m": max(err) if err else math.nan,
-            "timing": timing,
-            "timing_flight": self.stats_flight.statistics(self._flight_overruns),
-            "session": dict(self.session.stats),
-            "compensation_failures": self.compensator.failures,
-            "link": {
-                "codec": self.codec.statistics(),
-                "transport": self.transport.statistics(),
-                "scheduler": self.scheduler.statistics() if self.scheduler else None,
-                "received_messages": self.rx_count,
-                "invalid_states": self.invalid_states,
-            },
-        }
-        if U:
-            dt = self.period_s
-            for i, name in enumerate(("U1", "U2", "U3", "U4")):
-                out[f"effort_{name}_rms"] = _safe(
-                    lambda i=i: math.sqrt(sum(u[i] ** 2 for u in U) / len(U))
+            "autopilot": sess.autopilot,
+            "hover_thrust_norm": sess.hover_thrust_norm,
+            "timesync_rtt_ms": (sess.timesync.rtt_s or math.nan) * 1e3,
+            **{
+                k: flight[k]
+                for k in (
+                    "flight_ticks",
+                    "flight_time_s",
+                    "tracking_rmse_m",
+                    "tracking_max_error_m",
                 )
-                out[f"effort_{name}_max_abs"] = max(abs(u[i]) for u in U)
-            out["effort_moments_integral_N2_m2_s"] = _safe(
-                lambda: sum((u[1] ** 2 + u[2] ** 2 + u[3] ** 2) * dt for u in U)
-            )
+            },  # fmt: skip
+            "timing": self.recorder.timing.statistics(self.overruns),
+            "timing_flight": self.recorder.timing_flight.statistics(self._flight_overruns),
+            "session": dict(sess.stats),
+            "compensation_failures": self.compensator.failures,
+            "link": self._link_statistics(),
+        }
+        out.update({k: v for k, v in flight.items() if k.startswith("effort_")})
         return out
 
-
-def _safe(f) -> float:
-    """A statistic of a diverged run may overflow: it is then infinite."""
-    try:
-        return f()
-    except OverflowError:
-        return math.inf
+    def _link_statistics(self) -> dict:
+        p = self.pump.statistics()
+        return {
+            "codec": p["codec"],
+            "transport": p["transport"],
+            "scheduler": self.scheduler.statistics() if self.scheduler else None,
+            "received_messages": p["received_messages"],
+            "invalid_states": p["invalid_states"],
+        }
 
 
 def format_summary(s: dict) -> str:

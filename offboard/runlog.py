@@ -48,18 +48,9 @@ BASE_COLUMNS = (
 ).split()
 
 
-def diag_columns(diag: dict) -> list[str]:
-    cols = []
-    for name, v in diag.items():
-        if isinstance(v, (tuple, list)):
-            cols += [f"diag_{name}_{i}" for i in range(len(v))]
-        elif isinstance(v, (int, float)):
-            cols.append(f"diag_{name}")
-    return cols
-
-
 def diag_values(diag: dict, cols: list[str]) -> list:
-    """The diag entries flattened in the order of :func:`diag_columns` (nan if missing)."""
+    """The diag entries flattened in the order of ``cols`` (the controller's
+    ``diag_columns()``; nan where a step lacks one, e.g. the fallback)."""
     out = []
     for v in diag.values():
         if isinstance(v, (tuple, list)):

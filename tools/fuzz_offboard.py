@@ -19,9 +19,10 @@ parameters and TIMESYNC like PX4. Between the vehicle's datagrams it injects
   quaternions, unknown frames, times far behind / ahead / at the limits).
 
 Checked after every step (a failure is recorded with the frame that caused it):
-no exception escapes; the state estimate (``app.latest``) and the controller
+no exception escapes; the state estimate (``app.session.latest``) and the controller
 output are finite; every setpoint that reaches the vehicle is finite and in
-range; session phases only move along the documented edges; before the safe
+range; session phases only move along the declared table
+(:data:`offboard.link.phases.TRANSITIONS`, from the recorded transitions); before the safe
 phases there is no exit code, after DONE there is a documented one and a reason;
 an episode ends within a bounded fake time. A session that a hostile frame
 ended (e.g. a forged HEARTBEAT showing Hold: exit 5) starts a new episode; exit
@@ -49,7 +50,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from offboard.app import OffboardApp
 from offboard.config import load_offboard_config, replace_nested
 from offboard.link.codec import MavCodec
-from offboard.link.session import ExitCode, Phase
+from offboard.link.phases import ENDING_PHASES, TRANSITIONS, ExitCode, Phase
 from offboard.link.transport import memory_pair
 from offboard.timing.clock import FakeClock
 from quadcore.rotations import enu_to_ned
@@ -59,25 +60,8 @@ M = mavlink2
 UNIX_T0 = 1.8e9
 KEY = bytes(range(7, 39))
 
-# the documented phase edges (docs/offboard.md, Session sequence)
-P = Phase
-EDGES = {
-    P.WAIT_HEARTBEAT: {P.CONFIGURE, P.DONE},
-    P.CONFIGURE: {P.WAIT_STATE, P.DONE},
-    P.WAIT_STATE: {P.PRESTREAM, P.FLY, P.DONE},
-    P.PRESTREAM: {P.ARM, P.SWITCH, P.SAFE, P.DISARM, P.DONE},
-    P.ARM: {P.SWITCH, P.SAFE, P.DISARM, P.DONE},
-    P.SWITCH: {P.TAKEOFF, P.SAFE, P.DONE},
-    P.TAKEOFF: {P.SETTLE, P.SAFE, P.DONE},
-    P.SETTLE: {P.FLY, P.SAFE, P.DONE},
-    P.FLY: {P.SAFE, P.DONE},
-    P.SAFE: {P.LANDING, P.DONE},
-    P.LANDING: {P.DISARM, P.DONE},
-    P.DISARM: {P.DONE},
-    P.DONE: set(),
-}
-BEFORE_END = {P.WAIT_HEARTBEAT, P.CONFIGURE, P.WAIT_STATE, P.PRESTREAM, P.ARM, P.SWITCH,
-              P.TAKEOFF, P.SETTLE, P.FLY}  # fmt: skip
+# the phases before the safe ones: no exit code may be set in them
+BEFORE_END = frozenset(Phase) - ENDING_PHASES - {Phase.DONE}
 PX4_OFFBOARD_MODE = 6 << 16
 
 EXTREMES = (math.nan, math.inf, -math.inf, F32_MAX, -F32_MAX, 1e7, -1e7, 1e-45, -0.0)
@@ -173,7 +157,7 @@ class PerfectVehicle:
 
     def telemetry(self, t: float, k: int) -> list[bytes]:
         sess = self.app.session
-        k0 = sess._fly_k0  # noqa: SLF001 (the harness knows the session)
+        k0 = sess.fly_start_tick
         t_s = 0.0 if k0 is None else max(0.0, (k - k0) * sess.period_s)
         ref = sess.trajectory.sample(min(t_s, sess.duration_s))
         ned = enu_to_ned(ref.pos_enu)
@@ -240,27 +224,28 @@ def _finite(xs) -> bool:
     return all(math.isfinite(v) for v in xs)
 
 
-def _check(app: OffboardApp, seen_events: int) -> tuple[str | None, int]:
+def _check(app: OffboardApp, seen: int) -> tuple[str | None, int]:
+    """The invariants after one step; ``seen``: transitions already checked."""
     s = app.session
-    ev = s.events.lines
-    for _t, text in ev[seen_events:]:
-        if text.startswith("phase "):
-            a, b = (Phase(x) for x in text[len("phase ") :].split(" -> "))
-            if b not in EDGES[a]:
-                return f"illegal phase edge {a.value} -> {b.value}", len(ev)
-    if app.latest is not None:
-        st = app.latest.state
+    trs = s.transitions
+    for i in range(seen, len(trs)):
+        old, new = trs[i].old, trs[i].new
+        if new not in TRANSITIONS[old] or (i and trs[i - 1].new is not old):
+            return f"illegal phase edge {old.value} -> {new.value}", len(trs)
+    latest = s.latest
+    if latest is not None:
+        st = latest.state
         vals = (*st.pos_enu, *st.vel_enu, *st.euler_rad, *st.omega_flu, st.rotor_speed_sum_rad_s)
         if not _finite(vals):
-            return f"non-finite state estimate {app.latest}", len(ev)
-    out = app.last_out
+            return f"non-finite state estimate {latest}", len(trs)
+    out = app.ticks.last_out
     if out is not None and not (_finite(out.U) and _finite(out.rotor_speeds_rad_s)):
-        return f"non-finite controller output {out.U}", len(ev)
+        return f"non-finite controller output {out.U}", len(trs)
     if s.phase in BEFORE_END and s.exit_code is not None:
-        return f"exit code {s.exit_code} set in phase {s.phase.value}", len(ev)
+        return f"exit code {s.exit_code} set in phase {s.phase.value}", len(trs)
     if s.done and (not isinstance(s.exit_code, ExitCode) or not s.exit_reason):
-        return f"DONE without a documented exit code / reason ({s.exit_code!r})", len(ev)
-    return None, len(ev)
+        return f"DONE without a documented exit code / reason ({s.exit_code!r})", len(trs)
+    return None, len(trs)
 
 
 def _new_app(cfg, clock, signing: bool):
@@ -340,10 +325,10 @@ def run_inprocess_fuzz(
         for data in batch:
             veh_end.send(data)
         try:
-            app._receive()  # noqa: SLF001 - the real-time loop's steps, on a fake clock
-            app._poll_session()  # noqa: SLF001
+            app.pump.receive()  # the real-time loop's steps, on a fake clock
+            app.pump.poll_session()
             if app.session.streaming:
-                app._tick(k, t, t)  # noqa: SLF001
+                app.tick(k, t, t)
                 if app.session.phase is Phase.FLY:
                     flight_ticks += 1
         except Exception:  # noqa: BLE001 - the finding

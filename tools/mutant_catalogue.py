@@ -33,7 +33,7 @@ OFF_TM = "offboard/link/telemetry.py"
 SIM_SP = "sim_bridge/fc/setpoints.py"
 SIM_TM = "sim_bridge/link/telemetry.py"
 SERVER = "sim_bridge/link/server.py"
-SESSION = "offboard/link/session.py"
+COMMANDS = "offboard/link/commands.py"  # the session's DO_SET_MODE params
 MODES = "sim_bridge/fc/modes.py"
 SCALES = "quadcore/wire/scales.py"  # the actuator setpoint scales of both ends
 
@@ -1092,8 +1092,8 @@ CATALOGUE: tuple[Mutant, ...] = (
             ),
             E(
                 "offboard/app.py",
-                "out = self.ctrl.step(state, plan.reference, self.period_s)",
-                "out = self.ctrl.step(state, plan.reference, 1.0 / self.scenario.physics_rate_hz)",
+                "controller_period_s=self.period_s,",
+                "controller_period_s=1.0 / self.scenario.physics_rate_hz,",
             ),
             E(
                 "offboard/app.py",
@@ -1194,12 +1194,12 @@ CATALOGUE: tuple[Mutant, ...] = (
                 "main, sub = (custom_mode >> 24) & 0xFF, (custom_mode >> 16) & 0xFF",
             ),
             E(
-                SESSION,
-                "float((cm >> 16) & 0xFF),\n            float((cm >> 24) & 0xFF),",
-                "float((cm >> 24) & 0xFF),\n            float((cm >> 16) & 0xFF),",
+                COMMANDS,
+                "float((cm >> 16) & 0xFF),\n        float((cm >> 24) & 0xFF),",
+                "float((cm >> 24) & 0xFF),\n        float((cm >> 16) & 0xFF),",
             ),
             E(
-                SESSION,
+                COMMANDS,
                 "float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)",
                 "float((PX4_OFFBOARD >> 24) & 0xFF), 0.0)",
             ),
@@ -1219,12 +1219,12 @@ CATALOGUE: tuple[Mutant, ...] = (
                 "                sub = int(p[1]) if _finite(p[1]) else 0",
             ),
             E(
-                SESSION,
-                "float((cm >> 16) & 0xFF),\n            float((cm >> 24) & 0xFF),",
-                "float((cm >> 24) & 0xFF),\n            float((cm >> 16) & 0xFF),",
+                COMMANDS,
+                "float((cm >> 16) & 0xFF),\n        float((cm >> 24) & 0xFF),",
+                "float((cm >> 24) & 0xFF),\n        float((cm >> 16) & 0xFF),",
             ),
             E(
-                SESSION,
+                COMMANDS,
                 "_ENABLED), float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)",
                 "_ENABLED), 0.0, float((PX4_OFFBOARD >> 16) & 0xFF))",
             ),

@@ -1,4 +1,4 @@
-"""The offboard session: a pure state machine driven by timestamps.
+"""The offboard session: a declared state machine driven by timestamps (pure).
 
 No sockets and no clock: the application feeds it received messages
 (:meth:`Session.on_message`), decoded states (:meth:`Session.on_state`) and
@@ -12,120 +12,62 @@ for the messages to send. Two time bases are passed in explicitly:
   the local clock; in lockstep it is the vehicle's simulated time, which does
   not advance while commands are exchanged.
 
-Sequence (docs/offboard.md):
-
-    WAIT_HEARTBEAT -> CONFIGURE (SET_MESSAGE_INTERVAL ODOMETRY, read hover
-    thrust, TIMESYNC) -> WAIT_STATE -> PRESTREAM (>= prestream_s of
-    setpoints) -> ARM -> SWITCH (OFFBOARD / GUIDED) -> TAKEOFF (min-jerk
-    transfer to the reference start) -> SETTLE -> FLY (scenario t = 0) ->
-    SAFE (Hold or Land) -> LANDING (wait on the ground) -> DISARM -> DONE
+The phases and their legal transitions are the table of :mod:`offboard.link.phases`
+(docs/offboard.md draws it). One handler per phase (:class:`_Handler` subclasses)
+says what the phase does on the wall clock (``poll``) and at its control ticks
+(``tick``); what only one phase needs lives in its handler and dies with it. Phases
+change only in :meth:`Session._go`, which checks the table and logs the event; a
+session ends only through :meth:`Session._end`, which records a typed
+:class:`~offboard.link.phases.Outcome` and takes the exit route of
+:func:`~offboard.link.phases.exit_route` (safe state, disarm, or done at once).
+Commands, the parameter read and TIMESYNC are helpers of their own
+(:mod:`~offboard.link.commands`, :mod:`~offboard.link.param_read`,
+:mod:`~offboard.link.timesync`, :mod:`~offboard.link.state_time`).
 
 A vehicle that is already armed in OFFBOARD when the first state arrives
 (sim_bridge started airborne with start_mode offboard) goes straight to FLY:
 the first answered state is the scenario's t = 0.
-
-Every command is a COMMAND_LONG to the target, retried ``command_attempts``
-times every ``command_timeout_s``; the result must be ACCEPTED. Any failure
-leads to the safe state (if airborne/armed) and a non-zero :class:`ExitCode`.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from offboard.config import SessionSpec
-from offboard.link.telemetry import (
-    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-    PX4_HOLD,
-    PX4_LAND,
-    PX4_OFFBOARD,
-    Heartbeat,
-    StateSample,
-    decode_heartbeat,
-    mode_name,
+from offboard.link.commands import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    CommandQueue,
+    Pump,
+    command_long,
+    offboard_mode_params,
+    safe_mode_params,
 )
+from offboard.link.param_read import ParamReader
+from offboard.link.phases import (
+    CONTROLLED_PHASES,
+    ENDING_PHASES,
+    NOT_FAILURES,
+    STREAMING_PHASES,
+    EndReason,
+    ExitCode,
+    Outcome,
+    Phase,
+    check_transition,
+    exit_route,
+)
+from offboard.link.state_time import StateTime, StateTimeFilter
+from offboard.link.telemetry import Heartbeat, StateSample, decode_heartbeat, mode_name
+from offboard.link.timesync import TimesyncClient
 from offboard.reference import RefSample, make_trajectory
 from offboard.timing.latency import TimesyncEstimator
 from quadcore.scenario import HoverSpec, PointToPointSpec, ReferenceSpec
 
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_NAMES = {
-    0: "ACCEPTED",
-    1: "TEMPORARILY_REJECTED",
-    2: "DENIED",
-    3: "UNSUPPORTED",
-    4: "FAILED",
-    5: "IN_PROGRESS",
-    6: "CANCELLED",
-}
 MSG_ID_ODOMETRY = 331
 MAV_LANDED_STATE_ON_GROUND = 1
-APM_GUIDED, APM_LAND, APM_LOITER = 4, 9, 5
-TIMESYNC_PERIOD_S = 0.5  # TIMESYNC requests while streaming
-
-
-class ExitCode(enum.IntEnum):
-    """Process exit codes of ``offboard`` (docs/offboard.md)."""
-
-    OK = 0
-    INTERNAL_ERROR = 1
-    USAGE = 2  # bad command line or config file
-    NO_VEHICLE = 3  # no autopilot heartbeat on the port
-    COMMAND_FAILED = 4  # a command was rejected or never acknowledged
-    LEFT_OFFBOARD = 5  # the vehicle left OFFBOARD / disarmed on its own (failsafe, pilot)
-    LINK_LOST = 6  # the vehicle stopped talking
-    DIVERGED = 7  # tracking error above session.divergence_error_m
-    NOT_SETTLED = 8  # did not settle at the reference start in time
-    VEHICLE_START_FAILED = 9  # the bundled vehicle did not start
-    VEHICLE_RESTARTED = 10  # the vehicle's clock went back: it restarted mid-session
-    INTERRUPTED = 130  # SIGINT (Ctrl-C); safe state reached
-    TERMINATED = 143  # SIGTERM; safe state reached
-
-
-class Phase(enum.Enum):
-    WAIT_HEARTBEAT = "wait_heartbeat"
-    CONFIGURE = "configure"
-    WAIT_STATE = "wait_state"
-    PRESTREAM = "prestream"
-    ARM = "arm"
-    SWITCH = "switch"
-    TAKEOFF = "takeoff"
-    SETTLE = "settle"
-    FLY = "fly"
-    SAFE = "safe"
-    LANDING = "landing"
-    DISARM = "disarm"
-    DONE = "done"
-
-
-STREAMING_PHASES = {
-    Phase.PRESTREAM,
-    Phase.ARM,
-    Phase.SWITCH,
-    Phase.TAKEOFF,
-    Phase.SETTLE,
-    Phase.FLY,
-    Phase.SAFE,
-    Phase.LANDING,
-    Phase.DISARM,
-}
-CONTROLLED_PHASES = {Phase.TAKEOFF, Phase.SETTLE, Phase.FLY}
-
-
-@dataclass
-class _Command:
-    name: str
-    command: int
-    params: tuple[float, ...]
-    required: bool = True  # False: a refusal is logged, not a failure
-    sent_at_s: float = -math.inf
-    attempts: int = 0
-    result: int | None = None
 
 
 @dataclass(frozen=True)
@@ -139,6 +81,12 @@ class TickPlan:
     t_scenario_s: float | None  # scenario time in FLY, else None
 
 
+class Transition(NamedTuple):
+    t_s: float  # local clock
+    old: Phase
+    new: Phase
+
+
 @dataclass
 class SessionEvents:
     """Human-readable log of what happened (the app prints and logs it)."""
@@ -147,6 +95,15 @@ class SessionEvents:
 
     def add(self, t: float, text: str) -> None:
         self.lines.append((t, text))
+
+
+@dataclass
+class Transfer:
+    """The min-jerk leg from where the vehicle was to the reference start."""
+
+    trajectory: object
+    duration_s: float
+    t0_s: float  # control time of its first tick
 
 
 class Session:
@@ -163,64 +120,87 @@ class Session:
     ) -> None:
         self.spec = spec
         self.mav = mav
-        self.reference_spec = reference
+        self.target = target
+        self.lockstep = lockstep
         self.trajectory = make_trajectory(reference)
         self.ref_start = self.trajectory.sample(0.0)
         self.duration_s = duration_s
         self.period_s = period_s
         self.odometry_rate_hz = odometry_rate_hz
-        self.target = target
-        self.lockstep = lockstep
-        self.phase = Phase.WAIT_HEARTBEAT
-        self.exit_code: ExitCode | None = None
-        self.exit_reason = ""
         self.events = SessionEvents()
-        self.timesync = TimesyncEstimator()
-        self.hover_thrust_norm: float | None = None
+        self.transitions: list[Transition] = []  # every phase change, in order
+        self._outbox: list = []
+        # the helpers
+        self.commands = CommandQueue(mav, target, spec.command_timeout_s, spec.command_attempts,
+                                     self._send, self.events.add)  # fmt: skip
+        self.hover_param = ParamReader(spec.param_timeout_s, spec.command_attempts,
+                                       lambda v: 0.0 < v < 1.0)  # fmt: skip
+        self.timesync_client = TimesyncClient(mav, spec.timesync_pending_max)
+        ahead_s = spec.link_timeout_s + spec.future_state_slack_s
+        self.state_filter = StateTimeFilter(
+            ahead_s, spec.restart_backstep_s, spec.restart_confirm_states
+        )
+        # what the vehicle told us
         self.heartbeat: Heartbeat | None = None
         self.autopilot = "unknown"
         self.landed_state: int | None = None
-        self.was_offboard = False
+        self.was_offboard = False  # seen armed in OFFBOARD
         self.last_rx_s: float | None = None
-        self.start_s: float | None = None
         self.latest: StateSample | None = None
-        self._outbox: list = []
-        self._cmd: _Command | None = None
-        self._queue: list[_Command] = []
-        self._phase_tick_t: float | None = None  # control time the phase began
-        self._phase_wall_t: float | None = None
-        self._hold_ref: RefSample | None = None
-        self._transfer = None
-        self._transfer_s = 0.0
-        self._transfer_t0 = 0.0
-        self._settled_since: float | None = None
-        self._fly_k0: int | None = None
-        self._reset_pending = False
-        self._param_sent_at = -math.inf
-        self._param_attempts = 0
-        self._timesync_sent_at = -math.inf
-        self._timesync_pending: set[int] = set()
-        self._stop_code: ExitCode | None = None
-        self._stop_reason = ""
-        self._ctrl_t = 0.0
-        self._behind = 0  # consecutive states far behind the newest (restart detection)
-        self.stats = {
-            "commands_sent": 0,
-            "commands_retried": 0,
-            "state_samples": 0,
-            "states_old": 0,  # duplicate or reordered (ignored)
-            "states_behind": 0,  # more than restart_backstep_s behind the newest
-            "states_ahead": 0,  # implausibly far ahead of the newest (dropped)
+        self.state_samples = 0
+        # the session's own
+        self.start_s: float | None = None
+        self.ctrl_t = 0.0  # control time of the last tick
+        self.hold_ref: RefSample | None = None  # where the vehicle was at the first tick
+        self.transfer: Transfer | None = None
+        self.fly_start_tick: int | None = None  # tick k of scenario t = 0
+        self._outcome: Outcome | None = None
+        self._stop: Outcome | None = None
+        self._phase = Phase.WAIT_HEARTBEAT
+        self._handler: _Handler = _WaitHeartbeat(self, -math.inf)
+        self._on_type = {
+            "HEARTBEAT": self._on_heartbeat,
+            "COMMAND_ACK": self._on_command_ack,
+            "PARAM_VALUE": self._on_param_value,
+            "TIMESYNC": self._on_timesync,
+            "EXTENDED_SYS_STATE": self._on_extended_sys_state,
+            "STATUSTEXT": self._on_statustext,
         }
 
     # ------------------------------------------------------------ properties
     @property
+    def phase(self) -> Phase:
+        return self._phase
+
+    @property
     def done(self) -> bool:
-        return self.phase is Phase.DONE
+        return self._phase is Phase.DONE
 
     @property
     def streaming(self) -> bool:
-        return self.phase in STREAMING_PHASES
+        return self._phase in STREAMING_PHASES
+
+    @property
+    def outcome(self) -> Outcome | None:
+        """Why the session ended (None while it runs)."""
+        return self._outcome
+
+    @property
+    def exit_code(self) -> ExitCode | None:
+        return self._outcome.code if self._outcome is not None else None
+
+    @property
+    def exit_reason(self) -> str:
+        return self._outcome.detail if self._outcome is not None else ""
+
+    @property
+    def timesync(self) -> TimesyncEstimator:
+        return self.timesync_client.estimator
+
+    @property
+    def hover_thrust_norm(self) -> float | None:
+        """The vehicle's hover thrust parameter, once read."""
+        return self.hover_param.value
 
     @property
     def hover_thrust_param(self) -> str:
@@ -230,195 +210,160 @@ class Session:
             return "MOT_THST_HOVER"
         return name
 
+    @property
+    def stats(self) -> dict[str, int]:
+        return {**self.commands.stats, "state_samples": self.state_samples,
+                **self.state_filter.stats}  # fmt: skip
+
     # ------------------------------------------------------------ inputs
     def on_message(self, msg, now_s: float) -> None:
         if msg.get_srcSystem() != self.target[0]:
             return
         self.last_rx_s = now_s
-        kind = msg.get_type()
-        if kind == "HEARTBEAT":
-            if msg.get_srcComponent() == self.target[1]:
-                self._on_heartbeat(msg, now_s)
-        elif kind == "COMMAND_ACK":
-            c = self._cmd
-            if c is not None and msg.command == c.command and c.result is None:
-                if msg.result != 5:  # IN_PROGRESS: keep waiting
-                    c.result = msg.result
-        elif kind == "PARAM_VALUE":
-            pid = msg.param_id
-            pid = pid.decode() if isinstance(pid, bytes) else pid
-            if pid.rstrip("\x00") == self.hover_thrust_param:
-                v = float(msg.param_value)
-                if math.isfinite(v) and 0.0 < v < 1.0:
-                    self.hover_thrust_norm = v
-        elif kind == "TIMESYNC":
-            if msg.ts1 in self._timesync_pending:  # the answer to one of ours
-                self._timesync_pending.discard(msg.ts1)
-                self.timesync.on_response(msg.tc1, msg.ts1, int(now_s * 1e9))
-            elif msg.tc1 == 0:  # a request from the vehicle: answer it (PX4 does)
-                self._send(self.mav.timesync_encode(int(now_s * 1e9), msg.ts1))
-        elif kind == "EXTENDED_SYS_STATE":
-            self.landed_state = msg.landed_state
-        elif kind == "STATUSTEXT":
-            text = msg.text.decode() if isinstance(msg.text, bytes) else msg.text
-            self.events.add(now_s, f"vehicle says: {text.rstrip(chr(0))}")
+        handle = self._on_type.get(msg.get_type())
+        if handle is not None:
+            handle(msg, now_s)
 
     def accept_state_time(self, time_usec: int, now_s: float) -> bool:
-        """Is a decoded state with this vehicle time new? Older or equal times are
-        ignored (duplicates, reordering), and so are times more than
-        link_timeout_s + 2.5 s ahead; ``restart_confirm_states`` in a row more
-        than ``restart_backstep_s`` behind the newest mean the vehicle restarted
-        (its boot clock began again): the session stops safely, exit 10. A single
-        stray old frame never stops it; a newer state resets the count."""
+        """Is a decoded state with this vehicle time new (:mod:`offboard.link.state_time`)?
+        A confirmed restart of the vehicle's clock ends the session safely (exit 10)."""
         latest = self.latest
-        if latest is None:
-            return True
-        if time_usec > latest.time_usec:
-            # a jump ahead by more than the link could have been silent (we would
-            # have stopped) is no state of this vehicle's clock: a corrupted or
-            # forged frame, dropped so that it cannot hide the genuine stream
-            if time_usec - latest.time_usec > (self.spec.link_timeout_s + 2.5) * 1e6:
-                self.stats["states_ahead"] += 1
-                return False
-            self._behind = 0
-            return True
-        if latest.time_usec - time_usec <= self.spec.restart_backstep_s * 1e6:
-            self.stats["states_old"] += 1
-            return False
-        self.stats["states_behind"] += 1
-        self._behind += 1
-        if self._behind == self.spec.restart_confirm_states and self.phase is not Phase.DONE:
-            reason = (
-                f"the vehicle restarted: its clock went back from "
-                f"{latest.time_usec * 1e-6:.3f} s to {time_usec * 1e-6:.3f} s"
-            )
-            self.last_rx_s = now_s
-            if self.phase in (Phase.WAIT_HEARTBEAT, Phase.CONFIGURE, Phase.WAIT_STATE):
-                self.exit_code, self.exit_reason = ExitCode.VEHICLE_RESTARTED, reason
-                self.events.add(now_s, f"FAILED: {reason}")
-                self._set_phase(Phase.DONE, now_s)
-            elif self.phase in (Phase.SAFE, Phase.LANDING, Phase.DISARM):
-                self.events.add(now_s, f"{reason} (already ending the flight)")
-            else:
-                self._finish(ExitCode.VEHICLE_RESTARTED, reason, now_s)
-        return False
+        verdict = self.state_filter.judge(time_usec, None if latest is None else latest.time_usec)
+        if verdict is StateTime.RESTARTED and not self.done:
+            self._on_vehicle_restart(latest.time_usec, time_usec, now_s)
+        return verdict is StateTime.NEW
 
     def on_state(self, sample: StateSample, now_s: float) -> None:
         self.latest = sample
         self.last_rx_s = now_s
-        self.stats["state_samples"] += 1
+        self.state_samples += 1
 
-    def request_stop(self, code: ExitCode, reason: str, now_s: float) -> None:
+    def on_rotor_speeds(self, time_usec: int, rotor_speed_sum_rad_s: float) -> None:
+        """Rotor speeds of the newest state's time complete it (eq 2's Omega_T)."""
+        latest = self.latest
+        if latest is not None and latest.time_usec == time_usec:
+            st = latest.state._replace(rotor_speed_sum_rad_s=rotor_speed_sum_rad_s)
+            self.latest = StateSample(time_usec, st)
+
+    def request_stop(self, reason: EndReason, detail: str, now_s: float) -> None:
         """Ctrl-C, SIGTERM or an application failure: end in the safe state."""
-        if self._stop_code is None:
-            self._stop_code, self._stop_reason = code, reason
-            self.events.add(now_s, f"stop requested: {reason}")
+        if self._stop is None:
+            self._stop = Outcome(reason, detail)
+            self.events.add(now_s, f"stop requested: {detail}")
+
+    def vehicle_exited(self, detail: str, now_s: float) -> None:
+        """The bundled vehicle's process ended before its first heartbeat."""
+        self._end(EndReason.VEHICLE_START_FAILED, detail, now_s)
+
+    def abort(self, reason: EndReason, detail: str, now_s: float) -> None:
+        """The process leaves now (a second signal, an internal error): record why and
+        end without the safe sequence; the caller sends :meth:`safe_mode_command` once."""
+        outcome = Outcome(reason, detail)
+        if outcome.replaces(self._outcome):
+            self._outcome = outcome
+        self.events.add(now_s, f"FAILED: {detail}")
+        if not self.done:
+            self._go(Phase.DONE, now_s)
 
     # ------------------------------------------------------------ outputs
     def poll(self, now_s: float) -> list:
         """Advance on the wall clock; returns the messages to send now."""
         if self.start_s is None:
             self.start_s = now_s
-        self._poll(now_s)
+        if not self.done and not self._link_lost(now_s):
+            stop = self._stop
+            if stop is not None and self._outcome is None:
+                self._end(stop.reason, stop.detail, now_s)
+            if self.streaming and self.timesync_client.due(now_s, self.spec.timesync_period_s):
+                # keep refining offset and round trip (the estimator keeps the best of
+                # its window)
+                self._send(self.timesync_client.request(now_s))
+            self._handler.poll(now_s)
         out, self._outbox = self._outbox, []
         return out
 
     def on_tick(self, k: int, now_s: float) -> TickPlan:
         """Plan control tick ``k`` (control time k * period_s)."""
         t = k * self.period_s
-        self._ctrl_t = t
-        ph = self.phase
-        if self._phase_tick_t is None:
-            self._phase_tick_t = t
+        self.ctrl_t = t
+        h = self._handler
+        if h.first_tick_t is None:
+            h.first_tick_t = t
         st = self.latest.state if self.latest is not None else None
-        if self._hold_ref is None and st is not None:
-            self._hold_ref = _hold(st.pos_enu, st.euler_rad[2])
-        reset = False
-        if ph is Phase.FLY:
-            if self._fly_k0 is None:
-                self._fly_k0 = k
-                self._reset_pending = True
-            t_s = (k - self._fly_k0) * self.period_s
-            if t_s >= self.duration_s - 1e-9:
-                self._finish(ExitCode.OK, "scenario complete", now_s)
-                return self._hold_plan()
-            ref = self.trajectory.sample(t_s)
-            if st is not None:
-                err = math.dist(st.pos_enu, ref.pos_enu)
-                if not math.isfinite(err) or err > self.spec.divergence_error_m:
-                    self._finish(
-                        ExitCode.DIVERGED,
-                        f"tracking error {err:.2f} m > {self.spec.divergence_error_m} m",
-                        now_s,
-                    )
-                    return self._hold_plan()
-            reset, self._reset_pending = self._reset_pending, False
-            return TickPlan(True, ref, reset, ph, t_s)
-        if ph in (Phase.SWITCH, Phase.TAKEOFF):
-            # The transfer starts when the switch is requested: the vehicle may
-            # enter OFFBOARD before its heartbeat tells us, and must then find
-            # a meaningful setpoint (not an idle one).
-            if self._transfer is None:
-                self._start_transfer(st, now_s)
-                self._transfer_t0 = t
-                self._reset_pending = True
-            tt = t - self._transfer_t0
-            if ph is Phase.TAKEOFF and tt >= self._transfer_s:
-                self._set_phase(Phase.SETTLE, now_s)
-                self._settled_since = None
-            reset, self._reset_pending = self._reset_pending, False
-            return TickPlan(True, self._transfer.sample(tt), reset, ph, None)
-        if ph is Phase.SETTLE:
-            ref = self.ref_start
-            if t - self._phase_tick_t > self.spec.settle_timeout_s:
-                self._finish(
-                    ExitCode.NOT_SETTLED,
-                    f"not settled within {self.spec.settle_timeout_s} s at the start",
-                    now_s,
-                )
-                return TickPlan(True, ref, False, ph, None)
-            if st is not None:
-                pos_ok = math.dist(st.pos_enu, ref.pos_enu) <= self.spec.settle_pos_tol_m
-                vel_ok = math.hypot(*st.vel_enu) <= self.spec.settle_vel_tol_m_s
-                if pos_ok and vel_ok:
-                    if self._settled_since is None:
-                        self._settled_since = t
-                    if t - self._settled_since >= self.spec.settle_time_s:
-                        self.events.add(now_s, "settled at the reference start: flight t = 0")
-                        self._set_phase(Phase.FLY, now_s)
-                else:
-                    self._settled_since = None
-            return TickPlan(True, ref, False, ph, None)
-        if ph is Phase.PRESTREAM and t - self._phase_tick_t >= self.spec.prestream_s:
-            self._begin_arming(now_s)
-        if ph in (Phase.PRESTREAM, Phase.ARM):
-            # hold where the vehicle is: the setpoint is valid if it is applied
-            return TickPlan(True, self._hold_ref or self.ref_start, False, ph, None)
-        return self._hold_plan()
+        if self.hold_ref is None and st is not None:
+            self.hold_ref = _hold(st.pos_enu, st.euler_rad[2])
+        return h.tick(k, t, st, now_s)
 
     def safe_mode_command(self):
         """The COMMAND_LONG that puts the vehicle in the end action's mode."""
-        p = self._safe_mode_params()
-        p = (*p, *([math.nan] * (7 - len(p))))
-        return self.mav.command_long_encode(
-            self.target[0], self.target[1], MAV_CMD_DO_SET_MODE, 0, *p
-        )
+        params = safe_mode_params(self.autopilot, self.spec.end_action)
+        return command_long(self.mav, self.target, MAV_CMD_DO_SET_MODE, params)
+
+    # ------------------------------------------------------------ the one way to change phase
+    def _go(self, phase: Phase, now_s: float) -> None:
+        old = self._phase
+        check_transition(old, phase)
+        self.events.add(now_s, f"phase {old.value} -> {phase.value}")
+        self.transitions.append(Transition(now_s, old, phase))
+        self._phase = phase
+        self.commands.clear()
+        self._handler = HANDLERS[phase](self, now_s)  # its entry actions
+
+    # ------------------------------------------------------------ the one way to end
+    def _end(self, reason: EndReason, detail: str, now_s: float) -> None:
+        """Record why (:meth:`Outcome.replaces`) and leave by the route of
+        :func:`exit_route`: DONE at once, DISARM, or SAFE (Hold / Land)."""
+        outcome = Outcome(reason, detail)
+        if outcome.replaces(self._outcome):
+            self._outcome = outcome
+        if self.done:
+            return
+        armed = self.heartbeat is not None and self.heartbeat.armed
+        route = exit_route(self._phase, reason, armed, self.was_offboard)
+        failed = route is Phase.DONE and reason not in NOT_FAILURES
+        self.events.add(now_s, f"{'FAILED' if failed else 'end of flight'}: {detail}")
+        self._go(route, now_s)
+
+    def _pump(self, now_s: float) -> bool:
+        """The phase's commands: True when all are done; a failure ends the session."""
+        r = self.commands.pump(now_s)
+        if r is Pump.FAILED:
+            f = self.commands.failure
+            self._end(f.reason, f.detail, now_s)
+        return r is Pump.DONE
 
     # ------------------------------------------------------------ internals
     def _hold_plan(self) -> TickPlan:
-        ref = self._hold_ref or self.ref_start
-        return TickPlan(False, ref, False, self.phase, None)
+        return TickPlan(False, self.hold_ref or self.ref_start, False, self._phase, None)
 
     def _send(self, msg) -> None:
         self._outbox.append(msg)
 
-    def _set_phase(self, phase: Phase, now_s: float) -> None:
-        self.events.add(now_s, f"phase {self.phase.value} -> {phase.value}")
-        self.phase = phase
-        self._phase_tick_t = None
-        self._phase_wall_t = now_s
+    def _link_lost(self, now_s: float) -> bool:
+        """Nothing received for link_timeout_s (+ the lockstep slack) after the first
+        heartbeat: ask for the safe mode once, blind, and stop (exit 6)."""
+        if self.heartbeat is None or self.last_rx_s is None:
+            return False
+        sp = self.spec
+        timeout = sp.link_timeout_s + (sp.lockstep_link_slack_s if self.lockstep else 0.0)
+        silent_s = now_s - self.last_rx_s
+        if silent_s <= timeout:
+            return False
+        if self.was_offboard or (self.heartbeat.armed and self.streaming):
+            # best effort: if only the downlink is lost, the vehicle holds now instead of
+            # flying the last setpoint until its own failsafe
+            self._send(self.safe_mode_command())
+        self._end(
+            EndReason.LINK_SILENT,
+            f"the vehicle stopped talking: nothing received for {silent_s:.1f} s "
+            f"(phase {self._phase.value})",
+            now_s,
+        )
+        return True
 
     def _on_heartbeat(self, msg, now_s: float) -> None:
+        if msg.get_srcComponent() != self.target[1]:
+            return
         hb = decode_heartbeat(msg)
         if hb is None:
             return
@@ -433,312 +378,369 @@ class Session:
             )
         if hb.in_offboard and hb.armed:
             self.was_offboard = True
-        if self.phase in CONTROLLED_PHASES and self.was_offboard and self._stop_code is None:
+        if self._phase in CONTROLLED_PHASES and self.was_offboard and self._stop is None:
+            # the vehicle took over: record and stop (do not fight its failsafe)
             if not hb.armed:
-                self._fail(ExitCode.LEFT_OFFBOARD, "the vehicle disarmed on its own", now_s)
+                self._end(EndReason.DISARMED_BY_VEHICLE, "the vehicle disarmed on its own", now_s)
             elif not hb.in_offboard:
-                self._fail(
-                    ExitCode.LEFT_OFFBOARD,
+                self._end(
+                    EndReason.LEFT_OFFBOARD,
                     f"the vehicle left OFFBOARD on its own (now {hb.mode_name}; failsafe or pilot)",
                     now_s,
                 )
 
-    def _fail(self, code: ExitCode, reason: str, now_s: float) -> None:
-        """The vehicle took over: record and stop (do not fight its failsafe). A
-        failure while already ending for another failure keeps the first cause."""
-        self.events.add(now_s, f"FAILED: {reason}")
-        if self.exit_code is None or self.exit_code is ExitCode.OK:
-            self.exit_code, self.exit_reason = code, reason
-        self._cmd = None
-        self._queue = []
-        self._set_phase(Phase.DONE, now_s)
+    def _on_command_ack(self, msg, _now_s: float) -> None:
+        self.commands.on_ack(msg.command, msg.result)
 
-    def _finish(self, code: ExitCode, reason: str, now_s: float) -> None:
-        """End of the flight (normal or not): go to the safe state, keep the code."""
-        if self.exit_code is None:
-            self.exit_code, self.exit_reason = code, reason
-        self.events.add(now_s, f"end of flight: {reason}")
-        armed = self.heartbeat is not None and self.heartbeat.armed
-        if not armed and self.phase not in CONTROLLED_PHASES:
-            self._cmd = None
-            self._queue = []
-            self._set_phase(Phase.DONE, now_s)
-            return
-        if self.phase in (Phase.PRESTREAM, Phase.ARM) and not self.was_offboard:
-            # armed on the ground, never flew: disarm only
-            self._cmd, self._queue = None, []
-            self._set_phase(Phase.DISARM, now_s)
-            self._command("disarm", MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
-            return
-        self._cmd, self._queue = None, []
-        self._set_phase(Phase.SAFE, now_s)
-        self._command(self.spec.end_action, MAV_CMD_DO_SET_MODE, self._safe_mode_params())
+    def _on_param_value(self, msg, _now_s: float) -> None:
+        self.hover_param.on_param_value(self.hover_thrust_param, msg.param_id, msg.param_value)
 
-    def _safe_mode_params(self) -> tuple[float, ...]:
-        land = self.spec.end_action == "land"
-        if self.autopilot == "ardupilot":
-            return (
-                float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                float(APM_LAND if land else APM_LOITER),
-            )
-        cm = PX4_LAND if land else PX4_HOLD
-        return (
-            float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-            float((cm >> 16) & 0xFF),
-            float((cm >> 24) & 0xFF),
+    def _on_timesync(self, msg, now_s: float) -> None:
+        reply = self.timesync_client.on_timesync(msg.tc1, msg.ts1, now_s)
+        if reply is not None:
+            self._send(reply)
+
+    def _on_extended_sys_state(self, msg, _now_s: float) -> None:
+        self.landed_state = msg.landed_state
+
+    def _on_statustext(self, msg, now_s: float) -> None:
+        text = msg.text.decode() if isinstance(msg.text, bytes) else msg.text
+        self.events.add(now_s, f"vehicle says: {text.rstrip(chr(0))}")
+
+    def _on_vehicle_restart(self, newest_usec: int, time_usec: int, now_s: float) -> None:
+        reason = (
+            f"the vehicle restarted: its clock went back from "
+            f"{newest_usec * 1e-6:.3f} s to {time_usec * 1e-6:.3f} s"
         )
-
-    def _offboard_mode_params(self) -> tuple[float, ...]:
-        if self.autopilot == "ardupilot":
-            return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(APM_GUIDED))
-        return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float((PX4_OFFBOARD >> 16) & 0xFF), 0.0)
-
-    def _command(
-        self, name: str, command: int, params: tuple[float, ...], required: bool = True
-    ) -> None:
-        self._queue.append(_Command(name, command, params, required))
-
-    def _pump_commands(self, now_s: float) -> bool | None:
-        """Drive the command queue: True when all done and accepted, False on
-        failure (sets the failure), None while in progress."""
-        sp = self.spec
-        while True:
-            if self._cmd is None:
-                if not self._queue:
-                    return True
-                self._cmd = self._queue.pop(0)
-            c = self._cmd
-            if c.result is not None or (not c.required and c.attempts >= sp.command_attempts):
-                if not c.required and c.result != MAV_RESULT_ACCEPTED:
-                    self.events.add(now_s, f"{c.name}: not accepted ({c.result}); continuing")
-                    self._cmd = None
-                    continue
-                if c.result != MAV_RESULT_ACCEPTED:
-                    name = MAV_RESULT_NAMES.get(c.result, str(c.result))
-                    self._command_failed(c, f"{c.name}: vehicle answered {name}", now_s)
-                    return False
-                self.events.add(now_s, f"{c.name}: ACCEPTED")
-                self._cmd = None
-                continue
-            if now_s - c.sent_at_s >= sp.command_timeout_s:
-                if c.attempts >= sp.command_attempts and c.required:
-                    self._command_failed(
-                        c, f"{c.name}: no COMMAND_ACK after {c.attempts} attempts", now_s
-                    )
-                    return False
-                p = [*c.params, *([math.nan] * (7 - len(c.params)))]
-                if c.command == MAV_CMD_COMPONENT_ARM_DISARM:
-                    p[1] = 0.0
-                self._send(
-                    self.mav.command_long_encode(
-                        self.target[0], self.target[1], c.command, c.attempts, *p
-                    )
-                )
-                self.stats["commands_sent"] += 1
-                self.stats["commands_retried"] += c.attempts > 0
-                c.attempts += 1
-                c.sent_at_s = now_s
-            return None
-
-    def _command_failed(self, c: _Command, reason: str, now_s: float) -> None:
-        self.events.add(now_s, f"command failed: {reason}")
-        self._cmd, self._queue = None, []
-        if self.phase in (Phase.SAFE, Phase.DISARM, Phase.LANDING):
-            if self.exit_code is None:
-                self.exit_code, self.exit_reason = ExitCode.COMMAND_FAILED, reason
-            self._set_phase(Phase.DONE, now_s)
+        self.last_rx_s = now_s
+        if self._phase in ENDING_PHASES:
+            self.events.add(now_s, f"{reason} (already ending the flight)")
             return
-        if self.phase is Phase.CONFIGURE:
-            self.exit_code, self.exit_reason = ExitCode.COMMAND_FAILED, reason
-            self._set_phase(Phase.DONE, now_s)
-            return
-        self._finish(ExitCode.COMMAND_FAILED, reason, now_s)
+        self._end(EndReason.VEHICLE_RESTARTED, reason, now_s)
 
-    def _begin_arming(self, now_s: float) -> None:
-        hb = self.heartbeat
-        if hb is not None and hb.armed:
-            self._set_phase(Phase.SWITCH, now_s)
-            self._command("switch to OFFBOARD", MAV_CMD_DO_SET_MODE, self._offboard_mode_params())
-        else:
-            self._set_phase(Phase.ARM, now_s)
-            self._command("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
-
-    def _start_transfer(self, st, now_s: float) -> None:
+    def _start_transfer(self, st, t: float, now_s: float) -> Transfer:
         start = st.pos_enu if st is not None else self.ref_start.pos_enu
         end = self.ref_start.pos_enu
         dist = math.dist(start, end)
-        self._transfer_s = max(self.spec.takeoff_min_duration_s, dist / self.spec.takeoff_speed_m_s)
-        yaw = self.ref_start.yaw_rad
-        self._transfer = make_trajectory(
+        duration = max(self.spec.takeoff_min_duration_s, dist / self.spec.takeoff_speed_m_s)
+        trajectory = make_trajectory(
             ReferenceSpec(
                 kind="point_to_point",
                 point_to_point=PointToPointSpec(
                     start_enu_m=tuple(start),
                     end_enu_m=tuple(end),
                     start_time_s=0.0,
-                    duration_s=self._transfer_s,
-                    yaw_rad=yaw,
+                    duration_s=duration,
+                    yaw_rad=self.ref_start.yaw_rad,
                 ),
             )
         )
         self.events.add(
             now_s,
             f"transfer to the reference start {tuple(round(v, 3) for v in end)} "
-            f"({dist:.2f} m in {self._transfer_s:.1f} s)",
+            f"({dist:.2f} m in {duration:.1f} s)",
         )
+        return Transfer(trajectory, duration, t)
 
-    def _poll(self, now_s: float) -> None:
-        sp = self.spec
-        ph = self.phase
-        if ph is Phase.DONE:
-            return
-        # link loss (after the first heartbeat)
-        link_timeout = sp.link_timeout_s + (1.5 if self.lockstep else 0.0)
-        if (
-            self.heartbeat is not None
-            and self.last_rx_s is not None
-            and now_s - self.last_rx_s > link_timeout
-        ):
-            was = self.phase.value
-            if self.was_offboard or (self.heartbeat.armed and self.streaming):
-                # best effort, once: if only the downlink is lost, the vehicle holds
-                # now instead of flying the last setpoint until its own failsafe
-                self._send(self.safe_mode_command())
-            self._fail(
-                ExitCode.LINK_LOST,
-                f"the vehicle stopped talking: nothing received for "
-                f"{now_s - self.last_rx_s:.1f} s (phase {was})",
-                now_s,
+
+# ---------------------------------------------------------------- one handler per phase
+class _Handler:
+    """What one phase does: on the wall clock (:meth:`poll`) and at its control ticks
+    (:meth:`tick`). Built on entry (its entry actions run then); its state dies with
+    the phase."""
+
+    def __init__(self, s: Session, now_s: float) -> None:
+        self.s = s
+        self.entered_s = now_s  # local clock at entry
+        self.first_tick_t: float | None = None  # control time of its first tick
+
+    def poll(self, now_s: float) -> None:
+        """Nothing on the wall clock."""
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        """Hold the last setpoint (the controller does not run)."""
+        return self.s._hold_plan()
+
+
+class _WaitHeartbeat(_Handler):
+    """A HEARTBEAT of an autopilot from the target; none within heartbeat_timeout_s: exit 3."""
+
+    def poll(self, now_s: float) -> None:
+        s = self.s
+        if s.heartbeat is not None:
+            s._go(Phase.CONFIGURE, now_s)
+        elif now_s - s.start_s > s.spec.heartbeat_timeout_s:
+            s._end(EndReason.NO_HEARTBEAT, "no autopilot heartbeat", now_s)
+
+
+class _Configure(_Handler):
+    """ODOMETRY at the control rate (required), the unused streams off (best effort),
+    the hover thrust parameter (or the nominal fallback), TIMESYNC round trips."""
+
+    def __init__(self, s: Session, now_s: float) -> None:
+        super().__init__(s, now_s)
+        s.commands.add(
+            "SET_MESSAGE_INTERVAL ODOMETRY",
+            MAV_CMD_SET_MESSAGE_INTERVAL,
+            (float(MSG_ID_ODOMETRY), 1e6 / s.odometry_rate_hz),
+        )
+        for msg_id in s.spec.streams_off_ids:
+            s.commands.add(
+                f"SET_MESSAGE_INTERVAL {msg_id} off",
+                MAV_CMD_SET_MESSAGE_INTERVAL,
+                (float(msg_id), -1.0),
+                required=False,
             )
+        self.warned_param = False
+
+    def poll(self, now_s: float) -> None:
+        if self.s._pump(now_s) and self._hover_thrust(now_s) and self._timesync(now_s):
+            self.s._go(Phase.WAIT_STATE, now_s)
+
+    def _hover_thrust(self, now_s: float) -> bool:
+        s = self.s
+        p = s.hover_param
+        if p.value is not None:
+            return True
+        if not p.exhausted:
+            msg = p.request(now_s, s.hover_thrust_param, s.mav, s.target)
+            if msg is not None:
+                s._send(msg)
+            return False
+        if not self.warned_param:
+            self.warned_param = True
+            s.events.add(
+                now_s,
+                f"WARNING: no {s.hover_thrust_param} from the vehicle: "
+                "using the nominal vehicle's m g / thrust_max",
+            )
+        return True
+
+    def _timesync(self, now_s: float) -> bool:
+        s, sp = self.s, self.s.spec
+        ts = s.timesync_client
+        if ts.estimator.samples >= sp.timesync_samples:
+            return True
+        if ts.due(now_s, sp.timesync_burst_spacing_s):
+            s._send(ts.request(now_s))
+        if now_s - self.entered_s < sp.timesync_wait_s:
+            return False
+        s.events.add(now_s, "WARNING: TIMESYNC unanswered; state ages unknown")
+        return True
+
+
+class _WaitState(_Handler):
+    """The first ODOMETRY; already armed in OFFBOARD: straight to FLY."""
+
+    def poll(self, now_s: float) -> None:
+        s = self.s
+        if s.latest is not None:
+            hb = s.heartbeat
+            if hb is not None and hb.armed and hb.in_offboard:
+                s.was_offboard = True
+                s.events.add(now_s, "vehicle already armed in OFFBOARD: flight t = 0 now")
+                s._go(Phase.FLY, now_s)
+            else:
+                s._go(Phase.PRESTREAM, now_s)
+        elif now_s - self.entered_s > s.spec.heartbeat_timeout_s:
+            s._end(EndReason.NO_STATE_STREAM, "heartbeat but no ODOMETRY state stream", now_s)
+
+
+class _Prestream(_Handler):
+    """prestream_s of setpoints that hold the vehicle where it is, then arm (or, if it
+    is armed already, switch)."""
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        s = self.s
+        if t - self.first_tick_t >= s.spec.prestream_s:
+            armed = s.heartbeat is not None and s.heartbeat.armed
+            s._go(Phase.SWITCH if armed else Phase.ARM, now_s)
+        return _hold_where_it_is(s, Phase.PRESTREAM)
+
+
+class _Arm(_Handler):
+    def __init__(self, s: Session, now_s: float) -> None:
+        super().__init__(s, now_s)
+        s.commands.add("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+
+    def poll(self, now_s: float) -> None:
+        s = self.s
+        if not s._pump(now_s):
             return
-        if self._stop_code is not None and self.exit_code is None:
-            if ph in (Phase.WAIT_HEARTBEAT, Phase.CONFIGURE, Phase.WAIT_STATE):
-                self.exit_code, self.exit_reason = self._stop_code, self._stop_reason
-                self._cmd, self._queue = None, []
-                self._set_phase(Phase.DONE, now_s)
-                return
-            self._finish(self._stop_code, self._stop_reason, now_s)
-            ph = self.phase
-        if ph is Phase.WAIT_HEARTBEAT:
-            if self.heartbeat is not None:
-                self._set_phase(Phase.CONFIGURE, now_s)
-                self._command(
-                    "SET_MESSAGE_INTERVAL ODOMETRY",
-                    MAV_CMD_SET_MESSAGE_INTERVAL,
-                    (float(MSG_ID_ODOMETRY), 1e6 / self.odometry_rate_hz),
-                )
-                for msg_id in sp.streams_off_ids:
-                    self._command(
-                        f"SET_MESSAGE_INTERVAL {msg_id} off",
-                        MAV_CMD_SET_MESSAGE_INTERVAL,
-                        (float(msg_id), -1.0),
-                        required=False,
-                    )
-            elif now_s - self.start_s > sp.heartbeat_timeout_s:
-                self.exit_code = ExitCode.NO_VEHICLE
-                self.exit_reason = "no autopilot heartbeat"
-                self._set_phase(Phase.DONE, now_s)
+        if s.heartbeat is not None and s.heartbeat.armed:
+            s._go(Phase.SWITCH, now_s)
+        elif now_s - self.entered_s > s.spec.heartbeat_timeout_s:
+            s._end(EndReason.NOT_ARMED, "arm accepted but never armed", now_s)
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        return _hold_where_it_is(self.s, Phase.ARM)
+
+
+class _Switch(_Handler):
+    """DO_SET_MODE OFFBOARD (GUIDED); it must show in a HEARTBEAT within
+    mode_shown_timeout_s. The transfer setpoints start with the request: the vehicle
+    may enter OFFBOARD before its heartbeat tells us, and must then find a meaningful
+    setpoint (not an idle one)."""
+
+    def __init__(self, s: Session, now_s: float) -> None:
+        super().__init__(s, now_s)
+        s.commands.add("switch to OFFBOARD", MAV_CMD_DO_SET_MODE, offboard_mode_params(s.autopilot))
+
+    def poll(self, now_s: float) -> None:
+        s = self.s
+        if not s._pump(now_s):
             return
-        if ph is Phase.CONFIGURE:
-            r = self._pump_commands(now_s)
-            if r is None or r is False:
-                return
-            # hover thrust parameter
-            if self.hover_thrust_norm is None:
-                if self._param_attempts < sp.command_attempts:
-                    if now_s - self._param_sent_at >= sp.param_timeout_s:
-                        pid = self.hover_thrust_param.encode()
-                        self._send(
-                            self.mav.param_request_read_encode(
-                                self.target[0], self.target[1], pid, -1
-                            )
-                        )
-                        self._param_sent_at = now_s
-                        self._param_attempts += 1
-                    return
-                if not getattr(self, "_param_warned", False):
-                    self._param_warned = True
-                    self.events.add(
-                        now_s,
-                        f"WARNING: no {self.hover_thrust_param} from the vehicle: "
-                        "using the nominal vehicle's m g / thrust_max",
-                    )
-            # TIMESYNC round trips
-            if self.timesync.samples < sp.timesync_samples:
-                if now_s - self._timesync_sent_at >= 0.02:
-                    ts1 = int(now_s * 1e9)
-                    self._timesync_pending.add(ts1)
-                    self._send(self.mav.timesync_encode(0, ts1))
-                    self._timesync_sent_at = now_s
-                if now_s - self._phase_wall_t < 2.0:
-                    return
-                self.events.add(now_s, "WARNING: TIMESYNC unanswered; state ages unknown")
-            self._set_phase(Phase.WAIT_STATE, now_s)
-            return
-        if ph is Phase.WAIT_STATE:
-            if self.latest is not None:
-                hb = self.heartbeat
-                if hb is not None and hb.armed and hb.in_offboard:
-                    self.was_offboard = True
-                    self.events.add(now_s, "vehicle already armed in OFFBOARD: flight t = 0 now")
-                    self._set_phase(Phase.FLY, now_s)
-                else:
-                    self._set_phase(Phase.PRESTREAM, now_s)
-            elif now_s - self._phase_wall_t > sp.heartbeat_timeout_s:
-                self.exit_code = ExitCode.NO_VEHICLE
-                self.exit_reason = "heartbeat but no ODOMETRY state stream"
-                self._set_phase(Phase.DONE, now_s)
-            return
-        if self.streaming and now_s - self._timesync_sent_at >= TIMESYNC_PERIOD_S:
-            # keep refining offset and round trip (the estimator keeps the best
-            # of its window), as PX4's own timesync does
-            ts1 = int(now_s * 1e9)
-            self._timesync_pending.add(ts1)
-            if len(self._timesync_pending) > 50:
-                self._timesync_pending = {ts1}
-            self._send(self.mav.timesync_encode(0, ts1))
-            self._timesync_sent_at = now_s
-        if ph in (Phase.ARM, Phase.SWITCH, Phase.SAFE, Phase.DISARM):
-            r = self._pump_commands(now_s)
-            if r is not True:
-                return
-            hb = self.heartbeat
-            if ph is Phase.ARM:
-                if hb is not None and hb.armed:
-                    self._set_phase(Phase.SWITCH, now_s)
-                    self._command(
-                        "switch to OFFBOARD", MAV_CMD_DO_SET_MODE, self._offboard_mode_params()
-                    )
-                elif now_s - self._phase_wall_t > sp.heartbeat_timeout_s:
-                    self._finish(ExitCode.COMMAND_FAILED, "arm accepted but never armed", now_s)
-            elif ph is Phase.SWITCH:
-                if hb is not None and hb.in_offboard and hb.armed:
-                    self.was_offboard = True
-                    self._set_phase(Phase.TAKEOFF, now_s)
-                elif now_s - self._phase_wall_t > 3.0:
-                    self._finish(
-                        ExitCode.COMMAND_FAILED, "OFFBOARD accepted but not shown in 3 s", now_s
-                    )
-            elif ph is Phase.SAFE:
-                self._set_phase(Phase.LANDING if sp.end_action == "land" else Phase.DONE, now_s)
-            elif ph is Phase.DISARM:
-                self._set_phase(Phase.DONE, now_s)
-            return
-        if ph is Phase.LANDING:
-            hb = self.heartbeat
-            on_ground = self.landed_state == MAV_LANDED_STATE_ON_GROUND
-            if hb is not None and not hb.armed:
-                self.events.add(now_s, "landed and disarmed by the vehicle")
-                self._set_phase(Phase.DONE, now_s)
-            elif on_ground:
-                self._set_phase(Phase.DISARM, now_s)
-                self._command("disarm", MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
-            elif self._phase_tick_t is not None and self._ctrl_t - self._phase_tick_t > (
-                sp.land_timeout_s
-            ):
-                self.events.add(now_s, f"WARNING: not landed after {sp.land_timeout_s} s")
-                self._set_phase(Phase.DONE, now_s)
-            return
+        hb = s.heartbeat
+        if hb is not None and hb.in_offboard and hb.armed:
+            s.was_offboard = True
+            s._go(Phase.TAKEOFF, now_s)
+        elif now_s - self.entered_s > s.spec.mode_shown_timeout_s:
+            detail = f"OFFBOARD accepted but not shown in {s.spec.mode_shown_timeout_s:g} s"
+            s._end(EndReason.MODE_NOT_SHOWN, detail, now_s)
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        return _transfer_tick(self.s, Phase.SWITCH, t, st, now_s)
+
+
+class _Takeoff(_Handler):
+    """The min-jerk transfer to the reference start, flown by the controller."""
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        return _transfer_tick(self.s, Phase.TAKEOFF, t, st, now_s)
+
+
+class _Settle(_Handler):
+    """Within the position and speed tolerances for settle_time_s; else after
+    settle_timeout_s exit 8."""
+
+    def __init__(self, s: Session, now_s: float) -> None:
+        super().__init__(s, now_s)
+        self.settled_since: float | None = None
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        s, sp = self.s, self.s.spec
+        ref = s.ref_start
+        plan = TickPlan(True, ref, False, Phase.SETTLE, None)
+        if t - self.first_tick_t > sp.settle_timeout_s:
+            detail = f"not settled within {sp.settle_timeout_s} s at the start"
+            s._end(EndReason.NOT_SETTLED, detail, now_s)
+            return plan
+        if st is None:
+            return plan
+        pos_ok = math.dist(st.pos_enu, ref.pos_enu) <= sp.settle_pos_tol_m
+        vel_ok = math.hypot(*st.vel_enu) <= sp.settle_vel_tol_m_s
+        if not (pos_ok and vel_ok):
+            self.settled_since = None
+            return plan
+        if self.settled_since is None:
+            self.settled_since = t
+        if t - self.settled_since >= sp.settle_time_s:
+            s.events.add(now_s, "settled at the reference start: flight t = 0")
+            s._go(Phase.FLY, now_s)
+        return plan
+
+
+class _Fly(_Handler):
+    """The scenario: t = 0 at the first tick (the controller is reset there), the
+    reference sampled at (k - k0) x period; diverged beyond divergence_error_m: exit 7."""
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        s = self.s
+        first = s.fly_start_tick is None
+        if first:
+            s.fly_start_tick = k
+        t_s = (k - s.fly_start_tick) * s.period_s
+        if t_s >= s.duration_s - 1e-9:
+            s._end(EndReason.SCENARIO_COMPLETE, "scenario complete", now_s)
+            return s._hold_plan()
+        ref = s.trajectory.sample(t_s)
+        if st is not None:
+            err = math.dist(st.pos_enu, ref.pos_enu)
+            if not math.isfinite(err) or err > s.spec.divergence_error_m:
+                detail = f"tracking error {err:.2f} m > {s.spec.divergence_error_m} m"
+                s._end(EndReason.DIVERGED, detail, now_s)
+                return s._hold_plan()
+        return TickPlan(True, ref, first, Phase.FLY, t_s)
+
+
+class _Safe(_Handler):
+    """DO_SET_MODE AUTO.LAND or Hold (ArduPilot LAND / LOITER), then LANDING or DONE."""
+
+    def __init__(self, s: Session, now_s: float) -> None:
+        super().__init__(s, now_s)
+        s.commands.add(s.spec.end_action, MAV_CMD_DO_SET_MODE,
+                       safe_mode_params(s.autopilot, s.spec.end_action))  # fmt: skip
+
+    def poll(self, now_s: float) -> None:
+        s = self.s
+        if s._pump(now_s):
+            s._go(Phase.LANDING if s.spec.end_action == "land" else Phase.DONE, now_s)
+
+
+class _Landing(_Handler):
+    """Until EXTENDED_SYS_STATE says ON_GROUND (then disarm) or the vehicle disarms
+    itself; not landed within land_timeout_s of control time: a warning."""
+
+    def poll(self, now_s: float) -> None:
+        s = self.s
+        hb = s.heartbeat
+        if hb is not None and not hb.armed:
+            s.events.add(now_s, "landed and disarmed by the vehicle")
+            s._go(Phase.DONE, now_s)
+        elif s.landed_state == MAV_LANDED_STATE_ON_GROUND:
+            s._go(Phase.DISARM, now_s)
+        elif self.first_tick_t is not None and s.ctrl_t - self.first_tick_t > s.spec.land_timeout_s:
+            s.events.add(now_s, f"WARNING: not landed after {s.spec.land_timeout_s} s")
+            s._go(Phase.DONE, now_s)
+
+
+class _Disarm(_Handler):
+    def __init__(self, s: Session, now_s: float) -> None:
+        super().__init__(s, now_s)
+        s.commands.add("disarm", MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
+
+    def poll(self, now_s: float) -> None:
+        if self.s._pump(now_s):
+            self.s._go(Phase.DONE, now_s)
+
+
+class _Done(_Handler):
+    pass
+
+
+HANDLERS: dict[Phase, type[_Handler]] = {
+    Phase.WAIT_HEARTBEAT: _WaitHeartbeat,
+    Phase.CONFIGURE: _Configure,
+    Phase.WAIT_STATE: _WaitState,
+    Phase.PRESTREAM: _Prestream,
+    Phase.ARM: _Arm,
+    Phase.SWITCH: _Switch,
+    Phase.TAKEOFF: _Takeoff,
+    Phase.SETTLE: _Settle,
+    Phase.FLY: _Fly,
+    Phase.SAFE: _Safe,
+    Phase.LANDING: _Landing,
+    Phase.DISARM: _Disarm,
+    Phase.DONE: _Done,
+}
+
+
+def _hold_where_it_is(s: Session, phase: Phase) -> TickPlan:
+    """Hold where the vehicle is: the setpoint is valid if it is applied."""
+    return TickPlan(True, s.hold_ref or s.ref_start, False, phase, None)
+
+
+def _transfer_tick(s: Session, phase: Phase, t: float, st, now_s: float) -> TickPlan:
+    """SWITCH and TAKEOFF fly one transfer, begun at SWITCH's first tick (the
+    controller is reset then); TAKEOFF ends when it does."""
+    first = s.transfer is None
+    if first:
+        s.transfer = s._start_transfer(st, t, now_s)
+    tr = s.transfer
+    tt = t - tr.t0_s
+    if phase is Phase.TAKEOFF and tt >= tr.duration_s:
+        s._go(Phase.SETTLE, now_s)
+    return TickPlan(True, tr.trajectory.sample(tt), first, phase, None)
 
 
 def _hold(pos_enu, yaw_rad: float) -> RefSample:
@@ -747,4 +749,13 @@ def _hold(pos_enu, yaw_rad: float) -> RefSample:
     ).sample(0.0)
 
 
-__all__ = ["ExitCode", "Phase", "Session", "TickPlan", "mode_name"]
+__all__ = [
+    "EndReason",
+    "ExitCode",
+    "Outcome",
+    "Phase",
+    "Session",
+    "TickPlan",
+    "Transition",
+    "mode_name",
+]

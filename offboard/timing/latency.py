@@ -17,6 +17,8 @@ from offboard.controllers import VehicleState
 from quadcore.airframe import VehicleParams
 from quadcore.stats import percentile
 
+TIMESYNC_RTTS_KEPT = 10_000  # round trips kept for statistics (1.4 h at 2 per second)
+
 
 class TimesyncEstimator:
     def __init__(self, window: int = 20) -> None:
@@ -24,7 +26,7 @@ class TimesyncEstimator:
         self.samples = 0
         self.rtt_s: float | None = None
         self.offset_s: float | None = None
-        self.rtts: list[float] = []
+        self.rtts: deque[float] = deque(maxlen=TIMESYNC_RTTS_KEPT)  # every answer's, recent
 
     def on_response(self, tc1_ns: int, ts1_ns: int, now_ns: int) -> None:
         rtt = (now_ns - ts1_ns) * 1e-9
@@ -43,22 +45,45 @@ class TimesyncEstimator:
         return vehicle_time_s - self.offset_s
 
 
-class TimingStats:
-    """Per-tick timing samples and their summary (``statistics()``)."""
+TIMING_WINDOW = 65_536  # per-tick samples kept for the percentiles (4.4 min at 250 Hz)
 
-    def __init__(self, period_s: float) -> None:
+
+class TimingStats:
+    """Per-tick timing samples and their summary (``statistics()``). Memory is bounded
+    over any flight: the tick count, span and maximum lateness cover every tick; the
+    percentiles the last ``window`` ticks."""
+
+    def __init__(self, period_s: float, window: int = TIMING_WINDOW) -> None:
         self.period_s = period_s
-        self.tick_times_s: list[float] = []
-        self.lateness_s: list[float] = []
-        self.state_age_s: list[float] = []
-        self.e2e_s: list[float] = []
-        self.compute_s: list[float] = []
+        self.ticks = 0
+        self.first_tick_s: float | None = None
+        self.last_tick_s: float | None = None
+        self.lateness_max_s = -math.inf
+        self.lateness_s: deque[float] = deque(maxlen=window)
+        self.state_age_s: deque[float] = deque(maxlen=window)
+        self.e2e_s: deque[float] = deque(maxlen=window)
+        self.compute_s: deque[float] = deque(maxlen=window)
         self.stale = 0
         self.no_state = 0
 
+    def add(
+        self, tick_s: float, lateness_s: float, state_age_s: float, e2e_s: float, compute_s: float
+    ) -> None:
+        """One served tick (local clock, seconds)."""
+        self.ticks += 1
+        if self.first_tick_s is None:
+            self.first_tick_s = tick_s
+        self.last_tick_s = tick_s
+        if lateness_s > self.lateness_max_s:
+            self.lateness_max_s = lateness_s
+        self.lateness_s.append(lateness_s)
+        self.state_age_s.append(state_age_s)
+        self.e2e_s.append(e2e_s)
+        self.compute_s.append(compute_s)
+
     def statistics(self, overruns: int = 0) -> dict[str, float]:
-        n = len(self.tick_times_s)
-        span = self.tick_times_s[-1] - self.tick_times_s[0] if n > 1 else 0.0
+        n = self.ticks
+        span = self.last_tick_s - self.first_tick_s if n > 1 else 0.0
         rate = (n - 1 + overruns) / span if span > 0 else math.nan
         served = (n - 1) / span if span > 0 else math.nan
         ms = 1e3
@@ -69,7 +94,7 @@ class TimingStats:
             "deadline_rate_hz": rate,
             "lateness_p50_ms": percentile(self.lateness_s, 50) * ms,
             "lateness_p99_ms": percentile(self.lateness_s, 99) * ms,
-            "lateness_max_ms": max(self.lateness_s) * ms if self.lateness_s else math.nan,
+            "lateness_max_ms": self.lateness_max_s * ms if n else math.nan,
             "overruns": overruns,
             "state_age_p50_ms": percentile(self.state_age_s, 50) * ms,
             "state_age_p99_ms": percentile(self.state_age_s, 99) * ms,

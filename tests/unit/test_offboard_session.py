@@ -13,13 +13,9 @@ import pytest
 from offboard.config import load_offboard_config
 from offboard.controllers import VehicleState
 from offboard.link.codec import MavCodec
-from offboard.link.session import (
-    MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_CMD_DO_SET_MODE,
-    ExitCode,
-    Phase,
-    Session,
-)
+from offboard.link.commands import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE
+from offboard.link.phases import TRANSITIONS, EndReason, ExitCode, Phase
+from offboard.link.session import Session
 from offboard.link.telemetry import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, StateSample
 from quadcore.scenario import load_scenario
 from tests.helpers import REPO
@@ -108,6 +104,14 @@ class Harness:
             self.step(send_heartbeat=int(self.t / PERIOD) % 250 == 0)
         return self.s.phase
 
+    def path(self) -> list[Phase]:
+        """The phases so far, each checked against the declared table."""
+        out = [Phase.WAIT_HEARTBEAT]
+        for tr in self.s.transitions:
+            assert tr.old is out[-1] and tr.new in TRANSITIONS[tr.old], tr
+            out.append(tr.new)
+        return out
+
 
 def test_no_heartbeat_is_no_vehicle_within_the_timeout():
     h = Harness(ScriptedPX4())
@@ -152,7 +156,11 @@ def test_full_sequence_landed_to_done():
     h.s.landed_state = 1
     h.run_until(Phase.DONE)
     assert not v.armed
-    assert h.s.exit_code is ExitCode.OK
+    assert h.s.exit_code is ExitCode.OK and h.s.outcome.reason is EndReason.SCENARIO_COMPLETE
+    P = Phase
+    assert h.path() == [P.WAIT_HEARTBEAT, P.CONFIGURE, P.WAIT_STATE, P.PRESTREAM, P.ARM,
+                        P.SWITCH, P.TAKEOFF, P.SETTLE, P.FLY, P.SAFE, P.LANDING, P.DISARM,
+                        P.DONE]  # fmt: skip
 
 
 def test_already_offboard_goes_straight_to_flight_at_the_first_state():
@@ -163,6 +171,7 @@ def test_already_offboard_goes_straight_to_flight_at_the_first_state():
     h.step()
     assert h.plans[0].phase is Phase.FLY and h.plans[0].t_scenario_s == 0.0
     assert not any(c == MAV_CMD_COMPONENT_ARM_DISARM for c, _ in v.commands)
+    assert h.path()[-2:] == [Phase.WAIT_STATE, Phase.FLY]
 
 
 def test_arm_denied_fails_with_command_failed():
@@ -171,6 +180,7 @@ def test_arm_denied_fails_with_command_failed():
     h.step(send_heartbeat=True)
     h.run_until(Phase.DONE)
     assert h.s.exit_code is ExitCode.COMMAND_FAILED
+    assert h.s.outcome.reason is EndReason.COMMAND_REJECTED
     assert "arm" in h.s.exit_reason and "TEMPORARILY_REJECTED" in h.s.exit_reason
 
 
@@ -186,6 +196,7 @@ def test_missing_ack_is_retried_then_fails():
         if h.s.done:
             break
     assert h.s.exit_code is ExitCode.COMMAND_FAILED
+    assert h.s.outcome.reason is EndReason.COMMAND_UNANSWERED
     assert "no COMMAND_ACK after 3 attempts" in h.s.exit_reason
     assert h.s.stats["commands_retried"] == 2
 
@@ -199,8 +210,8 @@ def test_leaving_offboard_in_flight_is_reported_and_not_fought():
     n_cmd = len(v.commands)
     v.mode = PX4_HOLD  # failsafe / pilot
     h.step(send_heartbeat=True)
-    assert h.s.phase is Phase.DONE and h.s.exit_code is ExitCode.LEFT_OFFBOARD
-    assert "AUTO.HOLD" in h.s.exit_reason
+    assert h.s.phase is Phase.DONE and h.s.outcome.reason is EndReason.LEFT_OFFBOARD
+    assert h.s.exit_code is ExitCode.LEFT_OFFBOARD and "AUTO.HOLD" in h.s.exit_reason
     assert len(v.commands) == n_cmd  # no attempt to switch back
 
 
@@ -226,7 +237,7 @@ def test_stop_request_in_flight_goes_to_the_safe_mode(end):
     h.step(send_heartbeat=True)
     h.run_until(Phase.FLY)
     h.step(5)
-    h.s.request_stop(ExitCode.TERMINATED, "SIGTERM", h.t)
+    h.s.request_stop(EndReason.SIGTERM, "SIGTERM", h.t)
     h.step(3)
     assert v.mode == (PX4_LAND if end == "land" else PX4_HOLD)
     assert h.s.exit_code is ExitCode.TERMINATED
@@ -240,7 +251,7 @@ def test_stop_before_arming_exits_without_commands():
     h.step(send_heartbeat=True)
     h.run_until(Phase.PRESTREAM)
     n = len(v.commands)
-    h.s.request_stop(ExitCode.INTERRUPTED, "Ctrl-C", h.t)
+    h.s.request_stop(EndReason.SIGINT, "Ctrl-C", h.t)
     h.step(2)
     assert h.s.done and h.s.exit_code is ExitCode.INTERRUPTED
     assert len(v.commands) == n
@@ -301,8 +312,8 @@ def test_vehicle_restart_clock_going_back_stops_safely_with_exit_10():
     # the vehicle restarted: its clock begins again; three in a row confirm it
     for t_us in (4000, 8000, 12000):
         _feed_state(h, t_us)
-    assert h.s.exit_code is ExitCode.VEHICLE_RESTARTED
-    assert "restarted" in h.s.exit_reason and h.s.phase is Phase.SAFE
+    assert h.s.outcome.reason is EndReason.VEHICLE_RESTARTED
+    assert h.s.exit_code is ExitCode.VEHICLE_RESTARTED and h.s.phase is Phase.SAFE
     assert h.s.latest.time_usec == newest + 4000  # the old vehicle's states are not mixed in
     h.step(3, send_state=False)
     assert v.mode == PX4_LAND  # the restarted vehicle is asked for the safe mode
@@ -336,3 +347,38 @@ def test_link_lost_in_flight_asks_for_the_safe_mode_once():
     assert h.s.exit_code is ExitCode.LINK_LOST
     modes = [m for m in sent if m.get_type() == "COMMAND_LONG" and m.command == MAV_CMD_DO_SET_MODE]
     assert len(modes) == 1 and (modes[0].param2, modes[0].param3) == (4.0, 6.0)  # AUTO.LAND
+
+
+def test_every_end_goes_through_the_table_by_its_exit_route():
+    # the end of each scenario above, as the table and the exit route say
+    cases = []
+    v = ScriptedPX4(deny={MAV_CMD_COMPONENT_ARM_DISARM})
+    h = Harness(v)  # arm refused while disarmed on the ground: done at once
+    h.step(send_heartbeat=True)
+    h.run_until(Phase.DONE)
+    cases.append((h, [Phase.ARM, Phase.DONE], EndReason.COMMAND_REJECTED))
+    v = ScriptedPX4(armed=True, mode=PX4_OFFBOARD)
+    h = Harness(v)  # diverged in flight: the safe state, then landing
+    h.step(send_heartbeat=True)
+    h.run_until(Phase.FLY)
+    v.pos = (2.0, 0.0, 1.0 + CFG.session.divergence_error_m + 1.0)
+    h.step(3)
+    cases.append((h, [Phase.FLY, Phase.SAFE, Phase.LANDING], EndReason.DIVERGED))
+    v = ScriptedPX4(armed=True, mode=PX4_OFFBOARD)
+    h = Harness(v)  # the vehicle took over: done at once, no safe-mode fight
+    h.step(send_heartbeat=True)
+    h.run_until(Phase.FLY)
+    v.mode = PX4_HOLD
+    h.step(send_heartbeat=True)
+    cases.append((h, [Phase.FLY, Phase.DONE], EndReason.LEFT_OFFBOARD))
+    for h, tail, reason in cases:
+        assert h.path()[-len(tail) :] == tail and h.s.outcome.reason is reason
+
+
+def test_a_phase_change_outside_the_table_is_refused():
+    from offboard.link.phases import IllegalTransitionError
+
+    h = Harness(ScriptedPX4())
+    with pytest.raises(IllegalTransitionError, match="wait_heartbeat -> fly"):
+        h.s._go(Phase.FLY, 0.0)  # noqa: SLF001 - the one method that changes phase
+    assert h.s.phase is Phase.WAIT_HEARTBEAT and h.s.transitions == []

@@ -99,16 +99,26 @@ def test_timesync_ignores_foreign_or_stale_answers():
 def test_statistics_rate_lateness_and_ages():
     st_ = TimingStats(0.004)
     for k in range(251):
-        st_.tick_times_s.append(k * 0.004 + (0.0001 if k % 2 else 0.0))
-        st_.lateness_s.append(0.0001 if k % 2 else 0.0)
-        st_.state_age_s.append(0.001)
-        st_.e2e_s.append(0.0015)
-        st_.compute_s.append(50e-6)
+        late = 0.0001 if k % 2 else 0.0
+        st_.add(k * 0.004 + late, late, 0.001, 0.0015, 50e-6)
     s = st_.statistics(overruns=0)
-    assert s["achieved_rate_hz"] == pytest.approx(250.0, rel=1e-3)
+    assert s["ticks"] == 251 and s["achieved_rate_hz"] == pytest.approx(250.0, rel=1e-3)
     assert s["lateness_max_ms"] == pytest.approx(0.1)
     assert s["state_age_p50_ms"] == pytest.approx(1.0)
     assert s["e2e_latency_p99_ms"] == pytest.approx(1.5)
+
+
+def test_statistics_memory_is_bounded_over_a_long_flight():
+    # an hour at 500 Hz keeps 64 of the last samples; count, span and max cover all
+    st_ = TimingStats(0.002, window=64)
+    for k in range(1_800_000 // 100):
+        st_.add(k * 0.2, 0.005 if k == 7 else 0.0001 * (k % 3), 0.001 * (k >= 17_900), 0.0, 0.0)
+    assert len(st_.lateness_s) == len(st_.state_age_s) == 64
+    s = st_.statistics()
+    assert s["ticks"] == 18_000 and s["achieved_rate_hz"] == pytest.approx(5.0)
+    assert s["lateness_max_ms"] == pytest.approx(5.0)  # tick 7, long out of the window
+    assert s["state_age_p50_ms"] == pytest.approx(1.0)  # the last 64 ticks'
+
     assert percentile([3, 1, 2], 50) == 2
     assert math.isnan(percentile([], 50))
 

@@ -1,0 +1,161 @@
+"""The recorder: writes what each tick did (:class:`offboard.tick.TickRecord` -> one
+ticks.csv row through :class:`offboard.runlog.RunLog`) and keeps the statistics the
+summary reports: timing over every streamed tick and over the flight, and the
+flight's tracking error and control effort. Memory stays bounded over any flight
+(running sums; :class:`~offboard.timing.latency.TimingStats` windows).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+from offboard.link.phases import Phase
+from offboard.runlog import RunLog, diag_values
+from offboard.tick import TickRecord
+from offboard.timing.latency import TimingStats
+
+FLUSH_EVERY_S = 0.5  # logs are flushed at least this often (at most this much lost on SIGKILL)
+NAN = math.nan
+
+
+def _sq(x: float) -> float:
+    """x^2; a statistic of a diverged run may overflow: it is then infinite."""
+    try:
+        return x**2
+    except OverflowError:
+        return math.inf
+
+
+class FlightStats:
+    """Tracking error and control effort over the FLY ticks (running sums, in tick
+    order, so the figures are those of the whole lists)."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.ticks = 0
+        self.t_last_s = 0.0
+        self.err_sq_sum = 0.0
+        self.err_max = -math.inf
+        self.U_sq_sum = [0.0, 0.0, 0.0, 0.0]
+        self.U_abs_max = [-math.inf] * 4
+        self.moments_integral = 0.0  # sum of (U2^2 + U3^2 + U4^2) dt
+
+    def add(self, t_scenario_s: float, err_m: float, U: tuple[float, ...]) -> None:
+        self.ticks += 1
+        self.t_last_s = t_scenario_s
+        self.err_sq_sum += err_m * err_m
+        self.err_max = max(self.err_max, err_m)
+        sq = [_sq(u) for u in U]
+        for i in range(4):
+            self.U_sq_sum[i] += sq[i]
+            self.U_abs_max[i] = max(self.U_abs_max[i], abs(U[i]))
+        self.moments_integral += (sq[1] + sq[2] + sq[3]) * self.period_s
+
+    def summary(self) -> dict:
+        n = self.ticks
+        out = {
+            "flight_ticks": n,
+            "flight_time_s": self.t_last_s if n else 0.0,
+            "tracking_rmse_m": math.sqrt(self.err_sq_sum / n) if n else NAN,
+            "tracking_max_error_m": self.err_max if n else NAN,
+        }
+        if n:
+            for i, name in enumerate(("U1", "U2", "U3", "U4")):
+                out[f"effort_{name}_rms"] = math.sqrt(self.U_sq_sum[i] / n)
+                out[f"effort_{name}_max_abs"] = self.U_abs_max[i]
+            out["effort_moments_integral_N2_m2_s"] = self.moments_integral
+        return out
+
+
+def setpoint_columns(msg) -> tuple[float, ...]:  # noqa: ANN001 (a pymavlink message)
+    """sp0..sp3, sp_thrust of ticks.csv: the numbers a setpoint message carries."""
+    kind = msg.get_type()
+    if kind == "HIL_ACTUATOR_CONTROLS":
+        return (*msg.controls[:4], NAN)
+    if kind == "SET_ACTUATOR_CONTROL_TARGET":
+        return (*msg.controls[:4], msg.controls[3])
+    if msg.type_mask & 0x80:
+        return (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, NAN, msg.thrust)
+    return (*msg.q, msg.thrust)
+
+
+_NO_OUTPUT = ((NAN,) * 4, (NAN,) * 3, (NAN,) * 3, (NAN,) * 4, 0, 0, {})
+
+
+def tick_row(r: TickRecord, period_s: float, diag_cols: list[str]) -> tuple:
+    """One ticks.csv row (offboard/runlog.py names the columns)."""
+    s, ref, out = r.sample.state, r.plan.reference, r.out
+    if out is None:
+        U, x1d, rc, w, sat, fault, diag = _NO_OUTPUT
+    else:
+        U, x1d, rc, w = out.U, out.x1d_rad, out.rates_cmd_flu, out.rotor_speeds_rad_s
+        sat, fault, diag = int(out.rotor_saturated), int(out.fault), out.diag
+    t_s = r.plan.t_scenario_s
+    return (
+        r.k, r.plan.phase.value, r.k * period_s, NAN if t_s is None else t_s,
+        r.sample.time_usec, r.lateness_s * 1e3, r.state_age_s * 1e3, r.e2e_s * 1e3,
+        r.compute_s * 1e6, int(r.stale), int(r.controlled),
+        *s.pos_enu, *s.vel_enu, *s.euler_rad, *s.omega_flu, s.rotor_speed_sum_rad_s,
+        *ref.pos_enu, *ref.vel_enu, ref.yaw_rad,
+        *U, *x1d, *rc, *w, sat, fault, *setpoint_columns(r.setpoint),
+        *diag_values(diag, diag_cols),
+    )  # fmt: skip
+
+
+class Recorder:
+    """``log`` is None until :meth:`open` (no run folder: statistics only)."""
+
+    def __init__(self, period_s: float, process_time: Callable[[], float] = time.process_time):
+        self.period_s = period_s
+        self.process_time = process_time
+        self.timing = TimingStats(period_s)  # every streamed tick
+        self.timing_flight = TimingStats(period_s)  # the FLY phase only
+        self.flight = FlightStats(period_s)
+        self.fly_wall: list[float | None] = [None, None]  # first / last flight tick sent
+        self.fly_cpu = [0.0, 0.0]  # process CPU time at the first / last flight tick
+        self.log: RunLog | None = None
+        self._last_flush_s = -math.inf
+
+    def open(self, log: RunLog) -> None:
+        self.log = log
+
+    def no_state(self) -> None:
+        """A tick before any state arrived (nothing sent)."""
+        self.timing.no_state += 1
+
+    def record(self, r: TickRecord) -> None:
+        fly = r.plan.phase is Phase.FLY
+        for st in (self.timing, self.timing_flight) if fly else (self.timing,):
+            st.add(r.wake_s, r.lateness_s, r.state_age_s, r.e2e_s, r.compute_s)
+            st.stale += r.stale
+        if fly and r.plan.t_scenario_s is not None and r.out is not None:
+            self._flight_tick(r)
+        if self.log:  # after the send: off the control path
+            self.log.row(tick_row(r, self.period_s, self.log.diag_cols))
+            self.log.drain()
+
+    def _flight_tick(self, r: TickRecord) -> None:
+        cpu = self.process_time()
+        if self.fly_wall[0] is None:
+            self.fly_wall[0] = r.sent_s
+            self.fly_cpu[0] = cpu
+        self.fly_wall[1] = r.sent_s
+        self.fly_cpu[1] = cpu
+        err = math.dist(r.sample.state.pos_enu, r.plan.reference.pos_enu)
+        self.flight.add(r.plan.t_scenario_s, err, r.out.U)
+
+    def flight_wall_s(self) -> float:
+        """Wall time between the first and the last FLY tick."""
+        fly = self.fly_wall
+        return fly[1] - fly[0] if fly[0] is not None else 0.0
+
+    def event(self, t_s: float, text: str) -> None:
+        if self.log:
+            self.log.event(t_s, text)
+
+    def maybe_flush(self, now_s: float) -> None:
+        if self.log and now_s - self._last_flush_s > FLUSH_EVERY_S:
+            self.log.flush()
+            self._last_flush_s = now_s
