@@ -17,7 +17,7 @@ little endian:
 Every topic's first field is ``uint64_t timestamp`` [us], monotonic per topic.
 
 :class:`ULogWriter` queues a data message as (topic index, values) and packs and
-writes in :meth:`ULogWriter.drain`, off the control path, as quadcore/tlog.py does;
+writes in :meth:`ULogWriter.drain`, off the control path, as quadcore/io/tlog.py does;
 :meth:`ULogWriter.flush` and :meth:`ULogWriter.close` drain first, so a log closed
 on any exit path holds whole messages.
 """
