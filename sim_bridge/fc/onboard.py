@@ -65,6 +65,13 @@ class OnboardControl:
         self.thrust_max_N = params.thrust_max_N
         self.hover_thrust_norm = self.scales.hover_thrust_norm  # MPC_THR_HOVER
         self.w_idle = (params.rotor_speed_min_rad_s,) * 4
+        self._offboard = {
+            MotorsSetpoint: self._sp_motors,
+            ThrustTorqueSetpoint: self._sp_thrust_torque,
+            RatesSetpoint: self._sp_rates,
+            AttitudeSetpoint: self._sp_attitude,
+            PositionSetpoint: self._sp_position,
+        }
         self.reset()
 
     def reset(self) -> None:
@@ -101,59 +108,75 @@ class OnboardControl:
             return self.w_idle
         mode = cmd.mode
         if mode is _OFFBOARD and setpoint is not None:
-            if isinstance(setpoint, MotorsSetpoint):
-                self._chain("motors")
-                if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
-                    self._motors = (setpoint, motor_speed_from_u(setpoint.u_norm, self.scales))
-                self.w_cmd = self._motors[1]
-                return self.w_cmd
-            if isinstance(setpoint, ThrustTorqueSetpoint):
-                self._chain("thrust_torque")
-                self.torque_frd = torque_frd_from_controls(setpoint.torque_norm_frd, self.scales)
-                self.thrust_norm = setpoint.thrust_norm
-                return self._mix()
-            if isinstance(setpoint, RatesSetpoint):
-                self._chain("rates")
-                self.q_sp = None
-                self.rate_sp = setpoint.omega_frd_rad_s
-                self.thrust_norm = setpoint.thrust_norm
-            elif isinstance(setpoint, AttitudeSetpoint):
-                self._chain("attitude")
-                self.q_sp = setpoint.q_ned_frd
-                self.yaw_ff = setpoint.yaw_rate_ff_rad_s
-                self.thrust_norm = setpoint.thrust_norm
-            elif isinstance(setpoint, PositionSetpoint):
-                self._chain("position")
-                if k % self.div_pos == 0:
-                    yaw = setpoint.yaw_rad
-                    if yaw is None:
-                        yaw = (
-                            yaw_of(state.q_ned_frd) if setpoint.yaw_rate_rad_s else cmd.hold_yaw_rad
-                        )
-                    self.yaw_ff = setpoint.yaw_rate_rad_s or 0.0
-                    self.q_sp, self.thrust_norm = self.pos_ctl.update(
-                        state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos
-                    )
+            direct = self._offboard[type(setpoint)](k, state, cmd, setpoint)
+            if direct is not None:
+                return direct  # motors, thrust_torque: no loops
         else:
             if landed and (mode is _HOLD or mode is _LAND):
                 self.reset()
                 return self.w_idle
             self._chain(mode.name)
             if k % self.div_pos == 0:
-                hx, hy, hz = cmd.hold_pos_ned_m
-                if mode is _LAND:
-                    pos_sp, vel_ff = (hx, hy, None), (None, None, cmd.params.land_speed_m_s)
-                elif mode is _TAKEOFF:
-                    if state.pos_ned_m[2] - cmd.takeoff_z_ned_m > 0.3:
-                        pos_sp, vel_ff = (hx, hy, None), (None, None, -cmd.params.takeoff_speed_m_s)
-                    else:
-                        pos_sp, vel_ff = (hx, hy, cmd.takeoff_z_ned_m), (None, None, None)
-                else:
-                    pos_sp, vel_ff = (hx, hy, hz), (None, None, None)
-                self.yaw_ff = 0.0
-                self.q_sp, self.thrust_norm = self.pos_ctl.update(
-                    state, pos_sp, vel_ff, cmd.hold_yaw_rad, self.dt * self.div_pos
-                )
+                self._auto_position(state, cmd, mode)
+        return self._loops(k, state, landed)
+
+    # OFFBOARD, one method per setpoint level (self._offboard); a direct level returns
+    # the rotor speeds, the others set the loops' setpoints and return None
+    def _sp_motors(self, _k, _state, _cmd, setpoint: MotorsSetpoint) -> tuple[float, ...]:
+        self._chain("motors")
+        if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
+            self._motors = (setpoint, motor_speed_from_u(setpoint.u_norm, self.scales))
+        self.w_cmd = self._motors[1]
+        return self.w_cmd
+
+    def _sp_thrust_torque(self, _k, _state, _cmd, setpoint: ThrustTorqueSetpoint):
+        self._chain("thrust_torque")
+        self.torque_frd = torque_frd_from_controls(setpoint.torque_norm_frd, self.scales)
+        self.thrust_norm = setpoint.thrust_norm
+        return self._mix()
+
+    def _sp_rates(self, _k, _state, _cmd, setpoint: RatesSetpoint) -> None:
+        self._chain("rates")
+        self.q_sp = None
+        self.rate_sp = setpoint.omega_frd_rad_s
+        self.thrust_norm = setpoint.thrust_norm
+
+    def _sp_attitude(self, _k, _state, _cmd, setpoint: AttitudeSetpoint) -> None:
+        self._chain("attitude")
+        self.q_sp = setpoint.q_ned_frd
+        self.yaw_ff = setpoint.yaw_rate_ff_rad_s
+        self.thrust_norm = setpoint.thrust_norm
+
+    def _sp_position(self, k: int, state: StateNed, cmd: Commander, setpoint: PositionSetpoint):
+        self._chain("position")
+        if k % self.div_pos == 0:
+            yaw = setpoint.yaw_rad
+            if yaw is None:
+                yaw = yaw_of(state.q_ned_frd) if setpoint.yaw_rate_rad_s else cmd.hold_yaw_rad
+            self.yaw_ff = setpoint.yaw_rate_rad_s or 0.0
+            self.q_sp, self.thrust_norm = self.pos_ctl.update(
+                state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos
+            )
+
+    def _auto_position(self, state: StateNed, cmd: Commander, mode: Mode) -> None:
+        """Hold, Land, Takeoff: the position loop's setpoint from the commander."""
+        hx, hy, hz = cmd.hold_pos_ned_m
+        if mode is _LAND:
+            pos_sp, vel_ff = (hx, hy, None), (None, None, cmd.params.land_speed_m_s)
+        elif mode is _TAKEOFF:
+            if state.pos_ned_m[2] - cmd.takeoff_z_ned_m > 0.3:
+                pos_sp, vel_ff = (hx, hy, None), (None, None, -cmd.params.takeoff_speed_m_s)
+            else:
+                pos_sp, vel_ff = (hx, hy, cmd.takeoff_z_ned_m), (None, None, None)
+        else:
+            pos_sp, vel_ff = (hx, hy, hz), (None, None, None)
+        self.yaw_ff = 0.0
+        self.q_sp, self.thrust_norm = self.pos_ctl.update(
+            state, pos_sp, vel_ff, cmd.hold_yaw_rad, self.dt * self.div_pos
+        )
+
+    def _loops(self, k: int, state: StateNed, landed: bool) -> tuple[float, ...]:
+        """The attitude and rate loops at their rates, then the mixer."""
         q_sp = self.q_sp
         if q_sp is not None and k % self.div_att == 0:
             self.rate_sp = self.att_ctl.update(state.q_ned_frd, q_sp, self.yaw_ff)
