@@ -1119,8 +1119,8 @@ CATALOGUE: tuple[Mutant, ...] = (
             E("tools/batched_loop.py", "for j in range(n_sub):", "for j in range(n_sub + 1):"),
             E(
                 "sim_bridge/runner.py",
-                "            for _ in range(n_sub):\n",
-                "            for _ in range(n_sub + 1):\n",
+                "        for _ in range(self.lockstep_substeps):\n",
+                "        for _ in range(self.lockstep_substeps + 1):\n",
             ),
         ),
         ("tests/unit/test_loop_timing.py",),
@@ -1222,9 +1222,9 @@ CATALOGUE: tuple[Mutant, ...] = (
             E(
                 SERVER,
                 "main = int(p[1]) if _finite(p[1]) else 0\n"
-                "                sub = int(p[2]) if _finite(p[2]) else 0",
+                "            sub = int(p[2]) if _finite(p[2]) else 0",
                 "main = int(p[2]) if _finite(p[2]) else 0\n"
-                "                sub = int(p[1]) if _finite(p[1]) else 0",
+                "            sub = int(p[1]) if _finite(p[1]) else 0",
             ),
             E(
                 COMMANDS,

@@ -59,6 +59,7 @@ SETPOINT_IDS = frozenset({93, 139, 82, 84})
 # ids _handle acts on; any other valid message is ignored (so it may be fast-dropped)
 HANDLED_IDS = SETPOINT_IDS | {76, 75, 111, 4, 21, 20, 23, 110}
 FORCE_MAGIC = 21196
+DENIED_EARLY = False  # a command handler's answer: refused before anything changed
 # NAV_TAKEOFF above this over home is denied: the top of MIS_TAKEOFF_ALT's range
 TAKEOFF_ALT_MAX_M = field_range(FcSpec, "takeoff_altitude_m")[1]
 SYS_STANDBY, SYS_ACTIVE, SYS_CRITICAL = 3, 4, 5
@@ -132,6 +133,7 @@ class VehicleServer:
         self.log_texts: list[tuple[int, str]] | None = None  # [] once a log wants them
         self._last_shown = self._shown()
         self._snap: Snapshot | None = None
+        self._dispatch_tables()
 
     # ------------------------------------------------------------ status
     def link(self, addr: Address | None) -> TelemetryScheduler:
@@ -253,53 +255,65 @@ class VehicleServer:
         mtype = msg.get_type()
         if mtype in SETPOINT_TYPES:
             return self._setpoint(msg, mtype)
-        if mtype == "COMMAND_LONG":
-            if self._for_us(msg):
-                p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
-                     msg.param7)  # fmt: skip
-                self._command(msg, msg.command, p, t)
-        elif mtype == "COMMAND_INT":
-            if self._for_us(msg):
-                p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
-                     msg.z)  # fmt: skip
-                self._command(msg, msg.command, p, t)
-        elif mtype == "TIMESYNC":
-            if msg.tc1 == 0:
-                t_now = t if self.rx_clock_s is None else self.rx_clock_s
-                self.outbox.append(M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1))
-        elif mtype == "PING":
-            if msg.target_system == 0 and msg.target_component == 0:
-                self.outbox.append(
-                    M.MAVLink_ping_message(
-                        msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
-                    )
-                )
-        elif mtype == "PARAM_REQUEST_LIST":
-            if self._for_us(msg):
-                for i, d in enumerate(self.params.defs):
-                    self._param_value(d, i)
-        elif mtype == "PARAM_REQUEST_READ":
-            if self._for_us(msg):
-                d = self.params.lookup(_param_id(msg.param_id), msg.param_index)
-                if d is not None:
-                    self._param_value(d, self.params.index_of(d.name))
-        elif mtype == "FILE_TRANSFER_PROTOCOL":
-            if msg.target_system in (0, SYSID) and msg.target_component in (0, COMPID):
-                src = (msg.get_srcSystem(), msg.get_srcComponent())
-                reply = self.ftp.reply(msg.payload, src)
-                if reply is not None:
-                    self.outbox.append(
-                        M.MAVLink_file_transfer_protocol_message(0, src[0], src[1], list(reply))
-                    )
-        elif mtype == "PARAM_SET":
-            if self._for_us(msg):
-                name = _param_id(msg.param_id)
-                d, refusal = self.params.set(name, msg.param_value)
-                if refusal:
-                    self._text(SEVERITY_WARNING, refusal)
-                if d is not None:
-                    self._param_value(d, self.params.index_of(d.name))
+        on = self._on_type.get(mtype)
+        if on is not None:
+            on(msg, t)
         return None
+
+    # one method per message type the vehicle answers (self._on_type)
+    def _on_command_long(self, msg: M.MAVLink_message, t: float) -> None:
+        if self._for_us(msg):
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                 msg.param7)  # fmt: skip
+            self._command(msg, msg.command, p, t)
+
+    def _on_command_int(self, msg: M.MAVLink_message, t: float) -> None:
+        if self._for_us(msg):
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                 msg.z)  # fmt: skip
+            self._command(msg, msg.command, p, t)
+
+    def _on_timesync(self, msg: M.MAVLink_message, t: float) -> None:
+        if msg.tc1 == 0:
+            t_now = t if self.rx_clock_s is None else self.rx_clock_s
+            self.outbox.append(M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1))
+
+    def _on_ping(self, msg: M.MAVLink_message, _t: float) -> None:
+        if msg.target_system == 0 and msg.target_component == 0:
+            self.outbox.append(
+                M.MAVLink_ping_message(
+                    msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
+                )
+            )
+
+    def _on_param_request_list(self, msg: M.MAVLink_message, _t: float) -> None:
+        if self._for_us(msg):
+            for i, d in enumerate(self.params.defs):
+                self._param_value(d, i)
+
+    def _on_param_request_read(self, msg: M.MAVLink_message, _t: float) -> None:
+        if self._for_us(msg):
+            d = self.params.lookup(_param_id(msg.param_id), msg.param_index)
+            if d is not None:
+                self._param_value(d, self.params.index_of(d.name))
+
+    def _on_param_set(self, msg: M.MAVLink_message, _t: float) -> None:
+        if self._for_us(msg):
+            name = _param_id(msg.param_id)
+            d, refusal = self.params.set(name, msg.param_value)
+            if refusal:
+                self._text(SEVERITY_WARNING, refusal)
+            if d is not None:
+                self._param_value(d, self.params.index_of(d.name))
+
+    def _on_ftp(self, msg: M.MAVLink_message, _t: float) -> None:
+        if msg.target_system in (0, SYSID) and msg.target_component in (0, COMPID):
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            reply = self.ftp.reply(msg.payload, src)
+            if reply is not None:
+                self.outbox.append(
+                    M.MAVLink_file_transfer_protocol_message(0, src[0], src[1], list(reply))
+                )
 
     def _refused(self, src: tuple[int, int], what: str, t: float | None = None) -> None:
         """STATUSTEXT for a refusal by ownership; for setpoints (``t`` given) at most
@@ -397,117 +411,168 @@ class VehicleServer:
 
     def _command(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
         self.stats.commands[command] = self.stats.commands.get(command, 0) + 1
-        v, c = self.vehicle, self.vehicle.commander
-        st = v.state_ned()
-        yaw = yaw_of(st.q_ned_frd)
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        own = self.ownership
-        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = _finite(p[1]) and round(p[1]) == FORCE_MAGIC
-            if _finite(p[0]) and round(p[0]) == 1:
-                if not own.allows_command(src, c.mode):
-                    self._ack(msg, command, MAV_RESULT_DENIED)
-                    self._refused(src, "Arming")
-                    return
-                self._outcome(msg, command, c.arm(t, v.landed, force))
-            elif _finite(p[0]) and round(p[0]) == 0:
-                self._outcome(msg, command, c.disarm(t, v.landed, force))
-            else:
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._text(SEVERITY_WARNING, "Arm/disarm denied: param1 must be 0 or 1")
-        elif command == M.MAV_CMD_DO_SET_MODE:
-            base = int(p[0]) if _finite(p[0]) else 0
-            mode = None
-            if base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                main = int(p[1]) if _finite(p[1]) else 0
-                sub = int(p[2]) if _finite(p[2]) else 0
-                mode = mode_from_px4(main, sub)
-            if mode is None:
-                self._text(SEVERITY_WARNING, "Mode change denied: mode not supported")
-                self._ack(msg, command, MAV_RESULT_UNSUPPORTED)
-            elif not own.allows_command(src, c.mode, mode):
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._refused(src, "Mode change")
-            else:
-                o = c.set_mode(t, mode, st.pos_ned_m, yaw)
-                if o.accepted and mode is Mode.OFFBOARD:
-                    own.claim(src)
-                    self._owner_addr = self._rx_addr
-                own.sync(c.mode)
-                self._outcome(msg, command, o)
-        elif command == M.MAV_CMD_NAV_TAKEOFF:
-            if not own.allows_command(src, c.mode, Mode.TAKEOFF):
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._refused(src, "Takeoff")
-                return
-            # p7 = target altitude AMSL (PX4); as PX4's Navigator (takeoff.cpp, commit
-            # 3e1c9d75): at least MIS_TAKEOFF_ALT above the current altitude, a lower
-            # target is raised to that with a critical "Using minimum takeoff altitude"
-            # (unless within 0.1 m), NaN uses it with an info one
-            home_alt, min_climb = self.cfg.fc.home_alt_m, v.fc_params.takeoff_altitude_m
-            alt_amsl = home_alt - st.pos_ned_m[2]
-            note = None
-            if _finite(p[6]):
-                if p[6] - home_alt > TAKEOFF_ALT_MAX_M:
-                    self._text(
-                        SEVERITY_WARNING, f"Takeoff denied: above {TAKEOFF_ALT_MAX_M:g} m over home"
-                    )
-                    self._ack(msg, command, MAV_RESULT_DENIED)
-                    return
-                climb = p[6] - alt_amsl
-                if climb < min_climb - 0.1:
-                    note = SEVERITY_CRITICAL
-                climb = max(climb, min_climb)
-            else:
-                climb, note = min_climb, SEVERITY_INFO
-            o = c.takeoff(t, climb, st.pos_ned_m, yaw)
-            self._outcome(msg, command, o)
-            if note is not None and o.accepted:
-                self._text(note, f"Using minimum takeoff altitude: {min_climb:.2f} m")
-        elif command == M.MAV_CMD_NAV_LAND:
-            self._outcome(msg, command, c.set_mode(t, Mode.LAND, st.pos_ned_m, yaw))
-        elif command == M.MAV_CMD_REQUEST_MESSAGE:
-            mid = int(p[0]) if _finite(p[0]) else -1
-            if mid in REQUESTABLE:
-                self._send_once(mid)
-                self._ack(msg, command, MAV_RESULT_ACCEPTED)
-            else:
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._text(SEVERITY_WARNING, f"Request denied: message {mid} not available")
-        elif command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self._send_once(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            self._ack(msg, command, MAV_RESULT_ACCEPTED)
-        elif command == M.MAV_CMD_GET_HOME_POSITION:
-            self._send_once(M.MAVLINK_MSG_ID_HOME_POSITION)
-            self._ack(msg, command, MAV_RESULT_ACCEPTED)
-        elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            # acts on the requester's link only; refused to others than the OFFBOARD
-            # owner only on the owner's own link
-            addr = self._rx_addr
-            if addr == self._owner_addr and not own.allows_command(src, c.mode):
-                self._ack(msg, command, MAV_RESULT_DENIED)
-                self._refused(src, "Interval change")
-                return
-            mid = int(p[0]) if _finite(p[0]) else -1
-            sched = self.link(addr)
-            others = sum(s.total_rate_hz() for a, s in self.links.items() if a != addr)
-            ok = _finite(p[1]) and sched.set_interval_us(mid, p[1], t, others)
-            self._ack(msg, command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
-            if not ok:
-                self._text(SEVERITY_WARNING, f"Interval denied: message {mid} not streamed")
-        elif command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            mid = int(p[0]) if _finite(p[0]) else -1
-            sched = self.link(self._rx_addr)
-            if mid in sched.interval_s:
-                self.outbox.append(M.MAVLink_message_interval_message(
-                    mid, sched.interval_us(mid)))  # fmt: skip
-                self._ack(msg, command, MAV_RESULT_ACCEPTED)
-            else:
-                self._ack(msg, command, MAV_RESULT_DENIED)
-        else:
+        handler = self._on_command.get(command)
+        if handler is None:
             self.stats.unsupported_commands += 1
             self._ack(msg, command, MAV_RESULT_UNSUPPORTED)
+        elif handler(msg, command, p, t) is DENIED_EARLY:
+            return  # refused before anything changed
         self.after_change()
+
+    # one method per command (self._on_command); DENIED_EARLY: refused, nothing changed
+    def _src_state_yaw(self, msg: M.MAVLink_message):
+        st = self.vehicle.state_ned()
+        return (msg.get_srcSystem(), msg.get_srcComponent()), st, yaw_of(st.q_ned_frd)
+
+    def _cmd_arm_disarm(self, msg: M.MAVLink_message, command: int, p: tuple, t: float):
+        v, c = self.vehicle, self.vehicle.commander
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        force = _finite(p[1]) and round(p[1]) == FORCE_MAGIC
+        if _finite(p[0]) and round(p[0]) == 1:
+            if not self.ownership.allows_command(src, c.mode):
+                self._ack(msg, command, MAV_RESULT_DENIED)
+                self._refused(src, "Arming")
+                return DENIED_EARLY
+            self._outcome(msg, command, c.arm(t, v.landed, force))
+        elif _finite(p[0]) and round(p[0]) == 0:
+            self._outcome(msg, command, c.disarm(t, v.landed, force))
+        else:
+            self._ack(msg, command, MAV_RESULT_DENIED)
+            self._text(SEVERITY_WARNING, "Arm/disarm denied: param1 must be 0 or 1")
+        return None
+
+    def _cmd_set_mode(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
+        c, own = self.vehicle.commander, self.ownership
+        src, st, yaw = self._src_state_yaw(msg)
+        mode = None
+        if (int(p[0]) if _finite(p[0]) else 0) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            main = int(p[1]) if _finite(p[1]) else 0
+            sub = int(p[2]) if _finite(p[2]) else 0
+            mode = mode_from_px4(main, sub)
+        if mode is None:
+            self._text(SEVERITY_WARNING, "Mode change denied: mode not supported")
+            self._ack(msg, command, MAV_RESULT_UNSUPPORTED)
+        elif not own.allows_command(src, c.mode, mode):
+            self._ack(msg, command, MAV_RESULT_DENIED)
+            self._refused(src, "Mode change")
+        else:
+            o = c.set_mode(t, mode, st.pos_ned_m, yaw)
+            if o.accepted and mode is Mode.OFFBOARD:
+                own.claim(src)
+                self._owner_addr = self._rx_addr
+            own.sync(c.mode)
+            self._outcome(msg, command, o)
+
+    def _cmd_takeoff(self, msg: M.MAVLink_message, command: int, p: tuple, t: float):
+        v, c = self.vehicle, self.vehicle.commander
+        src, st, yaw = self._src_state_yaw(msg)
+        if not self.ownership.allows_command(src, c.mode, Mode.TAKEOFF):
+            self._ack(msg, command, MAV_RESULT_DENIED)
+            self._refused(src, "Takeoff")
+            return DENIED_EARLY
+        # p7 = target altitude AMSL (PX4); as PX4's Navigator (takeoff.cpp, commit
+        # 3e1c9d75): at least MIS_TAKEOFF_ALT above the current altitude, a lower
+        # target is raised to that with a critical "Using minimum takeoff altitude"
+        # (unless within 0.1 m), NaN uses it with an info one
+        home_alt, min_climb = self.cfg.fc.home_alt_m, v.fc_params.takeoff_altitude_m
+        alt_amsl = home_alt - st.pos_ned_m[2]
+        note = None
+        if _finite(p[6]):
+            if p[6] - home_alt > TAKEOFF_ALT_MAX_M:
+                self._text(
+                    SEVERITY_WARNING, f"Takeoff denied: above {TAKEOFF_ALT_MAX_M:g} m over home"
+                )
+                self._ack(msg, command, MAV_RESULT_DENIED)
+                return DENIED_EARLY
+            climb = p[6] - alt_amsl
+            if climb < min_climb - 0.1:
+                note = SEVERITY_CRITICAL
+            climb = max(climb, min_climb)
+        else:
+            climb, note = min_climb, SEVERITY_INFO
+        o = c.takeoff(t, climb, st.pos_ned_m, yaw)
+        self._outcome(msg, command, o)
+        if note is not None and o.accepted:
+            self._text(note, f"Using minimum takeoff altitude: {min_climb:.2f} m")
+        return None
+
+    def _cmd_land(self, msg: M.MAVLink_message, command: int, _p: tuple, t: float) -> None:
+        _src, st, yaw = self._src_state_yaw(msg)
+        self._outcome(
+            msg, command, self.vehicle.commander.set_mode(t, Mode.LAND, st.pos_ned_m, yaw)
+        )
+
+    def _cmd_request_message(self, msg: M.MAVLink_message, command: int, p: tuple, _t) -> None:
+        mid = int(p[0]) if _finite(p[0]) else -1
+        if mid in REQUESTABLE:
+            self._send_once(mid)
+            self._ack(msg, command, MAV_RESULT_ACCEPTED)
+        else:
+            self._ack(msg, command, MAV_RESULT_DENIED)
+            self._text(SEVERITY_WARNING, f"Request denied: message {mid} not available")
+
+    def _cmd_send_once(self, mid: int):
+        """REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION: the message, then ACK."""
+
+        def handler(msg: M.MAVLink_message, command: int, _p: tuple, _t: float) -> None:
+            self._send_once(mid)
+            self._ack(msg, command, MAV_RESULT_ACCEPTED)
+
+        return handler
+
+    def _cmd_set_interval(self, msg: M.MAVLink_message, command: int, p: tuple, t: float):
+        # acts on the requester's link only; refused to others than the OFFBOARD
+        # owner only on the owner's own link
+        addr = self._rx_addr
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if addr == self._owner_addr and not self.ownership.allows_command(
+            src, self.vehicle.commander.mode
+        ):
+            self._ack(msg, command, MAV_RESULT_DENIED)
+            self._refused(src, "Interval change")
+            return DENIED_EARLY
+        mid = int(p[0]) if _finite(p[0]) else -1
+        sched = self.link(addr)
+        others = sum(s.total_rate_hz() for a, s in self.links.items() if a != addr)
+        ok = _finite(p[1]) and sched.set_interval_us(mid, p[1], t, others)
+        self._ack(msg, command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
+        if not ok:
+            self._text(SEVERITY_WARNING, f"Interval denied: message {mid} not streamed")
+        return None
+
+    def _cmd_get_interval(self, msg: M.MAVLink_message, command: int, p: tuple, _t) -> None:
+        mid = int(p[0]) if _finite(p[0]) else -1
+        sched = self.link(self._rx_addr)
+        if mid in sched.interval_s:
+            self.outbox.append(M.MAVLink_message_interval_message(mid, sched.interval_us(mid)))
+            self._ack(msg, command, MAV_RESULT_ACCEPTED)
+        else:
+            self._ack(msg, command, MAV_RESULT_DENIED)
+
+    def _dispatch_tables(self) -> None:
+        self._on_type = {
+            "COMMAND_LONG": self._on_command_long,
+            "COMMAND_INT": self._on_command_int,
+            "TIMESYNC": self._on_timesync,
+            "PING": self._on_ping,
+            "PARAM_REQUEST_LIST": self._on_param_request_list,
+            "PARAM_REQUEST_READ": self._on_param_request_read,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
+            "PARAM_SET": self._on_param_set,
+        }
+        self._on_command = {
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
+            M.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
+            M.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
+            M.MAV_CMD_NAV_LAND: self._cmd_land,
+            M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_send_once(
+                M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+            ),
+            M.MAV_CMD_GET_HOME_POSITION: self._cmd_send_once(M.MAVLINK_MSG_ID_HOME_POSITION),
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_interval,
+            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_interval,
+        }
 
     def _send_once(self, mid: int) -> None:
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
