@@ -216,6 +216,15 @@ class TelemetryBuilder:
         self.alt0 = home_alt_m
         self.home_ned = home_ned_m
         self._coslat = math.cos(math.radians(home_lat_deg))
+        ids = (
+            "HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ODOMETRY",
+            "GLOBAL_POSITION_INT", "GPS_RAW_INT", "HIGHRES_IMU", "TIMESYNC", "SYS_STATUS",
+            "EXTENDED_SYS_STATE", "ALTITUDE", "HOME_POSITION", "BATTERY_STATUS",
+            "ACTUATOR_OUTPUT_STATUS", "VFR_HUD",
+        )  # fmt: skip
+        self._builders = {
+            getattr(M, f"MAVLINK_MSG_ID_{name}"): getattr(self, f"_{name.lower()}") for name in ids
+        }
 
     def latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
         lat = self.lat0 + math.degrees(north_m / EARTH_RADIUS_M)
@@ -247,86 +256,113 @@ class TelemetryBuilder:
 
     def stream(self, msg_id: int, s: Snapshot, st: Status | None) -> M.MAVLink_message:
         """The message ``msg_id`` of snapshot ``s``; ``st`` is needed (not None) only
-        for STATUS_MESSAGES."""
-        t_ms = int(s.t_s * 1000.0)
-        t_us = int(round(s.t_s * 1e6))
+        for STATUS_MESSAGES. KeyError for a message that is not streamed."""
+        return self._builders[msg_id](s, st)
+
+    # one builder per streamed message (self._builders)
+    def _heartbeat(self, _s: Snapshot, st: Status) -> M.MAVLink_message:
+        return self.heartbeat(st)
+
+    def _attitude(self, s: Snapshot, _st) -> M.MAVLink_message:
+        roll, pitch, yaw = euler_from_quat(s.q_ned_frd)
+        return M.MAVLink_attitude_message(int(s.t_s * 1000.0), roll, pitch, yaw,
+                                          *s.omega_frd_rad_s)  # fmt: skip
+
+    def _attitude_quaternion(self, s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_attitude_quaternion_message(
+            int(s.t_s * 1000.0), *s.q_ned_frd, *s.omega_frd_rad_s, [0.0] * 4
+        )
+
+    def _local_position_ned(self, s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_local_position_ned_message(int(s.t_s * 1000.0), *s.pos_ned_m,
+                                                    *s.vel_ned_m_s)  # fmt: skip
+
+    def _odometry(self, s: Snapshot, _st) -> M.MAVLink_message:
+        n, e, d = s.pos_ned_m
+        p, q, r = s.omega_frd_rad_s
+        v_frd = quat_rotate(quat_conj(s.q_ned_frd), s.vel_ned_m_s)
+        nan21 = [math.nan] * 21
+        return M.MAVLink_odometry_message(
+            int(round(s.t_s * 1e6)), M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
+            n, e, d, list(s.q_ned_frd),
+            *v_frd, p, q, r, nan21, nan21, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100,
+        )  # fmt: skip
+
+    def _global_position_int(self, s: Snapshot, _st) -> M.MAVLink_message:
         n, e, d = s.pos_ned_m
         vn, ve, vd = s.vel_ned_m_s
-        p, q, r = s.omega_frd_rad_s
-        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
-            return self.heartbeat(st)
-        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
-            roll, pitch, yaw = euler_from_quat(s.q_ned_frd)
-            return M.MAVLink_attitude_message(t_ms, roll, pitch, yaw, p, q, r)
-        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            return M.MAVLink_attitude_quaternion_message(t_ms, *s.q_ned_frd, p, q, r, [0.0] * 4)
-        if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            return M.MAVLink_local_position_ned_message(t_ms, n, e, d, vn, ve, vd)
-        if msg_id == M.MAVLINK_MSG_ID_ODOMETRY:
-            v_frd = quat_rotate(quat_conj(s.q_ned_frd), s.vel_ned_m_s)
-            nan21 = [math.nan] * 21
-            return M.MAVLink_odometry_message(
-                t_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, n, e, d, list(s.q_ned_frd),
-                *v_frd, p, q, r, nan21, nan21, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100,
-            )  # fmt: skip
-        if msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            lat, lon = self.latlon_e7(n, e)
-            yaw = euler_from_quat(s.q_ned_frd)[2]
-            hdg = round(math.degrees(yaw) * 100.0) % 36000
-            return M.MAVLink_global_position_int_message(
-                t_ms, lat, lon, round((self.alt0 - d) * 1000), round(-d * 1000),
-                _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg,
-            )  # fmt: skip
-        if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
-            lat, lon = self.latlon_e7(n, e)
-            vel = round(math.hypot(vn, ve) * 100)
-            cog = round(math.degrees(math.atan2(ve, vn)) * 100) % 36000 if vel > 0 else 0
-            return M.MAVLink_gps_raw_int_message(
-                t_us, 3, lat, lon, round((self.alt0 - d) * 1000), 100, 100, min(vel, 65534),
-                cog, 12,
-            )  # fmt: skip
-        if msg_id == M.MAVLINK_MSG_ID_HIGHRES_IMU:
-            mag = quat_rotate(quat_conj(s.q_ned_frd), MAG_NED_GAUSS)
-            alt = self.alt0 - d
-            press_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-            ax, ay, az = s.accel_frd_m_s2
-            return M.MAVLink_highres_imu_message(
-                t_us, ax, ay, az, p, q, r, *mag, press_hpa, 0.0, alt, 25.0, 0x1FFF, 0
-            )
-        if msg_id == M.MAVLINK_MSG_ID_TIMESYNC:
-            return M.MAVLink_timesync_message(0, int(round(s.t_s * 1e9)))
-        if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
-            present = SENSORS | CONTROL | PREARM_CHECK
-            health = SENSORS | CONTROL | (PREARM_CHECK if st.prearm_ok else 0)
-            return M.MAVLink_sys_status_message(
-                present, present, health, 200, 16200, -1, 100, 0, 0, 0, 0, 0, 0
-            )
-        if msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            return M.MAVLink_extended_sys_state_message(0, st.landed_state)
-        if msg_id == M.MAVLINK_MSG_ID_ALTITUDE:
-            amsl = self.alt0 - d
-            return M.MAVLink_altitude_message(t_us, amsl, amsl, -d, -d, math.nan, -d)
-        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
-            return self.home_position(s.t_s)
-        if msg_id == M.MAVLINK_MSG_ID_BATTERY_STATUS:
-            cells = [16200] + [65535] * 9
-            return M.MAVLink_battery_status_message(0, 1, 1, 32767, cells, -1, -1, -1, 100)
-        if msg_id == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
-            rpm = [w * 60.0 / (2.0 * math.pi) for w in s.rotor_rad_s]
-            return M.MAVLink_actuator_output_status_message(
-                t_us, (1 << len(rpm)) - 1, rpm + [0.0] * (32 - len(rpm))
-            )
-        if msg_id == M.MAVLINK_MSG_ID_VFR_HUD:
-            # as PX4's VFR_HUD stream (streams/VFR_HUD.hpp, commit 6e654789): airspeed 0
-            # (no airspeed sensor), ground speed, heading [deg] in [0, 360), throttle =
-            # 100 |thrust setpoint| when armed, AMSL altitude, climb rate = -vz
-            yaw = euler_from_quat(s.q_ned_frd)[2]
-            hdg = int(math.degrees(yaw % (2.0 * math.pi))) % 360
-            throttle = int(100.0 * st.thrust_norm) if st.armed else 0
-            return M.MAVLink_vfr_hud_message(
-                0.0, math.hypot(vn, ve), hdg, max(0, min(throttle, 100)), self.alt0 - d, -vd
-            )
-        raise KeyError(msg_id)
+        lat, lon = self.latlon_e7(n, e)
+        yaw = euler_from_quat(s.q_ned_frd)[2]
+        hdg = round(math.degrees(yaw) * 100.0) % 36000
+        return M.MAVLink_global_position_int_message(
+            int(s.t_s * 1000.0), lat, lon, round((self.alt0 - d) * 1000), round(-d * 1000),
+            _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg,
+        )  # fmt: skip
+
+    def _gps_raw_int(self, s: Snapshot, _st) -> M.MAVLink_message:
+        n, e, d = s.pos_ned_m
+        vn, ve, _vd = s.vel_ned_m_s
+        lat, lon = self.latlon_e7(n, e)
+        vel = round(math.hypot(vn, ve) * 100)
+        cog = round(math.degrees(math.atan2(ve, vn)) * 100) % 36000 if vel > 0 else 0
+        return M.MAVLink_gps_raw_int_message(
+            int(round(s.t_s * 1e6)), 3, lat, lon, round((self.alt0 - d) * 1000), 100, 100,
+            min(vel, 65534), cog, 12,
+        )  # fmt: skip
+
+    def _highres_imu(self, s: Snapshot, _st) -> M.MAVLink_message:
+        mag = quat_rotate(quat_conj(s.q_ned_frd), MAG_NED_GAUSS)
+        alt = self.alt0 - s.pos_ned_m[2]
+        press_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return M.MAVLink_highres_imu_message(
+            int(round(s.t_s * 1e6)), *s.accel_frd_m_s2, *s.omega_frd_rad_s, *mag, press_hpa,
+            0.0, alt, 25.0, 0x1FFF, 0,
+        )  # fmt: skip
+
+    def _timesync(self, s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_timesync_message(0, int(round(s.t_s * 1e9)))
+
+    def _sys_status(self, _s: Snapshot, st: Status) -> M.MAVLink_message:
+        present = SENSORS | CONTROL | PREARM_CHECK
+        health = SENSORS | CONTROL | (PREARM_CHECK if st.prearm_ok else 0)
+        return M.MAVLink_sys_status_message(
+            present, present, health, 200, 16200, -1, 100, 0, 0, 0, 0, 0, 0
+        )
+
+    def _extended_sys_state(self, _s: Snapshot, st: Status) -> M.MAVLink_message:
+        return M.MAVLink_extended_sys_state_message(0, st.landed_state)
+
+    def _altitude(self, s: Snapshot, _st) -> M.MAVLink_message:
+        d = s.pos_ned_m[2]
+        amsl = self.alt0 - d
+        return M.MAVLink_altitude_message(int(round(s.t_s * 1e6)), amsl, amsl, -d, -d,
+                                          math.nan, -d)  # fmt: skip
+
+    def _home_position(self, s: Snapshot, _st) -> M.MAVLink_message:
+        return self.home_position(s.t_s)
+
+    def _battery_status(self, _s: Snapshot, _st) -> M.MAVLink_message:
+        cells = [16200] + [65535] * 9
+        return M.MAVLink_battery_status_message(0, 1, 1, 32767, cells, -1, -1, -1, 100)
+
+    def _actuator_output_status(self, s: Snapshot, _st) -> M.MAVLink_message:
+        rpm = [w * 60.0 / (2.0 * math.pi) for w in s.rotor_rad_s]
+        return M.MAVLink_actuator_output_status_message(
+            int(round(s.t_s * 1e6)), (1 << len(rpm)) - 1, rpm + [0.0] * (32 - len(rpm))
+        )
+
+    def _vfr_hud(self, s: Snapshot, st: Status) -> M.MAVLink_message:
+        # as PX4's VFR_HUD stream (streams/VFR_HUD.hpp, commit 6e654789): airspeed 0
+        # (no airspeed sensor), ground speed, heading [deg] in [0, 360), throttle =
+        # 100 |thrust setpoint| when armed, AMSL altitude, climb rate = -vz
+        vn, ve, vd = s.vel_ned_m_s
+        yaw = euler_from_quat(s.q_ned_frd)[2]
+        hdg = int(math.degrees(yaw % (2.0 * math.pi))) % 360
+        throttle = int(100.0 * st.thrust_norm) if st.armed else 0
+        return M.MAVLink_vfr_hud_message(
+            0.0, math.hypot(vn, ve), hdg, max(0, min(throttle, 100)),
+            self.alt0 - s.pos_ned_m[2], -vd,
+        )  # fmt: skip
 
 
 def _i16(v: float) -> int:
