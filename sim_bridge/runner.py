@@ -130,6 +130,8 @@ class Runner:
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
         self.lockstep_integrate_s = 0.0  # integrating the control periods
+        self._lockstep_rx: deque[tuple[M.MAVLink_message, tuple]] = deque()  # (msg, its link)
+        self._last_hb = 0.0  # lockstep: wall time of the last HEARTBEAT (one per second)
         self._wall0 = monotonic()
 
     # ------------------------------------------------------------ shared
@@ -170,21 +172,39 @@ class Runner:
         items = [(m, p) for m, d in items for p in (peers if d is None else (d,))]
         if exempt:  # lockstep: the handshake goes out first, alone, so the client
             # computes its answer while the other streams are still being encoded
-            first = sorted(
-                (it for it in items if it[0].get_msgId() in exempt),
-                key=lambda it: exempt.index(it[0].get_msgId()),
-            )
-            if first:
-                by_link: dict[tuple, list[bytes]] = {}
-                for msg, dest in first:
-                    frame = self.codec.encode(msg, dest)
-                    if frame is not None:
-                        by_link.setdefault(dest, []).append(frame)
-                        if self.logs:
-                            self.logs.tlog.write(self._link_time_unix(t_sim), frame)
-                for dest, frames in by_link.items():
-                    self.transport.send_frames(frames, to=dest)
-                items = [it for it in items if it[0].get_msgId() not in exempt]
+            items = self._send_first(items, exempt, t_sim)
+        directed = self._encode_impaired(items, exempt, impair, t_link, t_sim)
+        if self.downlink.queue:
+            for frame, dest in self.downlink.pop_due(t_link):
+                directed.setdefault(dest, []).append(frame)
+        for dest, frames in directed.items():
+            self.transport.send_frames(frames, to=dest)
+
+    def _send_first(self, items: list, exempt: tuple[int, ...], t_sim: float) -> list:
+        """Send the ``exempt`` messages of ``items`` now, in ``exempt``'s order, one
+        datagram per link; the rest of ``items``."""
+        first = sorted(
+            (it for it in items if it[0].get_msgId() in exempt),
+            key=lambda it: exempt.index(it[0].get_msgId()),
+        )
+        if not first:
+            return items
+        by_link: dict[tuple, list[bytes]] = {}
+        for msg, dest in first:
+            frame = self.codec.encode(msg, dest)
+            if frame is not None:
+                by_link.setdefault(dest, []).append(frame)
+                if self.logs:
+                    self.logs.tlog.write(self._link_time_unix(t_sim), frame)
+        for dest, frames in by_link.items():
+            self.transport.send_frames(frames, to=dest)
+        return [it for it in items if it[0].get_msgId() not in exempt]
+
+    def _encode_impaired(
+        self, items: list, exempt: tuple[int, ...], impair: bool, t_link: float, t_sim: float
+    ) -> dict[tuple, list[bytes]]:
+        """Encode and log ``items``; those due now by link (the rest queued in the
+        downlink impairment, or lost in its outage)."""
         directed: dict[tuple, list[bytes]] = {}
         cut = bool(self.downlink.outages) and self.downlink.in_outage(t_sim)
         for msg, dest in items:
@@ -200,11 +220,7 @@ class Runner:
                 directed.setdefault(dest, []).append(frame)
             else:
                 self.downlink.push(t_link, (frame, dest))
-        if self.downlink.queue:
-            for frame, dest in self.downlink.pop_due(t_link):
-                directed.setdefault(dest, []).append(frame)
-        for dest, frames in directed.items():
-            self.transport.send_frames(frames, to=dest)
+        return directed
 
     def _decode(self, data: bytes, t_sim: float, addr=None) -> list[M.MAVLink_message]:  # noqa: ANN001
         """Decode one datagram; its sender becomes a peer only if it held an
@@ -389,70 +405,90 @@ class Runner:
 
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:
-        v, server, tr = self.vehicle, self.server, self.transport
-        n_sub = self.lockstep_substeps
-        spin_s = self.cfg.lockstep.spin_s
-        pending: deque[tuple[M.MAVLink_message, tuple]] = deque()  # (message, its link)
-        queue: Impairment = self.uplink  # setpoints, in simulated time
-        last_hb = self.monotonic()
+        v, server = self.vehicle, self.server
+        self._last_hb = self.monotonic()
         n = 0
         while not self.stop and (max_steps is None or n < max_steps):
             t_k = v.t_s
             if self.fail_at_s is not None and t_k >= self.fail_at_s:
                 raise RuntimeError(f"injected fault at vehicle time {t_k:.3f} s")
             server.after_change()
-            server.telemetry(t_k, tr.peers, force=HANDSHAKE)
+            server.telemetry(t_k, self.transport.peers, force=HANDSHAKE)
             self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
-            answered = False
             t_wait0 = self.monotonic()
-            while not answered and not self.stop:
-                if not pending:
-                    if self.logs:
-                        self.logs.drain()  # while the client computes its answer
-                    now = self.monotonic()
-                    if now - last_hb >= 1.0:
-                        server.heartbeat()
-                        self._flush_outbox(t_k, t_k, impair=False)
-                        last_hb = now
-                    if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now)), spin_s):
-                        for data, addr in tr.recv_all(1):  # one: no empty read after it
-                            pending.extend((m, addr) for m in self._decode(data, t_k, addr))
-                    continue
-                msg, addr = pending.popleft()
-                if self.uplink.outages and self.uplink.in_outage(t_k):
-                    self.uplink.outage_lost += 1  # lost; a setpoint still answers the step
-                    if msg.get_type() in SETPOINT_TYPES:
-                        answered = True
-                        last_hb = self.monotonic()
-                    continue
-                sp = server.handle(msg, t_k, addr)
-                if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
-                    answered = True
-                    last_hb = self.monotonic()
-                    if sp is not None:
-                        queue.push(t_k, sp)
-                else:  # replies are not impaired in lockstep (time stands still)
-                    server.after_change()
-                    if _sets_handshake_rate(msg):
-                        # a client that came late (it missed this step's state): the
-                        # handshake of t_k again (a client ignores a repeated time)
-                        server.telemetry(t_k, (addr,), force=HANDSHAKE)
-                    self._flush_outbox(t_k, t_k, impair=False)
-            if not answered:
+            if not self._await_answer(t_k):
                 break
             t_int0 = self.monotonic()
             self.lockstep_wait_s += t_int0 - t_wait0
-            for _ in range(n_sub):
-                for s in queue.pop_due(v.t_s + 1e-12):
-                    v.submit_setpoint(s)
-                self._truth_row()
-                v.step()
-                self.steps += 1
+            self._integrate_period()
             self.lockstep_steps += 1
             self.lockstep_integrate_s += self.monotonic() - t_int0
             n += 1
         if self.logs:
             self.logs.flush()
+
+    def _await_answer(self, t_k: float) -> bool:
+        """Handle what arrives (commands are answered at once: time stands still)
+        until the setpoint that answers the state of ``t_k``; False if stopped."""
+        pending = self._lockstep_rx
+        while not self.stop:
+            if not pending:
+                self._lockstep_receive(t_k)
+                continue
+            msg, addr = pending.popleft()
+            if self._lockstep_handle(msg, addr, t_k):
+                return True
+        return False
+
+    def _lockstep_receive(self, t_k: float) -> None:
+        """Wait (at most until the next one-per-wall-second HEARTBEAT) for one
+        datagram and queue its messages; logs are written while the client computes."""
+        if self.logs:
+            self.logs.drain()
+        now = self.monotonic()
+        if now - self._last_hb >= 1.0:
+            self.server.heartbeat()
+            self._flush_outbox(t_k, t_k, impair=False)
+            self._last_hb = now
+        tr = self.transport
+        if tr.wait_readable(
+            min(0.1, max(0.0, self._last_hb + 1.0 - now)), self.cfg.lockstep.spin_s
+        ):
+            for data, addr in tr.recv_all(1):  # one: no empty read after it
+                self._lockstep_rx.extend((m, addr) for m in self._decode(data, t_k, addr))
+
+    def _lockstep_handle(self, msg: M.MAVLink_message, addr: tuple, t_k: float) -> bool:
+        """One message in lockstep; True if it is the setpoint that answers the step."""
+        server = self.server
+        if self.uplink.outages and self.uplink.in_outage(t_k):
+            self.uplink.outage_lost += 1  # lost; a setpoint still answers the step
+            if msg.get_type() in SETPOINT_TYPES:
+                self._last_hb = self.monotonic()
+                return True
+            return False
+        sp = server.handle(msg, t_k, addr)
+        if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
+            self._last_hb = self.monotonic()
+            if sp is not None:
+                self.uplink.push(t_k, sp)  # the queue of setpoints, in simulated time
+            return True
+        server.after_change()  # replies are not impaired in lockstep (time stands still)
+        if _sets_handshake_rate(msg):
+            # a client that came late (it missed this step's state): the handshake of
+            # t_k again (a client ignores a repeated time)
+            server.telemetry(t_k, (addr,), force=HANDSHAKE)
+        self._flush_outbox(t_k, t_k, impair=False)
+        return False
+
+    def _integrate_period(self) -> None:
+        """The control period's physics steps, each with the setpoints due by then."""
+        v, queue = self.vehicle, self.uplink
+        for _ in range(self.lockstep_substeps):
+            for s in queue.pop_due(v.t_s + 1e-12):
+                v.submit_setpoint(s)
+            self._truth_row()
+            v.step()
+            self.steps += 1
 
     # -------------------------------------------------------- statistics
     def statistics(self) -> dict:
