@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from quadcore.wire.scales import WireScales, motor_u_from_speed
 from sim_bridge.fc.modes import Mode
 from sim_bridge.fc.setpoints import MotorsSetpoint, ThrustTorqueSetpoint
 from sim_bridge.ulog import Topic, ULogWriter, logged_string, parameter
@@ -150,27 +151,34 @@ class VehicleULog:
 
     def sample(self, v, server) -> None:  # noqa: ANN001 - Vehicle, VehicleServer
         """Queue the topics due at the vehicle's current step (a truth row)."""
-        w = self.writer.write
-        t_s = v.t_s
-        t_us = round(t_s * 1e6)
+        t_us = round(v.t_s * 1e6)
         if self._params is None:
-            server.log_texts = []  # STATUSTEXTs from now on, for 'L' messages
-            self._params = self._param_values(server)
-            self.writer.parameters(
-                [(n, val, is_int) for n, (val, is_int) in self._params.items()]
-                + [("MAV_TYPE", 2, True)]  # quadrotor (Flight Review reads it)
-            )
-            b = server.builder
-            self._ref = (True, True, b.lat0, b.lon0, b.alt0)
-            p = v.params
-            self._w_min, self._w_span = (
-                p.rotor_speed_min_rad_s,
-                p.rotor_speed_max_rad_s - (p.rotor_speed_min_rad_s),
-            )
-        due = self._due
-        w(TRUTH, (t_us, *v.x[:17], *v.w_cmd, *v.dist))
+            self._start(v, server)
+        self.writer.write(TRUTH, (t_us, *v.x[:17], *v.w_cmd, *v.dist))
+        self._groundtruth(v, t_us)
+        self._published(server.last_snapshot, t_us)
+        self._actuators(v, t_us)
+        self._vehicle_status(v, server, t_us)
+        if server.log_texts:  # STATUSTEXTs as logged strings
+            for severity, text in server.drain_log_texts():
+                self.writer.write_raw(logged_string(severity, t_us, text))
+
+    def _start(self, v, server) -> None:  # noqa: ANN001
+        """At the first sample: the parameters, the local frame's reference, the scales."""
+        server.log_texts = []  # STATUSTEXTs from now on, for 'L' messages
+        self._params = self._param_values(server)
+        self.writer.parameters(
+            [(n, val, is_int) for n, (val, is_int) in self._params.items()]
+            + [("MAV_TYPE", 2, True)]  # quadrotor (Flight Review reads it)
+        )
+        b = server.builder
+        self._ref = (True, True, b.lat0, b.lon0, b.alt0)
+        self._scales = WireScales.from_vehicle(v.params)
+
+    def _groundtruth(self, v, t_us: int) -> None:  # noqa: ANN001
+        due, w = self._due, self.writer.write
         if t_us >= due[ATT_GT] or t_us >= due[RATES_GT] or t_us >= due[LPOS_GT]:
-            st = v.state_ned()  # the groundtruth topics
+            st = v.state_ned()
             if _take(due, ATT_GT, t_us):
                 w(ATT_GT, (t_us, t_us, *st.q_ned_frd))
             if _take(due, RATES_GT, t_us):
@@ -178,52 +186,59 @@ class VehicleULog:
             if _take(due, LPOS_GT, t_us):
                 w(LPOS_GT, (t_us, t_us, True, True, True, True, *st.pos_ned_m, *st.vel_ned_m_s,
                             _yaw(st.q_ned_frd), *self._ref))  # fmt: skip
-        snap = server.last_snapshot  # the newest published state, if one was built
-        if (
-            snap is not None
-            and snap.t_s != self._snap_t
-            and (t_us >= due[RATES] or t_us >= due[ATT] or t_us >= due[LPOS])
-        ):
-            self._snap_t = snap.t_s
-            s_us = round(snap.t_s * 1e6)
-            if _take(due, RATES, t_us):
-                w(RATES, (s_us, s_us, *snap.omega_frd_rad_s))
-            if _take(due, ATT, t_us):
-                w(ATT, (s_us, s_us, *snap.q_ned_frd))
-            if _take(due, LPOS, t_us):
-                w(LPOS, (s_us, s_us, True, True, True, True, *snap.pos_ned_m, *snap.vel_ned_m_s,
-                         _yaw(snap.q_ned_frd), *self._ref))  # fmt: skip
-        c = v.commander
-        if t_us >= due[MOTORS] or t_us >= due[ATT_SP]:  # actuator_motors and the setpoints
-            ob = v.onboard
-            loops = c.armed and not (c.mode is Mode.OFFBOARD and isinstance(v.setpoint, _DIRECT))
-            thrust = (0.0, 0.0, -ob.thrust_norm) if loops else _NAN3
-            if _take(due, MOTORS, t_us):  # and vehicle_rates_setpoint (the same interval)
-                if c.armed:
-                    lo, span = self._w_min, self._w_span
-                    w(MOTORS, (t_us, t_us, 0, *[(wi - lo) / span for wi in v.w_cmd], *_NAN8))
-                else:
-                    w(MOTORS, (t_us, t_us, 0, *_NAN12))
-                w(RATES_SP, (t_us, *(ob.rate_sp if loops else _NAN3), *thrust, False))
-            if _take(due, ATT_SP, t_us):
-                qsp = ob.q_sp if loops and ob.q_sp is not None else _NAN4
-                w(ATT_SP, (t_us, ob.yaw_ff if loops else NAN, *qsp, *thrust, False))
+
+    def _published(self, snap, t_us: int) -> None:  # noqa: ANN001
+        """The newest published state (with its noise), if one was built since."""
+        due, w = self._due, self.writer.write
+        if snap is None or snap.t_s == self._snap_t:
+            return
+        if not (t_us >= due[RATES] or t_us >= due[ATT] or t_us >= due[LPOS]):
+            return
+        self._snap_t = snap.t_s
+        s_us = round(snap.t_s * 1e6)
+        if _take(due, RATES, t_us):
+            w(RATES, (s_us, s_us, *snap.omega_frd_rad_s))
+        if _take(due, ATT, t_us):
+            w(ATT, (s_us, s_us, *snap.q_ned_frd))
+        if _take(due, LPOS, t_us):
+            w(LPOS, (s_us, s_us, True, True, True, True, *snap.pos_ned_m, *snap.vel_ned_m_s,
+                     _yaw(snap.q_ned_frd), *self._ref))  # fmt: skip
+
+    def _actuators(self, v, t_us: int) -> None:  # noqa: ANN001
+        """actuator_motors and the setpoints the loops follow."""
+        due, w = self._due, self.writer.write
+        if not (t_us >= due[MOTORS] or t_us >= due[ATT_SP]):
+            return
+        c, ob = v.commander, v.onboard
+        loops = c.armed and not (c.mode is Mode.OFFBOARD and isinstance(v.setpoint, _DIRECT))
+        thrust = (0.0, 0.0, -ob.thrust_norm) if loops else _NAN3
+        if _take(due, MOTORS, t_us):  # and vehicle_rates_setpoint (the same interval)
+            if c.armed:
+                w(MOTORS, (t_us, t_us, 0, *motor_u_from_speed(v.w_cmd, self._scales), *_NAN8))
+            else:
+                w(MOTORS, (t_us, t_us, 0, *_NAN12))
+            w(RATES_SP, (t_us, *(ob.rate_sp if loops else _NAN3), *thrust, False))
+        if _take(due, ATT_SP, t_us):
+            qsp = ob.q_sp if loops and ob.q_sp is not None else _NAN4
+            w(ATT_SP, (t_us, ob.yaw_ff if loops else NAN, *qsp, *thrust, False))
+
+    def _vehicle_status(self, v, server, t_us: int) -> None:  # noqa: ANN001
+        """vehicle_status on a change of arming, mode or failsafe, else once a second."""
+        c, due = v.commander, self._due
         status = (c.armed, c.mode, c.failsafe)
-        if status != self._status or t_us >= due[STATUS]:
-            due[STATUS] = t_us + INTERVAL_US[STATUS]  # on change, else once a second
-            if c.armed and not v.landed and self._takeoff_us == 0:
-                self._takeoff_us = t_us
-            self._status = status
-            w(STATUS, (
-                t_us, round(c.armed_at_t * 1e6) if c.armed else 0, self._takeoff_us,
-                ARMING_STATE_ARMED if c.armed else ARMING_STATE_DISARMED,
-                NAV_STATE[c.mode], c.failsafe, 2, 1, 1,
-                c.armed or c.arming_denial(t_s, v.landed) is None,
-            ))  # fmt: skip
-            self._log_param_changes(server)
-        if server.log_texts:  # STATUSTEXTs as logged strings
-            for severity, text in server.drain_log_texts():
-                self.writer.write_raw(logged_string(severity, t_us, text))
+        if status == self._status and t_us < due[STATUS]:
+            return
+        due[STATUS] = t_us + INTERVAL_US[STATUS]
+        if c.armed and not v.landed and self._takeoff_us == 0:
+            self._takeoff_us = t_us
+        self._status = status
+        self.writer.write(STATUS, (
+            t_us, round(c.armed_at_t * 1e6) if c.armed else 0, self._takeoff_us,
+            ARMING_STATE_ARMED if c.armed else ARMING_STATE_DISARMED,
+            NAV_STATE[c.mode], c.failsafe, 2, 1, 1,
+            c.armed or c.arming_denial(v.t_s, v.landed) is None,
+        ))  # fmt: skip
+        self._log_param_changes(server)
 
     def _log_param_changes(self, server) -> None:  # noqa: ANN001
         """A parameter changed since the last check is logged again."""
