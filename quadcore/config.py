@@ -181,37 +181,49 @@ def _convert(value: Any, tp: Any, meta: Mapping[str, Any], source: str, key: str
     if dataclasses.is_dataclass(tp):
         return from_mapping(value, tp, source, key + ".")
     if origin is tuple:
-        (item_tp, _ellipsis) = typing.get_args(tp)
-        if not isinstance(value, list):
-            raise ConfigError(f"{source}: key '{key}' must be a list, got {type(value).__name__}")
-        if meta.get("length") is not None and len(value) != meta["length"]:
-            raise ConfigError(f"{source}: key '{key}' must have {meta['length']} entries")
-        return tuple(_convert(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
+        return _convert_tuple(value, tp, meta, source, key)
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: key '{key}' must be true or false, got {value!r}")
         return value
     if tp in (float, int):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(
-                f"{source}: key '{key}' must be a number, got {type(value).__name__} {value!r}"
-            )
-        if tp is int and not isinstance(value, int):
-            raise ConfigError(f"{source}: key '{key}' must be an integer, got {value!r}")
-        if not math.isfinite(value):
-            raise ConfigError(f"{source}: key '{key}' must be finite, got {value!r}")
-        _check_range(float(value), meta, source, key)
-        return tp(value)
+        return _convert_number(value, tp, meta, source, key)
     if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{source}: key '{key}' must be a string, got {value!r}")
-        choices = meta.get("choices")
-        if choices and value not in choices:
-            raise ConfigError(
-                f"{source}: key '{key}' must be one of {', '.join(choices)}, got {value!r}"
-            )
-        return value
+        return _convert_str(value, meta, source, key)
     raise TypeError(f"unsupported config field type {tp!r} for {key}")  # schema bug
+
+
+def _convert_tuple(value: Any, tp: Any, meta: Mapping[str, Any], source: str, key: str) -> tuple:
+    (item_tp, _ellipsis) = typing.get_args(tp)
+    if not isinstance(value, list):
+        raise ConfigError(f"{source}: key '{key}' must be a list, got {type(value).__name__}")
+    if meta.get("length") is not None and len(value) != meta["length"]:
+        raise ConfigError(f"{source}: key '{key}' must have {meta['length']} entries")
+    return tuple(_convert(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
+
+
+def _convert_number(value: Any, tp: type, meta: Mapping[str, Any], source: str, key: str) -> Any:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(
+            f"{source}: key '{key}' must be a number, got {type(value).__name__} {value!r}"
+        )
+    if tp is int and not isinstance(value, int):
+        raise ConfigError(f"{source}: key '{key}' must be an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{source}: key '{key}' must be finite, got {value!r}")
+    _check_range(float(value), meta, source, key)
+    return tp(value)
+
+
+def _convert_str(value: Any, meta: Mapping[str, Any], source: str, key: str) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(f"{source}: key '{key}' must be a string, got {value!r}")
+    choices = meta.get("choices")
+    if choices and value not in choices:
+        raise ConfigError(
+            f"{source}: key '{key}' must be one of {', '.join(choices)}, got {value!r}"
+        )
+    return value
 
 
 def _check_range(value: float, meta: Mapping[str, Any], source: str, key: str) -> None:

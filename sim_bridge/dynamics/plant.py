@@ -75,6 +75,11 @@ class QuadrotorPlant:
             return [*dx, 0.0, 0.0, 0.0, 0.0]
         return [*dx, *(Km * (c - w) for c, w in zip(w_cmd, x[13:17], strict=True))]  # eq 5
 
+    # long: RK4's four stages of the 13 rigid-body states written out with local
+    # variables (about 165 lines), the hot loop of every simulation: 34 us per step
+    # against 95 us for RK4 over four derivative() calls (best of 5 x 2000 on this
+    # 2-core VM, loaded, 2026-12-17); tests/unit/test_fast_paths.py checks it gives
+    # the same floats as derivative() + RK4
     def step(
         self,
         x: Sequence[float],
