@@ -68,70 +68,106 @@ EXTREMES = (math.nan, math.inf, -math.inf, F32_MAX, -F32_MAX, 1e7, -1e7, 1e-45, 
 
 
 # ---------------------------------------------------------------- mutations
-def mutated_telemetry(rng: random.Random, mav: M.MAVLink, now_usec: int) -> bytes:
-    """One valid (CRC-correct) frame from ``mav`` (1/1) of a message offboard
-    parses, with some fields extreme; times relative to the vehicle's ``now_usec``."""
+class _Draw:
+    """The random field values of one mutated frame (times relative to ``now_usec``)."""
 
-    def f(nominal: float) -> float:
+    def __init__(self, rng: random.Random, now_usec: int) -> None:
+        self.rng, self.now = rng, now_usec
+
+    def f(self, nominal: float) -> float:
+        rng = self.rng
         return rng.choice(EXTREMES) if rng.random() < 0.35 else nominal
 
-    def t_us() -> int:
+    def t_us(self) -> int:
+        rng, now_usec = self.rng, self.now
         return rng.choice((
             now_usec, now_usec + 1, max(0, now_usec - 1), max(0, now_usec - 2_000_000),
             now_usec + 10**9, 0, 2**64 - 1, rng.randrange(2**64),
         ))  # fmt: skip
 
-    kind = rng.choices(
-        ("odometry", "actuator", "esc", "heartbeat", "ack", "timesync", "param", "ext", "text"),
-        (30, 12, 5, 4, 10, 10, 10, 5, 8),
-    )[0]
-    if kind == "odometry":
-        # 0..3 of the 13 numbers extreme (the others nominal), so that frames
-        # pass the early checks and reach the later ones
-        v = [0.0, 0.0, -2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        for i in rng.sample(range(13), rng.choice((0, 1, 1, 2, 3))):
-            v[i] = rng.choice((*EXTREMES, 1e5, -1e5, 999.0, 0.5, 2.0))
-        if rng.random() < 0.05:
-            v[3:7] = [0.0, 0.0, 0.0, 0.0]
-        msg = M.MAVLink_odometry_message(
-            t_us(), rng.choice((1, 1, 1, 1, 0, 12, 255)), rng.choice((12, 12, 1, 1, 0, 255)),
-            *v[:3], v[3:7], *v[7:], [math.nan] * 21, [math.nan] * 21, 0, 0, 0,
-        )  # fmt: skip
-    elif kind == "actuator":
-        msg = M.MAVLink_actuator_output_status_message(
-            t_us(), 0b1111, [f(5000.0) for _ in range(4)] + [0.0] * 28
-        )
-    elif kind == "esc":
-        msg = M.MAVLink_esc_telemetry_1_to_4_message(
-            [0] * 4, [0] * 4, [0] * 4, [rng.randrange(65536) for _ in range(4)], [0] * 4,
-            [0] * 4,
-        )  # fmt: skip
-    elif kind == "heartbeat":
-        msg = M.MAVLink_heartbeat_message(
-            rng.choice((2, 6, rng.randrange(256))), rng.choice((12, 3, 8, rng.randrange(256))),
-            rng.randrange(256), rng.choice((PX4_OFFBOARD_MODE, 0x03040000, rng.randrange(2**32))),
-            rng.randrange(256), 3,
-        )  # fmt: skip
-    elif kind == "ack":
-        msg = M.MAVLink_command_ack_message(
-            rng.choice((176, 400, 511, 512, rng.randrange(65536))), rng.randrange(256),
-            rng.randrange(256), rng.randrange(-(2**31), 2**31), 245, 191,
-        )  # fmt: skip
-    elif kind == "timesync":
-        big = rng.choice((0, 1, -1, 2**63 - 1, -(2**63), rng.randrange(-(2**63), 2**63)))
-        msg = M.MAVLink_timesync_message(rng.choice((0, big)), big)
-    elif kind == "param":
-        pid = rng.choice((b"MPC_THR_HOVER", b"MOT_THST_HOVER", b"\xff\xfeX", b""))
-        msg = M.MAVLink_param_value_message(
-            pid, rng.choice((*EXTREMES, 0.0, 1.0, 0.34, -0.34)), rng.randrange(256),
-            rng.randrange(65536), rng.randrange(65536),
-        )  # fmt: skip
-    elif kind == "ext":
-        msg = M.MAVLink_extended_sys_state_message(rng.randrange(256), rng.randrange(256))
-    else:
-        text = bytes(rng.randrange(256) for _ in range(rng.randrange(51)))
-        msg = M.MAVLink_statustext_message(rng.randrange(256), text, 0, 0)
-    return bytes(msg.pack(mav))
+
+def _odometry(d: _Draw):  # noqa: ANN202 (pymavlink messages, one builder per kind)
+    rng = d.rng
+    # 0..3 of the 13 numbers extreme (the others nominal), so that frames pass the
+    # early checks and reach the later ones
+    v = [0.0, 0.0, -2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    for i in rng.sample(range(13), rng.choice((0, 1, 1, 2, 3))):
+        v[i] = rng.choice((*EXTREMES, 1e5, -1e5, 999.0, 0.5, 2.0))
+    if rng.random() < 0.05:
+        v[3:7] = [0.0, 0.0, 0.0, 0.0]
+    return M.MAVLink_odometry_message(
+        d.t_us(), rng.choice((1, 1, 1, 1, 0, 12, 255)), rng.choice((12, 12, 1, 1, 0, 255)),
+        *v[:3], v[3:7], *v[7:], [math.nan] * 21, [math.nan] * 21, 0, 0, 0,
+    )  # fmt: skip
+
+
+def _actuator(d: _Draw):  # noqa: ANN202
+    return M.MAVLink_actuator_output_status_message(
+        d.t_us(), 0b1111, [d.f(5000.0) for _ in range(4)] + [0.0] * 28
+    )
+
+
+def _esc(d: _Draw):  # noqa: ANN202
+    return M.MAVLink_esc_telemetry_1_to_4_message(
+        [0] * 4, [0] * 4, [0] * 4, [d.rng.randrange(65536) for _ in range(4)], [0] * 4, [0] * 4,
+    )  # fmt: skip
+
+
+def _heartbeat(d: _Draw):  # noqa: ANN202
+    rng = d.rng
+    return M.MAVLink_heartbeat_message(
+        rng.choice((2, 6, rng.randrange(256))), rng.choice((12, 3, 8, rng.randrange(256))),
+        rng.randrange(256), rng.choice((PX4_OFFBOARD_MODE, 0x03040000, rng.randrange(2**32))),
+        rng.randrange(256), 3,
+    )  # fmt: skip
+
+
+def _ack(d: _Draw):  # noqa: ANN202
+    rng = d.rng
+    return M.MAVLink_command_ack_message(
+        rng.choice((176, 400, 511, 512, rng.randrange(65536))), rng.randrange(256),
+        rng.randrange(256), rng.randrange(-(2**31), 2**31), 245, 191,
+    )  # fmt: skip
+
+
+def _timesync(d: _Draw):  # noqa: ANN202
+    rng = d.rng
+    big = rng.choice((0, 1, -1, 2**63 - 1, -(2**63), rng.randrange(-(2**63), 2**63)))
+    return M.MAVLink_timesync_message(rng.choice((0, big)), big)
+
+
+def _param(d: _Draw):  # noqa: ANN202
+    rng = d.rng
+    pid = rng.choice((b"MPC_THR_HOVER", b"MOT_THST_HOVER", b"\xff\xfeX", b""))
+    return M.MAVLink_param_value_message(
+        pid, rng.choice((*EXTREMES, 0.0, 1.0, 0.34, -0.34)), rng.randrange(256),
+        rng.randrange(65536), rng.randrange(65536),
+    )  # fmt: skip
+
+
+def _ext(d: _Draw):  # noqa: ANN202
+    return M.MAVLink_extended_sys_state_message(d.rng.randrange(256), d.rng.randrange(256))
+
+
+def _text(d: _Draw):  # noqa: ANN202
+    rng = d.rng
+    text = bytes(rng.randrange(256) for _ in range(rng.randrange(51)))
+    return M.MAVLink_statustext_message(rng.randrange(256), text, 0, 0)
+
+
+# kind: (builder, weight)
+MUTATIONS = {
+    "odometry": (_odometry, 30), "actuator": (_actuator, 12), "esc": (_esc, 5),
+    "heartbeat": (_heartbeat, 4), "ack": (_ack, 10), "timesync": (_timesync, 10),
+    "param": (_param, 10), "ext": (_ext, 5), "text": (_text, 8),
+}  # fmt: skip
+
+
+def mutated_telemetry(rng: random.Random, mav: M.MAVLink, now_usec: int) -> bytes:
+    """One valid (CRC-correct) frame from ``mav`` (1/1) of a message offboard
+    parses, with some fields extreme; times relative to the vehicle's ``now_usec``."""
+    kind = rng.choices(tuple(MUTATIONS), tuple(w for _b, w in MUTATIONS.values()))[0]
+    return bytes(MUTATIONS[kind][0](_Draw(rng, now_usec)).pack(mav))
 
 
 # ---------------------------------------------------------------- scripted vehicle
@@ -275,6 +311,138 @@ def _sources(seed: int, n: int, rng: random.Random):
             yield "mutated", (lambda now_us, mav=mav: mutated_telemetry(rng, mav, now_us))
 
 
+class _FuzzRun:
+    """One run: episodes of the app against the scripted vehicle, hostile datagrams
+    mixed into the vehicle's own, the invariants checked after every step."""
+
+    def __init__(self, seed: int, n_frames: int, frames_per_tick: int, signing: bool,
+                 max_episode_s: float) -> None:  # fmt: skip
+        cfg = load_offboard_config()
+        cfg = replace_nested(cfg, "vehicle", "external")
+        self.cfg = dataclasses.replace(
+            cfg, log=dataclasses.replace(cfg.log, tlog=False, figures=False)
+        )
+        self.seed, self.signing, self.per_tick = seed, signing, frames_per_tick
+        self.max_episode_s = max_episode_s
+        self.rng = random.Random(seed)
+        self.clock = FakeClock(0.0)
+        self.src = _sources(seed, n_frames, self.rng)
+        self.episodes: Counter = Counter()
+        self.kinds: Counter = Counter()
+        self.failures: list[dict] = []
+        self.flight_ticks = self.setpoints = self.signing_rejected = self.injected = 0
+        self.last_label = ""
+        self.exhausted = False
+        self._new_episode()
+
+    def _new_episode(self) -> None:
+        self.app, _app_end, self.veh_end, self.vehicle = _new_app(self.cfg, self.clock,
+                                                                  self.signing)  # fmt: skip
+        self.t_episode0, self.k, self.seen = self.clock.now_s(), 0, 0
+        self.genuine = 0  # frames of the scripted vehicle in this episode
+
+    def run(self) -> dict:
+        wall0 = time.perf_counter()
+        while not self.exhausted or not self.app.session.done:
+            if not self._step():
+                break
+        if not self.app.session.done:
+            self.episodes["unfinished_at_end"] += 1
+        return self._result(time.perf_counter() - wall0)
+
+    def _step(self) -> bool:
+        """One tick; False when the run ends (a finding, or the frames are used up)."""
+        app, t = self.app, self.clock.now_s()
+        batch = self._vehicle_batch(t)
+        self.genuine += len(batch)
+        self._inject(batch, t)
+        for data in batch:
+            self.veh_end.send(data)
+        try:
+            app.pump.receive()  # the real-time loop's steps, on a fake clock
+            app.pump.poll_session()
+            if app.session.streaming:
+                app.tick(self.k, t, t)
+                self.flight_ticks += app.session.phase is Phase.FLY
+        except Exception:  # noqa: BLE001 - the finding
+            return self._fail(t, traceback.format_exc())
+        problem = self._problem(t)
+        if problem is not None:
+            return self._fail(t, problem)
+        self.k += 1
+        self.clock.advance(app.period_s)
+        return self._episode_end(t) if app.session.done else True
+
+    def _vehicle_batch(self, t: float) -> list[bytes]:
+        """The vehicle's telemetry and its answers to what the app sent."""
+        v, k = self.vehicle, self.k
+        batch = v.telemetry(t, k) if self.app.session.streaming or k % 25 == 0 else []
+        for data in self.veh_end.recv_all():
+            batch += v.handle(data[0], t)
+        return batch
+
+    def _inject(self, batch: list[bytes], t: float) -> None:
+        """Hostile datagrams at random places among the vehicle's."""
+        for _ in range(self.per_tick if not self.exhausted else 0):
+            try:
+                label, item = next(self.src)
+            except StopIteration:
+                self.exhausted = True
+                return
+            data = item(int(round(t * 1e6))) if callable(item) else item
+            batch.insert(self.rng.randrange(len(batch) + 1), data)
+            self.kinds[label] += 1
+            self.injected += 1
+            self.last_label = label
+
+    def _problem(self, t: float) -> str | None:
+        app = self.app
+        problem, self.seen = _check(app, self.seen)
+        if problem is None and self.signing and app.codec.decoded > self.genuine:
+            problem = f"{app.codec.decoded - self.genuine} injected frames accepted with signing on"
+        if problem is None and self.vehicle.bad_setpoints:
+            problem = self.vehicle.bad_setpoints[0]
+        if problem is None and t - self.t_episode0 > self.max_episode_s:
+            phase = app.session.phase
+            problem = f"episode not finished after {self.max_episode_s} s (phase {phase})"
+        return problem
+
+    def _fail(self, t: float, error: str) -> bool:
+        self.failures.append({"t": t, "last": self.last_label, "error": error})
+        return False
+
+    def _episode_end(self, t: float) -> bool:
+        """Tally the ended episode; a new one unless the run is over."""
+        s = self.app.session
+        self.episodes[s.exit_code.name] += 1
+        self.setpoints += self.vehicle.setpoints
+        st = self.app.codec.statistics().get("signing")
+        if st:
+            self.signing_rejected += st["rejected"]
+        if self.signing and s.exit_code is not ExitCode.OK:
+            return self._fail(t, f"signed episode ended: {s.exit_reason}")
+        if self.exhausted:
+            return False
+        self._new_episode()
+        return True
+
+    def _result(self, wall_s: float) -> dict:
+        return {
+            "ok": not self.failures,
+            "seed": self.seed,
+            "signing": self.signing,
+            "frames": self.injected,
+            "kinds": dict(self.kinds),
+            "episodes": dict(self.episodes),
+            "flight_ticks": self.flight_ticks,
+            "setpoints_at_vehicle": self.setpoints + self.vehicle.setpoints,
+            "signing_rejected": self.signing_rejected,
+            "fake_time_s": self.clock.now_s(),
+            "wall_s": wall_s,
+            "failures": self.failures[:5],
+        }
+
+
 def run_inprocess_fuzz(
     seed: int = 1,
     n_frames: int = 20_000,
@@ -282,100 +450,9 @@ def run_inprocess_fuzz(
     signing: bool = False,
     max_episode_s: float = 60.0,
 ) -> dict:
-    cfg = load_offboard_config()
-    cfg = replace_nested(cfg, "vehicle", "external")
-    cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, tlog=False, figures=False))
-    rng = random.Random(seed)
-    clock = FakeClock(0.0)
-    app, app_end, veh_end, vehicle = _new_app(cfg, clock, signing)
-    period = app.period_s
-    t_episode0 = 0.0
-    k = 0
-    seen = 0
-    episodes: Counter = Counter()
-    kinds: Counter = Counter()
-    failures: list[dict] = []
-    flight_ticks = 0
-    setpoints = 0
-    signing_rejected = 0
-    genuine = 0  # frames of the scripted vehicle in this episode
-    wall0 = time.perf_counter()
-    src = _sources(seed, n_frames, rng)
-    injected = 0
-    last_label = ""
-    exhausted = False
-    while not exhausted or not app.session.done:
-        t = clock.now_s()
-        # the vehicle's telemetry and answers, with hostile datagrams mixed in
-        batch = vehicle.telemetry(t, k) if app.session.streaming or k % 25 == 0 else []
-        for data in veh_end.recv_all():
-            batch += vehicle.handle(data[0], t)
-        genuine += len(batch)
-        for _ in range(frames_per_tick if not exhausted else 0):
-            try:
-                label, item = next(src)
-            except StopIteration:
-                exhausted = True
-                break
-            data = item(int(round(t * 1e6))) if callable(item) else item
-            batch.insert(rng.randrange(len(batch) + 1), data)
-            kinds[label] += 1
-            injected += 1
-            last_label = label
-        for data in batch:
-            veh_end.send(data)
-        try:
-            app.pump.receive()  # the real-time loop's steps, on a fake clock
-            app.pump.poll_session()
-            if app.session.streaming:
-                app.tick(k, t, t)
-                if app.session.phase is Phase.FLY:
-                    flight_ticks += 1
-        except Exception:  # noqa: BLE001 - the finding
-            failures.append({"t": t, "last": last_label, "error": traceback.format_exc()})
-            break
-        problem, seen = _check(app, seen)
-        if problem is None and signing and app.codec.decoded > genuine:
-            problem = f"{app.codec.decoded - genuine} injected frames accepted with signing on"
-        if problem is None and vehicle.bad_setpoints:
-            problem = vehicle.bad_setpoints[0]
-        if problem is None and t - t_episode0 > max_episode_s:
-            problem = f"episode not finished after {max_episode_s} s (phase {app.session.phase})"
-        if problem is not None:
-            failures.append({"t": t, "last": last_label, "error": problem})
-            break
-        k += 1
-        clock.advance(period)
-        if app.session.done:
-            episodes[app.session.exit_code.name] += 1
-            setpoints += vehicle.setpoints
-            st = app.codec.statistics().get("signing")
-            if st:
-                signing_rejected += st["rejected"]
-            if signing and app.session.exit_code is not ExitCode.OK:
-                why = f"signed episode ended: {app.session.exit_reason}"
-                failures.append({"t": t, "last": last_label, "error": why})
-                break
-            if exhausted:
-                break
-            app, app_end, veh_end, vehicle = _new_app(cfg, clock, signing)
-            t_episode0, k, seen, genuine = clock.now_s(), 0, 0, 0
-    if not app.session.done:
-        episodes["unfinished_at_end"] += 1
-    return {
-        "ok": not failures,
-        "seed": seed,
-        "signing": signing,
-        "frames": injected,
-        "kinds": dict(kinds),
-        "episodes": dict(episodes),
-        "flight_ticks": flight_ticks,
-        "setpoints_at_vehicle": setpoints + vehicle.setpoints,
-        "signing_rejected": signing_rejected,
-        "fake_time_s": clock.now_s(),
-        "wall_s": time.perf_counter() - wall0,
-        "failures": failures[:5],
-    }
+    """The run of the module docstring; its summary (``ok``, episodes by exit code,
+    frames by kind, failures with the frame that caused them)."""
+    return _FuzzRun(seed, n_frames, frames_per_tick, signing, max_episode_s).run()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -531,7 +531,7 @@ def list_catalogue(mutants: list[Mutant]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m tools.mutants", description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", metavar="NAME", help="run only these mutants")
     ap.add_argument(
@@ -552,7 +552,11 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     ap.add_argument("--out", default="runs/mutants", help="folder of the JSON report")
     ap.add_argument("--doc", metavar="PATH", help="write the Markdown table into PATH")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _selected(args: argparse.Namespace) -> list[Mutant] | int:
+    """The mutants to run, or an exit code (the list printed, a usage or catalogue error)."""
     if args.jobs < 1:
         print("--jobs must be at least 1", file=sys.stderr)
         return 2
@@ -571,70 +575,72 @@ def main(argv: list[str] | None = None) -> int:
     if problems:
         print("catalogue errors:", *problems, sep="\n  ", file=sys.stderr)
         return 2
-    t_start = time.monotonic()
-    files = tracked_files()
-    jobs = min(args.jobs, len(mutants))
-    signal.signal(signal.SIGTERM, _sigterm)
-    with tempfile.TemporaryDirectory(prefix="mutants-", ignore_cleanup_errors=True) as tmp:
-        runners = []
+    return mutants
+
+
+def _baseline(runners: list[PytestRunner], mutants: list[Mutant]) -> float | None:
+    """The copies import their own code and pass the hint files unmutated: the
+    baseline's seconds, else None (said why)."""
+    for r in runners:
+        why = r.check_imports()
+        if why:
+            print(f"the copy does not import its own code: {why}", file=sys.stderr)
+            return None
+    hints = sorted({h for m in mutants for h in m.hints})
+    print(f"baseline: the unmutated copy on {len(hints)} hint files ...", flush=True)
+    rc, first, baseline_s = runners[0].run(hints)
+    if rc != 0:
+        print(
+            f"baseline FAILED (pytest exit {rc}): {first}\n"
+            "the unmutated tree does not pass the hint files; fix that first",
+            file=sys.stderr,
+        )
+        return None
+    print(f"baseline passed in {baseline_s:.1f} s; {len(mutants)} mutants, {len(runners)} jobs")
+    return baseline_s
+
+
+def _run_mutants(
+    runners: list[PytestRunner], mutants: list[Mutant], no_hints: bool
+) -> list[Verdict] | None:
+    """Every mutant on the first free copy; None if interrupted (Ctrl-C, SIGTERM)."""
+    free: queue.Queue[PytestRunner] = queue.Queue()
+    for r in runners:
+        free.put(r)
+    lock = threading.Lock()
+    stopping = threading.Event()
+
+    def work(m: Mutant) -> Verdict | None:
+        if stopping.is_set():
+            return None
+        runner = free.get()
         try:
-            for i in range(jobs):
-                copy = Path(tmp) / f"copy{i}"
-                make_copy(copy, files)
-                runners.append(PytestRunner(copy, args.with_oracles, not args.no_zygote))
-            for r in runners:
-                why = r.check_imports()
-                if why:
-                    print(f"the copy does not import its own code: {why}", file=sys.stderr)
-                    return 2
-            hints = sorted({h for m in mutants for h in m.hints})
-            print(f"baseline: the unmutated copy on {len(hints)} hint files ...", flush=True)
-            rc, first, baseline_s = runners[0].run(hints)
-            if rc != 0:
-                print(
-                    f"baseline FAILED (pytest exit {rc}): {first}\n"
-                    "the unmutated tree does not pass the hint files; fix that first",
-                    file=sys.stderr,
-                )
-                return 2
-            print(f"baseline passed in {baseline_s:.1f} s; {len(mutants)} mutants, {jobs} jobs")
-            free: queue.Queue[PytestRunner] = queue.Queue()
-            for r in runners:
-                free.put(r)
-            lock = threading.Lock()
-            stopping = threading.Event()
-
-            def work(m: Mutant) -> Verdict | None:
-                if stopping.is_set():
-                    return None
-                runner = free.get()
-                try:
-                    v = run_mutant(m, runner, args.no_hints)
-                finally:
-                    free.put(runner)
-                if stopping.is_set():
-                    return None  # its runs were cut short: no verdict
-                with lock:
-                    tag = "killed  " if v.killed else "SURVIVED"
-                    print(f"  {tag} {v.name:34s} {v.seconds:6.1f} s  {v.first_failure}", flush=True)
-                return v
-
-            pool = concurrent.futures.ThreadPoolExecutor(jobs)
-            try:
-                verdicts = list(pool.map(work, mutants))
-            except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (below): stop the runs in progress
-                stopping.set()
-                for r in runners:
-                    r.stop()
-                pool.shutdown(wait=True, cancel_futures=True)
-                print("interrupted: no report written", file=sys.stderr)
-                return 130
-            pool.shutdown()
+            v = run_mutant(m, runner, no_hints)
         finally:
-            for r in runners:
-                r.stop()
-                r.close()
-    total_s = time.monotonic() - t_start
+            free.put(runner)
+        if stopping.is_set():
+            return None  # its runs were cut short: no verdict
+        with lock:
+            tag = "killed  " if v.killed else "SURVIVED"
+            print(f"  {tag} {v.name:34s} {v.seconds:6.1f} s  {v.first_failure}", flush=True)
+        return v
+
+    pool = concurrent.futures.ThreadPoolExecutor(len(runners))
+    try:
+        verdicts = list(pool.map(work, mutants))
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (below): stop the runs in progress
+        stopping.set()
+        for r in runners:
+            r.stop()
+        pool.shutdown(wait=True, cancel_futures=True)
+        return None
+    pool.shutdown()
+    return verdicts
+
+
+def _report(args: argparse.Namespace, argv: list[str] | None, verdicts: list[Verdict],
+            jobs: int, baseline_s: float, total_s: float) -> int:  # fmt: skip
+    """Print the table, write the JSON report (and the doc table); the exit code."""
     print()
     print(format_table(verdicts))
     survived = [v for v in verdicts if not v.killed]
@@ -643,11 +649,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(verdicts)} mutants in {total_s:.0f} s"
     )
     given = sys.argv[1:] if argv is None else argv
-    command = " ".join(["python -m tools.mutants", *given])
     report = {
         "date": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
         "machine": machine(),
-        "command": command,
+        "command": " ".join(["python -m tools.mutants", *given]),
         "jobs": jobs,
         "copy_oracles_deselected": not args.with_oracles,
         "baseline_s": round(baseline_s, 1),
@@ -664,6 +669,36 @@ def main(argv: list[str] | None = None) -> int:
         write_doc(Path(args.doc), report)
         print(f"table written into {args.doc}")
     return 1 if survived else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    mutants = _selected(args)
+    if isinstance(mutants, int):
+        return mutants
+    t_start = time.monotonic()
+    files = tracked_files()
+    jobs = min(args.jobs, len(mutants))
+    signal.signal(signal.SIGTERM, _sigterm)
+    with tempfile.TemporaryDirectory(prefix="mutants-", ignore_cleanup_errors=True) as tmp:
+        runners = []
+        try:
+            for i in range(jobs):
+                copy = Path(tmp) / f"copy{i}"
+                make_copy(copy, files)
+                runners.append(PytestRunner(copy, args.with_oracles, not args.no_zygote))
+            baseline_s = _baseline(runners, mutants)
+            if baseline_s is None:
+                return 2
+            verdicts = _run_mutants(runners, mutants, args.no_hints)
+            if verdicts is None:
+                print("interrupted: no report written", file=sys.stderr)
+                return 130
+        finally:
+            for r in runners:
+                r.stop()
+                r.close()
+    return _report(args, argv, verdicts, jobs, baseline_s, time.monotonic() - t_start)
 
 
 __all__ = ["CATALOGUE", "Edit", "Mutant", "check_catalogue", "main", "mutated_texts"]

@@ -374,14 +374,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sweep: bad spec: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("runs/sweeps") / sweep.spec.name
-    for pair in args.heatmap or []:
-        names = tuple(pair.split(","))
-        if len(names) != 2 or any(n not in PARAMETERS for n in names):
-            print(f"sweep: --heatmap {pair}: give two of {', '.join(PARAMETERS)}", file=sys.stderr)
-            return 2
-        summ = sweep.spec.summary
-        summ = dataclasses.replace(summ, heatmaps=(*heatmap_defaults(sweep), names))
-        sweep = dataclasses.replace(sweep, spec=dataclasses.replace(sweep.spec, summary=summ))
+    sweep = _with_heatmaps(sweep, args.heatmap or [])
+    if sweep is None:
+        return 2
     if args.replay is not None:
         return _main_replay(sweep, args, out)
     try:
@@ -407,6 +402,19 @@ def main(argv: list[str] | None = None) -> int:
         md = write_summary(sweep, out)
         print(f"sweep: summary {md}", flush=True)
     return 0
+
+
+def _with_heatmaps(sweep: Sweep, pairs: list[str]) -> Sweep | None:
+    """``sweep`` with the --heatmap A,B pairs added to its summary (None: a bad pair)."""
+    for pair in pairs:
+        names = tuple(pair.split(","))
+        if len(names) != 2 or any(n not in PARAMETERS for n in names):
+            print(f"sweep: --heatmap {pair}: give two of {', '.join(PARAMETERS)}", file=sys.stderr)
+            return None
+        summ = sweep.spec.summary
+        summ = dataclasses.replace(summ, heatmaps=(*heatmap_defaults(sweep), names))
+        sweep = dataclasses.replace(sweep, spec=dataclasses.replace(sweep.spec, summary=summ))
+    return sweep
 
 
 def _main_run(sweep: Sweep, args: argparse.Namespace, out: Path) -> int:
