@@ -154,7 +154,7 @@ class VehicleULog:
         t_us = round(v.t_s * 1e6)
         if self._params is None:
             self._start(v, server)
-        self.writer.write(TRUTH, (t_us, *v.x[:17], *v.w_cmd, *v.dist))
+        self.writer.write(TRUTH, (t_us, *v.x, *v.w_cmd, *v.dist))  # the 17 plant states
         self._groundtruth(v, t_us)
         self._published(server.last_snapshot, t_us)
         self._actuators(v, t_us)

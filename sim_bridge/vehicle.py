@@ -17,7 +17,7 @@ from quadcore.scenario import ScenarioSpec
 from sim_bridge.config import FcSpec
 from sim_bridge.disturbances import Disturbances
 from sim_bridge.dynamics.ground import GroundedPlant
-from sim_bridge.dynamics.plant import QuadrotorPlant
+from sim_bridge.dynamics.plant import OMEGA, POS, QUAT, ROTORS, VEL, QuadrotorPlant
 from sim_bridge.fc.commander import Commander, FcParams
 from sim_bridge.fc.loops import StateNed, yaw_of
 from sim_bridge.fc.modes import Mode
@@ -100,9 +100,9 @@ class Vehicle:
             self.setpoint = AttitudeSetpoint(st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0)
             self.commander.on_setpoint(0.0)
         self.setpoint_stats = SetpointStats()
-        self.w_cmd: tuple[float, ...] = tuple(self.x[13:17])
+        self.w_cmd: tuple[float, ...] = tuple(self.x[ROTORS])
         self.dist: tuple[float, ...] = (0.0,) * 6
-        self._vel_prev = tuple(self.x[3:6])  # velocity one physics step ago (for accel)
+        self._vel_prev = tuple(self.x[VEL])  # velocity one physics step ago (for accel)
         # the inputs of the step last integrated: (state at its start, [(time into the
         # step, rotor command)], disturbance), for apply_within_last_step
         self._last_step: tuple | None = None
@@ -120,24 +120,27 @@ class Vehicle:
         if self._state_k == self.k:
             return self._state
         x = self.x
-        w, qx, qy, qz = x[6], x[7], x[8], x[9]
+        pos, vel, om = x[POS], x[VEL], x[OMEGA]
+        w, qx, qy, qz = x[QUAT]
         s = _SQRT_HALF
         # q_ned_frd = Q_NED_ENU (x) q_enu_flu (x) Q_FLU_FRD, expanded (same as
         # quadcore.rotations.q_enu_flu_to_ned_frd up to the sign; unit as the plant keeps q)
         q = (s * (w + qz), s * (qx + qy), s * (qx - qy), s * (w - qz))
         if q[0] < 0.0:
             q = (-q[0], -q[1], -q[2], -q[3])
-        self._state = StateNed((x[1], x[0], -x[2]), (x[4], x[3], -x[5]), q, (x[10], -x[11], -x[12]))
+        self._state = StateNed(
+            (pos[1], pos[0], -pos[2]), (vel[1], vel[0], -vel[2]), q, (om[0], -om[1], -om[2])
+        )
         self._state_k = self.k
         return self._state
 
     def snapshot(self) -> Snapshot:
         s = self.state_ned()
-        x, vp, inv_dt = self.x, self._vel_prev, 1.0 / self.dt
-        a_enu = ((x[3] - vp[0]) * inv_dt, (x[4] - vp[1]) * inv_dt, (x[5] - vp[2]) * inv_dt)
+        (vx, vy, vz), vp, inv_dt = self.x[VEL], self._vel_prev, 1.0 / self.dt
+        a_enu = ((vx - vp[0]) * inv_dt, (vy - vp[1]) * inv_dt, (vz - vp[2]) * inv_dt)
         # specific force = R^T (a - g) in FLU, then FRD
         sf_enu = (a_enu[0], a_enu[1], a_enu[2] + self.params.gravity_m_s2)
-        q_enu_flu = (self.x[6], self.x[7], self.x[8], self.x[9])
+        q_enu_flu = tuple(self.x[QUAT])
         sf_flu = quat_rotate(quat_conj(q_enu_flu), sf_enu)
         return Snapshot(
             self.t_s,
@@ -146,7 +149,7 @@ class Vehicle:
             s.q_ned_frd,
             s.omega_frd_rad_s,
             flu_to_frd(sf_flu),
-            tuple(self.x[13:17]),
+            tuple(self.x[ROTORS]),
         )
 
     @property
@@ -223,6 +226,6 @@ class Vehicle:
         x_next, self.on_ground = self.ground.step(x, self.w_cmd, self.dt, self.dist)
         if not math.isfinite(sum(x_next)):  # never happens with validated inputs
             raise FloatingPointError(f"non-finite plant state at t={self.t_s}")
-        self._vel_prev = (x[3], x[4], x[5])
+        self._vel_prev = tuple(x[VEL])
         self.x = x_next
         self.k += 1

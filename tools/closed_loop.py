@@ -46,7 +46,7 @@ from quadcore.airframe import VehicleParams
 from quadcore.rotations import euler_from_quat
 from quadcore.scenario import ScenarioSpec, control_period
 from sim_bridge.disturbances import Disturbances
-from sim_bridge.dynamics.plant import QuadrotorPlant
+from sim_bridge.dynamics.plant import OMEGA, POS, QUAT, ROTORS, VEL, QuadrotorPlant, Z
 
 DIVERGED_ERROR_M = 20.0  # a run whose position error exceeds this is unstable
 DIVERGED_ROLL_RAD = 1.5  # ... or whose roll exceeds this
@@ -156,11 +156,11 @@ class RunSetup:
 def observe(x: list[float], plant: QuadrotorPlant) -> VehicleState:
     """Plant state -> the controller's view (perfect sensing)."""
     return VehicleState(
-        (x[0], x[1], x[2]),
-        (x[3], x[4], x[5]),
-        euler_from_quat((x[6], x[7], x[8], x[9])),
-        (x[10], x[11], x[12]),
-        plant.mixer.signed_speed_sum(x[13:17]),
+        tuple(x[POS]),
+        tuple(x[VEL]),
+        euler_from_quat(tuple(x[QUAT])),
+        tuple(x[OMEGA]),
+        plant.mixer.signed_speed_sum(x[ROTORS]),
     )
 
 
@@ -168,8 +168,8 @@ def initial_state(plant: QuadrotorPlant, scenario: ScenarioSpec) -> list[float]:
     ref0 = make_trajectory(scenario.reference).sample(0.0)
     x = plant.hover_state(ref0.pos_enu, ref0.yaw_rad)
     if scenario.start.condition == "landed":
-        x[2] = 0.0
-        x[13:17] = [0.0] * 4
+        x[Z] = 0.0
+        x[ROTORS] = [0.0] * 4
     return x
 
 
@@ -216,7 +216,7 @@ def run_closed_loop(
     if impairments.active:
         noise = noise_draws(impairments, n_ticks).tolist() if any(impairments.noise_std) else None
         acting = command_schedule(impairments, n_ticks, n_sub).tolist()
-        commands = {-1: tuple(x[13:17])}
+        commands = {-1: tuple(x[ROTORS])}
 
     rows: dict[str, list] = {
         k: [] for k in ("t", "pos", "vel", "eul", "om", "rp", "rv", "Uc", "Ua", "x1d", "w", "sat")
@@ -251,7 +251,7 @@ def run_closed_loop(
         rows["rp"].append(ref.pos_enu)
         rows["rv"].append(ref.vel_enu)
         rows["Uc"].append(out.U)
-        rows["Ua"].append(plant.mixer.forward(x[13:17]))
+        rows["Ua"].append(plant.mixer.forward(x[ROTORS]))
         rows["x1d"].append(out.x1d_rad)
         rows["w"].append(out.rotor_speeds_rad_s)
         rows["sat"].append(out.rotor_saturated)

@@ -32,7 +32,7 @@ from quadcore.airframe import VehicleParams
 from quadcore.rotations import enu_to_ned, flu_to_frd, q_enu_flu_to_ned_frd, quat_conj, quat_rotate
 from quadcore.scenario import ScenarioSpec
 from quadcore.wire.scales import WireScales, motor_speed_from_u
-from sim_bridge.dynamics.plant import QuadrotorPlant
+from sim_bridge.dynamics.plant import OMEGA, POS, QUAT, ROTORS, VEL, QuadrotorPlant
 from sim_bridge.fc.setpoints import SetpointStats, motors_from_hil_actuator_controls
 from sim_bridge.link.codec import Codec as VehicleCodec
 from tools.closed_loop import RunLog, run_closed_loop
@@ -56,16 +56,16 @@ class MavlinkEdges:
     def observe(self, x: list[float], plant: QuadrotorPlant, time_usec: int) -> VehicleState:
         M = self.vehicle_codec.mav
         # as sim_bridge/vehicle.py state_ned() and link/telemetry.py (ODOMETRY)
-        pos_ned = enu_to_ned((x[0], x[1], x[2]))
-        vel_ned = enu_to_ned((x[3], x[4], x[5]))
-        q_ned_frd = q_enu_flu_to_ned_frd((x[6], x[7], x[8], x[9]))
-        omega_frd = flu_to_frd((x[10], x[11], x[12]))
+        pos_ned = enu_to_ned(tuple(x[POS]))
+        vel_ned = enu_to_ned(tuple(x[VEL]))
+        q_ned_frd = q_enu_flu_to_ned_frd(tuple(x[QUAT]))
+        omega_frd = flu_to_frd(tuple(x[OMEGA]))
         v_frd = quat_rotate(quat_conj(q_ned_frd), vel_ned)
         nan21 = [math.nan] * 21
         odo = M.odometry_encode(
             time_usec, 1, 12, *pos_ned, list(q_ned_frd), *v_frd, *omega_frd, nan21, nan21, 0, 1, 100
         )
-        rpm = [w * 60.0 / (2.0 * math.pi) for w in x[13:17]]
+        rpm = [w * 60.0 / (2.0 * math.pi) for w in x[ROTORS]]
         aos = M.actuator_output_status_encode(time_usec, 15, rpm + [0.0] * 28)
         _t, w = decode_rotor_speeds(self._roundtrip_to_client(aos))
         sample = decode_odometry(self._roundtrip_to_client(odo), plant.mixer.signed_speed_sum(w))

@@ -903,8 +903,8 @@ CATALOGUE: tuple[Mutant, ...] = (
             E(ROT, "return (v[1], v[0], -v[2])", "return (v[0], v[1], -v[2])"),
             E(
                 VEH,
-                "StateNed((x[1], x[0], -x[2]), (x[4], x[3], -x[5]),",
-                "StateNed((x[0], x[1], -x[2]), (x[3], x[4], -x[5]),",
+                "(pos[1], pos[0], -pos[2]), (vel[1], vel[0], -vel[2]),",
+                "(pos[0], pos[1], -pos[2]), (vel[0], vel[1], -vel[2]),",
             ),
             E(
                 VEH,
@@ -920,7 +920,7 @@ CATALOGUE: tuple[Mutant, ...] = (
         "FLU -> FRD flips z only (a mirror, not a rotation)",
         (
             E(ROT, "return (v[0], -v[1], -v[2])", "return (v[0], v[1], -v[2])"),
-            E(VEH, "(x[10], -x[11], -x[12]))", "(x[10], x[11], -x[12]))"),
+            E(VEH, "(om[0], -om[1], -om[2])", "(om[0], om[1], -om[2])"),
             E(
                 ONBOARD,
                 "return (thrust_N_from_norm(thrust_norm, self.scales), tx, -ty, -tz)",

@@ -163,7 +163,7 @@ def robustness(vehicle: VehicleParams, controller_dir: Path, n_starts: int) -> l
     import random
 
     from quadcore.rotations import quat_from_euler
-    from sim_bridge.dynamics.plant import QuadrotorPlant
+    from sim_bridge.dynamics.plant import OMEGA, QUAT, VEL, QuadrotorPlant
 
     hover = load_scenario("configs/scenario/hover.yaml")
     paper = load_scenario("configs/scenario/paper_helix.yaml")
@@ -173,9 +173,9 @@ def robustness(vehicle: VehicleParams, controller_dir: Path, n_starts: int) -> l
         rng = random.Random(seed)
         u = rng.uniform
         x0 = plant.hover_state((u(-1, 1), u(-1, 1), 2.0 + u(-1, 1)))
-        x0[3:6] = [u(-0.5, 0.5) for _ in range(3)]
-        x0[6:10] = quat_from_euler(u(-0.3, 0.3), u(-0.3, 0.3), u(-0.3, 0.3))
-        x0[10:13] = [u(-1, 1) for _ in range(3)]
+        x0[VEL] = [u(-0.5, 0.5) for _ in range(3)]
+        x0[QUAT] = quat_from_euler(u(-0.3, 0.3), u(-0.3, 0.3), u(-0.3, 0.3))
+        x0[OMEGA] = [u(-1, 1) for _ in range(3)]
         starts.append(x0)
     rows = []
     for path in sorted(controller_dir.glob("*.yaml")):

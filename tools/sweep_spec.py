@@ -40,7 +40,7 @@ from quadcore.airframe import Inertia, VehicleParams
 from quadcore.config import ConfigError, load_config, resolve_path, spec
 from quadcore.rotations import euler_from_quat, quat_from_euler
 from quadcore.scenario import ScenarioSpec, load_scenario
-from sim_bridge.dynamics.plant import QuadrotorPlant
+from sim_bridge.dynamics.plant import OMEGA, POS, QUAT, VEL, QuadrotorPlant
 from tools.closed_loop import LoopImpairments, RunSetup, initial_state, loop_timing
 
 
@@ -306,12 +306,12 @@ def build_run(sweep: Sweep, run: int) -> tuple[RunSetup, dict[str, object]]:
         x = initial_state(QuadrotorPlant(true), sc)
         dirs = _unit_vectors(sweep, s)
         off = [v[n] * dirs[i] for i, n in enumerate(_INIT_GROUPS)]
-        x[0:3] = [a + b for a, b in zip(x[0:3], off[0], strict=True)]
-        x[3:6] = [a + b for a, b in zip(x[3:6], off[1], strict=True)]
+        x[POS] = [a + b for a, b in zip(x[POS], off[0], strict=True)]
+        x[VEL] = [a + b for a, b in zip(x[VEL], off[1], strict=True)]
         if v["init_att_error_rad"]:
-            eul = euler_from_quat(tuple(x[6:10]))
-            x[6:10] = quat_from_euler(*(a + b for a, b in zip(eul, off[2], strict=True)))
-        x[10:13] = [a + b for a, b in zip(x[10:13], off[3], strict=True)]
+            eul = euler_from_quat(tuple(x[QUAT]))
+            x[QUAT] = quat_from_euler(*(a + b for a, b in zip(eul, off[2], strict=True)))
+        x[OMEGA] = [a + b for a, b in zip(x[OMEGA], off[3], strict=True)]
         x0 = tuple(float(a) for a in x)
         for i, grp in enumerate(("pos", "vel", "att", "rate")):
             for j, ax in enumerate("xyz"):

@@ -12,7 +12,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from sim_bridge.dynamics.plant import ZERO_DIST, QuadrotorPlant
+from sim_bridge.dynamics.plant import (
+    OMEGA,
+    POS,
+    QUAT,
+    VX,
+    VY,
+    VZ,
+    ZERO_DIST,
+    QuadrotorPlant,
+    Z,
+    make_state,
+)
 
 GROUND_Z_M = 0.0
 
@@ -25,9 +36,10 @@ class GroundedPlant:
 
     def landed_state(self, x: Sequence[float], yaw_rad: float = 0.0) -> list[float]:
         """At rest on the ground below ``x``'s position, level, rotors stopped."""
-        q = (math.cos(0.5 * yaw_rad), 0.0, 0.0, math.sin(0.5 * yaw_rad))
+        east, north, _up = x[POS]
         w0 = self.plant.params.rotor_speed_min_rad_s
-        return [x[0], x[1], GROUND_Z_M, 0.0, 0.0, 0.0, *q, 0.0, 0.0, 0.0, w0, w0, w0, w0]
+        return make_state((east, north, GROUND_Z_M), (0.0, 0.0, 0.0), _level(yaw_rad),
+                          (0.0, 0.0, 0.0), (w0,) * 4)  # fmt: skip
 
     def step(
         self,
@@ -37,13 +49,18 @@ class GroundedPlant:
         dist: Sequence[float] = ZERO_DIST,
     ) -> tuple[list[float], bool]:
         out = self.plant.step(x, w_cmd, dt, dist)
-        if out[2] > GROUND_Z_M:
+        if out[Z] > GROUND_Z_M:
             return out, False
-        qw, qx, qy, qz = out[6], out[7], out[8], out[9]
+        qw, qx, qy, qz = out[QUAT]
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        out[2] = GROUND_Z_M
-        out[3] = out[4] = 0.0
-        out[5] = max(out[5], 0.0)
-        out[6], out[7], out[8], out[9] = math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)
-        out[10] = out[11] = out[12] = 0.0
-        return out, out[5] <= 0.0
+        out[Z] = GROUND_Z_M
+        out[VX] = out[VY] = 0.0
+        out[VZ] = max(out[VZ], 0.0)
+        out[QUAT] = _level(yaw)
+        out[OMEGA] = (0.0, 0.0, 0.0)
+        return out, out[VZ] <= 0.0
+
+
+def _level(yaw_rad: float) -> tuple[float, float, float, float]:
+    """q_enu_flu of a level attitude with this yaw."""
+    return (math.cos(0.5 * yaw_rad), 0.0, 0.0, math.sin(0.5 * yaw_rad))

@@ -30,6 +30,21 @@ from quadcore.rotations import quat_from_euler
 
 N_STATE = 17
 ZERO_DIST = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+# the layout of x (the table above), for every reader outside this module
+POS, VEL, QUAT, OMEGA, ROTORS = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
+Z, VX, VY, VZ = 2, 3, 4, 5  # height and velocity components (ground contact)
+RIGID = slice(0, 13)  # the rigid-body states (RK4 integrates them)
+
+
+def make_state(
+    pos_enu: Sequence[float],
+    vel_enu: Sequence[float],
+    q_enu_flu: Sequence[float],
+    omega_flu: Sequence[float],
+    rotor_rad_s: Sequence[float],
+) -> list[float]:
+    """A state vector from its parts (the layout above)."""
+    return [*pos_enu, *vel_enu, *q_enu_flu, *omega_flu, *rotor_rad_s]
 
 
 class QuadrotorPlant:
@@ -60,7 +75,7 @@ class QuadrotorPlant:
         """At rest at ``pos_enu``, level, rotors at the hover speed (eq 4, U1 = m g)."""
         w_h = self.params.hover_rotor_speed_rad_s
         q = quat_from_euler(0.0, 0.0, yaw_rad)
-        return [*pos_enu, 0.0, 0.0, 0.0, *q, 0.0, 0.0, 0.0, w_h, w_h, w_h, w_h]
+        return make_state(pos_enu, (0.0, 0.0, 0.0), q, (0.0, 0.0, 0.0), (w_h,) * 4)
 
     # ------------------------------------------------------------- dynamics
     def derivative(
