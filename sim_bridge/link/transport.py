@@ -12,7 +12,6 @@ from __future__ import annotations
 import socket
 
 from quadcore.io.sockets import wait_readable
-from quadcore.wire.datagram import frame_source
 
 Address = tuple[str, int]
 
@@ -48,32 +47,6 @@ class AnswerRateLimit:
             self.limited += 1
         self._src[src], self._total = (s, t), (g, t)
         return ok
-
-
-def prioritise(
-    items: list[tuple[bytes, Address]], owner: tuple[int, int] | None
-) -> list[tuple[bytes, Address]]:
-    """Processing order under load (pure): the OFFBOARD owner's datagrams first, then
-    the other sources round-robin (each source's own order kept), so that a flood from
-    one source cannot starve the others when the receive budget runs out."""
-    first: list[tuple[bytes, Address]] = []
-    groups: dict[object, list[tuple[bytes, Address]]] = {}
-    for it in items:
-        src = frame_source(it[0])
-        if owner is not None and src == owner:
-            first.append(it)
-        else:
-            groups.setdefault(src, []).append(it)
-    queues = list(groups.values())
-    i = 0
-    while queues:
-        q = queues[i % len(queues)]
-        first.append(q.pop(0))
-        if not q:
-            queues.remove(q)
-        else:
-            i += 1
-    return first
 
 
 class UdpTransport:

@@ -179,24 +179,6 @@ def test_codec_signing_verdict_once_per_frame_on_both_paths():
     assert c.decode(_frame(cmd)) == [] and c.signing.stats.unsigned_rejected == 1
 
 
-def test_prioritise_owner_first_then_sources_round_robin():
-    from quadcore.wire.datagram import frame_source
-    from sim_bridge.link.transport import prioritise
-
-    hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 4)
-    a = [(_frame(hb, sysid=66), ("x", i)) for i in range(5)]  # the flooder
-    b = [(_frame(hb, sysid=70), ("y", i)) for i in range(2)]
-    own = [(_frame(hb, sysid=255), ("o", i)) for i in range(2)]
-    junk = [(b"\x00\x01", ("j", 0))]
-    items = a[:3] + own[:1] + b + a[3:] + junk + own[1:]
-    out = prioritise(items, (255, 1))
-    assert out[:2] == own  # the owner first, in order
-    assert out[2:8] == [a[0], b[0], junk[0], a[1], b[1], a[2]]  # round-robin
-    assert sorted(out, key=id) == sorted(items, key=id)  # nothing lost
-    assert frame_source(own[0][0]) == (255, 1) and frame_source(b"\x00") is None
-    assert prioritise(items, None)[0] == a[0]
-
-
 def test_answer_rate_limit_per_source_and_total():
     from quadcore.wire.datagram import frame_msgid
     from sim_bridge.link.transport import AnswerRateLimit

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega
 
-from quadcore.wire.datagram import DatagramDecoder, split_frames
+from quadcore.wire.datagram import DatagramDecoder, frame_msgid, frame_source, split_frames
 
 M = ardupilotmega
 
@@ -65,3 +65,10 @@ def test_the_drop_rule_skips_frames_unparsed_checked_or_not():
     quiet = decoder(check_dropped=False)
     assert quiet.decode(bytes(bad), drop) == [] and quiet.stats.bad_frames == 0
     assert quiet.stats.fast_dropped == 0
+
+
+def test_the_header_tells_the_source_and_the_message_id():
+    hb, v1 = frame(HB, sysid=255), frame(CMD, sysid=7, v1=True)
+    assert frame_source(hb) == (255, 1) and frame_msgid(hb) == 0
+    assert frame_source(v1) == (7, 1) and frame_msgid(v1) == 76
+    assert frame_source(b"\x00") is None and frame_msgid(b"\xfd\x00") is None
