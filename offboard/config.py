@@ -13,6 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from quadcore.config import (
+    MAVLINK_ID,
+    PORT,
+    PORT_OR_ZERO,
     ConfigError,
     from_mapping,
     load_config,
@@ -29,11 +32,11 @@ OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")
 @dataclass(frozen=True)
 class LinkSpec:
     bind_address: str = spec(doc="local address offboard binds (loopback by default)")
-    port: int = spec(min=1, max=65535, doc="UDP port offboard binds; the vehicle sends to it")
-    sysid: int = spec(min=1, max=255, doc="our MAVLink system id")
-    compid: int = spec(min=1, max=255, doc="our component id (191 = ONBOARD_COMPUTER)")
-    target_sysid: int = spec(min=1, max=255)
-    target_compid: int = spec(min=1, max=255)
+    port: int = spec(**PORT, doc="UDP port offboard binds; the vehicle sends to it")
+    sysid: int = spec(**MAVLINK_ID, doc="our MAVLink system id")
+    compid: int = spec(**MAVLINK_ID, doc="our component id (191 = ONBOARD_COMPUTER)")
+    target_sysid: int = spec(**MAVLINK_ID)
+    target_compid: int = spec(**MAVLINK_ID)
     actuator_output_is_rpm: bool = spec(
         doc="ACTUATOR_OUTPUT_STATUS carries rotor rpm (sim_bridge); false on a real PX4"
     )
@@ -139,8 +142,8 @@ class BundledVehicleSpec:
 
     command: str = spec(doc="how to start it: a python -m module name")
     config: str | None = spec(doc="sim_bridge --config FILE; null: its default")
-    bind_port: int = spec(min=0, max=65535, doc="its --bind-port; 0 picks a free port")
-    gcs_port: int = spec(min=0, max=65535, doc="its --gcs-port; 0 disables the GCS link")
+    bind_port: int = spec(**PORT_OR_ZERO, doc="its --bind-port; 0 picks a free port")
+    gcs_port: int = spec(**PORT_OR_ZERO, doc="its --gcs-port; 0 disables the GCS link")
     start_condition: str | None = spec(choices=("hover", "landed"), doc="null: sim default")
     start_mode: str | None = spec(choices=("hold", "offboard"), doc="airborne start mode")
     latency_s: float = spec(min=0.0, max=10.0, doc="injected link latency, each direction")

@@ -111,6 +111,12 @@ def spec(
     return dataclasses.field(default=default, metadata=meta)
 
 
+# ranges more than one schema uses, declared once: spec(**PORT, doc=...)
+PORT = {"min": 1, "max": 65535}  # a UDP or TCP port
+PORT_OR_ZERO = {"min": 0, "max": 65535}  # 0: pick a free one, or off
+MAVLINK_ID = {"min": 1, "max": 255}  # a MAVLink system or component id
+
+
 def field_range(schema: type, name: str) -> tuple[float | None, float | None]:
     """The (min, max) the :func:`spec` of ``schema.name`` declares: the one place a
     range is written, for the tables and checks that must agree with the config (a

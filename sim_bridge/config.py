@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from quadcore.config import spec
+from quadcore.config import PORT, PORT_OR_ZERO, spec
 
 BACKENDS = ("mavlink", "px4-sitl", "ardupilot-json")
 
@@ -17,9 +17,9 @@ BACKENDS = ("mavlink", "px4-sitl", "ardupilot-json")
 @dataclass(frozen=True)
 class LinkSpec:
     bind_address: str = spec(doc="local address to bind (loopback by default)")
-    bind_port: int = spec(min=0, max=65535, doc="UDP port the vehicle listens on (PX4: 14580)")
-    api_port: int = spec(min=1, max=65535, doc="offboard/API peer port on 127.0.0.1 (14540)")
-    gcs_port: int = spec(min=0, max=65535, doc="GCS peer port on 127.0.0.1 (14550); 0 disables")
+    bind_port: int = spec(**PORT_OR_ZERO, doc="UDP port the vehicle listens on (PX4: 14580)")
+    api_port: int = spec(**PORT, doc="offboard/API peer port on 127.0.0.1 (14540)")
+    gcs_port: int = spec(**PORT_OR_ZERO, doc="GCS peer port on 127.0.0.1 (14550); 0 disables")
     peer_address: str = spec(doc="address the vehicle sends to before any peer spoke")
     signing_key_file: str | None = spec(
         default=None,
@@ -170,7 +170,7 @@ class Px4SitlSpec:
     """``backend: px4-sitl``: sim_bridge is the simulator PX4's simulator_mavlink
     connects to (docs/autopilots.md)."""
 
-    tcp_port: int = spec(min=1, max=65535, doc="TCP port to listen on (PX4: 4560 + instance)")
+    tcp_port: int = spec(**PORT, doc="TCP port to listen on (PX4: 4560 + instance)")
     lockstep: bool = spec(doc="after PX4's first HIL_ACTUATOR_CONTROLS, one step per answer")
     lockstep_timeout_s: float = spec(
         min=0.01, max=60.0, doc="step on without an answer after this long (Gazebo: 1 s)"
@@ -198,7 +198,7 @@ class ArduPilotJsonSpec:
     """``backend: ardupilot-json``: sim_bridge is the physics of ArduPilot SITL
     ``--model JSON`` (docs/autopilots.md)."""
 
-    udp_port: int = spec(min=1, max=65535, doc="UDP port the servo packets come to (9002)")
+    udp_port: int = spec(**PORT, doc="UDP port the servo packets come to (9002)")
     pwm_min_us: float = spec(min=0.0, max=3000.0, doc="PWM of a stopped rotor (MOT_PWM_MIN)")
     pwm_max_us: float = spec(min=0.0, max=3000.0, doc="PWM of a full-speed rotor (MOT_PWM_MAX)")
 

@@ -118,14 +118,10 @@ class Session:
         target: tuple[int, int] = (1, 1),
         lockstep: bool = False,
     ) -> None:
-        self.spec = spec
-        self.mav = mav
-        self.target = target
-        self.lockstep = lockstep
+        self.spec, self.mav, self.target, self.lockstep = spec, mav, target, lockstep
         self.trajectory = make_trajectory(reference)
         self.ref_start = self.trajectory.sample(0.0)
-        self.duration_s = duration_s
-        self.period_s = period_s
+        self.duration_s, self.period_s = duration_s, period_s
         self.odometry_rate_hz = odometry_rate_hz
         self.events = SessionEvents()
         self.transitions: list[Transition] = []  # every phase change, in order
