@@ -45,7 +45,7 @@ from offboard.link.setpoints import SetpointEncoder
 from offboard.link.transport import Transport, UdpTransport
 from offboard.recorder import Recorder
 from offboard.runlog import RunLog, read_ticks
-from offboard.tick import TickRecord, TickRunner
+from offboard.tick import NO_STATE, TickRecord, TickRunner
 from offboard.timing.clock import Clock, WallClock
 from offboard.timing.latency import LatencyCompensator
 from offboard.timing.scheduler import TickScheduler
@@ -101,6 +101,7 @@ class OffboardApp:
         self.codec = MavCodec(link.sysid, link.compid, signing_key, unix_time(),
                               link.signing_unsigned_ids)  # fmt: skip
         self.session = self._build_session()
+        self.session.output_level = cfg.output  # checked per autopilot
         target = (link.target_sysid, link.target_compid)
         encoder = SetpointEncoder(
             self.codec.mav, cfg.output, WireScales.from_vehicle(self.vehicle), target
@@ -240,9 +241,10 @@ class OffboardApp:
     def tick(self, k: int, deadline_s: float, wake_s: float) -> TickRecord | None:
         """Control tick ``k``: run it, record it (None: no state yet, nothing sent)."""
         rec = self.ticks.run(k, deadline_s, wake_s, self.pump.latest_rx_s)
-        if rec is None:
+        if rec is NO_STATE:
             self.recorder.no_state()
-        else:
+            return None
+        if rec is not None:
             self.recorder.record(rec)
         return rec
 
@@ -336,7 +338,11 @@ class OffboardApp:
                 sess.streaming
                 and s is not None
                 and s.time_usec != last_answered_usec
-                and (not pump.rotor_seen or pump.rotor_time_usec == s.time_usec)
+                and (
+                    not pump.rotor_seen
+                    or not pump.rotor_stamped
+                    or pump.rotor_time_usec == s.time_usec
+                )
             ):
                 now = self.clock.now_s()
                 self.tick(k, now, now)

@@ -12,6 +12,8 @@ setpoint; it returns a typed :class:`TickRecord` for the recorder.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections import deque
 from collections.abc import Callable
 from typing import NamedTuple
@@ -27,6 +29,7 @@ from offboard.timing.clock import Clock
 from offboard.timing.latency import LatencyCompensator
 
 IN_FLIGHT_KEPT = 256  # commands remembered for the compensation's replay
+NO_STATE = object()  # TickRunner.run: no state yet (nothing sent)
 
 
 class TickRecord(NamedTuple):
@@ -75,22 +78,31 @@ class TickRunner:
 
     def run(
         self, k: int, deadline_s: float, wake_s: float, latest_rx_s: float | None
-    ) -> TickRecord | None:
-        """Tick ``k``; None when no state has arrived yet (nothing is sent)."""
+    ) -> TickRecord | object | None:
+        """Tick ``k``: its record; :data:`NO_STATE` when no state has arrived yet, None
+        when the autopilot flies by itself (ArduCopter's takeoff): nothing sent then
+        (in lockstep a tick answer), nothing recorded."""
         sess = self.session
         sample = sess.latest
         plan = sess.on_tick(k, wake_s)
         t_start = self.clock.now_s()
         if sample is None:
-            return None
+            return NO_STATE
         age = self._state_age_s(sample, wake_s, latest_rx_s)
         stale = (not self.lockstep) and age > self.cfg.scheduler.stale_state_s
+        if not plan.send:
+            if not stale:
+                self.last_fresh_tick_s = wake_s
+            if self.lockstep:
+                self.send(self.encoder.lockstep_tick(sample.time_usec))
+            return None
         controlled = plan.control and not stale
         if controlled:
             self._control(k, plan, sample, age, wake_s)
         elif stale:
             self._check_stale_abort(wake_s)
         out = self.last_out
+        self._sync_encoder(sample)
         if out is None:
             msg = self.encoder.idle(sample.time_usec, plan.reference.yaw_rad)
         else:
@@ -101,6 +113,18 @@ class TickRunner:
         e2e = age + (t_sent - wake_s) + rtt / 2.0
         return TickRecord(k, plan, sample, out, msg, wake_s, wake_s - deadline_s, age, e2e,
                           t_sent - t_start, t_sent, stale, controlled)  # fmt: skip
+
+    def _sync_encoder(self, sample: StateSample) -> None:
+        """What the encoder must know of the vehicle: ArduCopter or not, its hover
+        thrust parameter once read (MPC_THR_HOVER / MOT_THST_HOVER), the current tilt
+        (ArduCopter divides the thrust by the cosine of the target tilt)."""
+        enc, sess = self.encoder, self.session
+        enc.ardupilot = sess.autopilot == "ardupilot"
+        h = sess.hover_thrust_norm
+        if h is not None and h != enc.norm.hover_thrust_norm:
+            enc.norm = dataclasses.replace(enc.norm, hover_thrust_norm=h)
+        phi, theta = sample.state.euler_rad[0], sample.state.euler_rad[1]
+        enc.cos_tilt_now = math.cos(phi) * math.cos(theta)
 
     def _state_age_s(self, sample: StateSample, wake_s: float, latest_rx_s: float | None) -> float:
         """0 in lockstep; else the tick time minus the state's sample time mapped to the

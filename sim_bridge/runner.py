@@ -28,16 +28,17 @@ from quadcore.wire.datagram import frame_msgid, frame_source
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.link.codec import Codec, mavlink
 from sim_bridge.link.impairment import Impairment
-from sim_bridge.link.server import SETPOINT_TYPES, VehicleServer
+from sim_bridge.link.server import VehicleServer
 from sim_bridge.link.transport import AnswerRateLimit, UdpTransport
 from sim_bridge.logs import Logs
 from sim_bridge.vehicle import Vehicle
 
 M = mavlink
 LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated time
-# lockstep: the messages of every period, in this order (the rotor speeds first, so a
-# client has them when the state arrives)
-HANDSHAKE = (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, M.MAVLINK_MSG_ID_ODOMETRY)
+# lockstep: the messages of every period are the persona's ``handshake_ids`` (PX4:
+# ACTUATOR_OUTPUT_STATUS + ODOMETRY; ArduPilot: ESC_TELEMETRY_1_TO_4 +
+# LOCAL_POSITION_NED + ATTITUDE_QUATERNION), in that order (the rotor speeds first, so
+# a client has them when the state arrives)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
 # caused by a request but sent to every peer (the rest of a request's replies go to its
 # sender only, real time)
@@ -62,12 +63,12 @@ ANSWER_RATE_PER_SOURCE_HZ = 500.0
 ANSWER_RATE_TOTAL_HZ = 1500.0
 
 
-def _sets_handshake_rate(msg: M.MAVLink_message) -> bool:
+def _sets_handshake_rate(msg: M.MAVLink_message, handshake: tuple[int, ...]) -> bool:
     """SET_MESSAGE_INTERVAL (COMMAND_LONG/INT) for a handshake message."""
     return (
         msg.get_type() in ("COMMAND_LONG", "COMMAND_INT")
         and msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL
-        and msg.param1 in HANDSHAKE
+        and msg.param1 in handshake
     )
 
 
@@ -75,7 +76,7 @@ def build_vehicle(cfg: SimBridgeConfig) -> Vehicle:
     params = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
     scenario = load_config(resolve_path(cfg.scenario_config), ScenarioSpec)
     start = cfg.start_condition or scenario.start.condition
-    return Vehicle(params, scenario, cfg.fc, start)
+    return Vehicle(params, scenario, cfg.fc, start, cfg.persona)
 
 
 class Runner:
@@ -92,7 +93,11 @@ class Runner:
         key = None
         if cfg.link.signing_key_file:
             key = load_signing_key(resolve_path(cfg.link.signing_key_file))
-        self.codec = Codec(signing_key=key, unix_time_s=unix_time())
+        self.codec = Codec(
+            signing_key=key,
+            unix_time_s=unix_time(),
+            unsigned_allowed=self.server.persona.unsigned_allowed_ids,
+        )
         link = cfg.link
         peers = [(link.peer_address, link.api_port)]
         if link.gcs_port:
@@ -159,6 +164,9 @@ class Runner:
         goes to (each link has its own sequence numbers); what the outbox holds goes to
         every link."""
         outbox, self.server.outbox = self.server.outbox, []
+        if self.server.outbox_all:
+            outbox += self.server.outbox_all
+            self.server.outbox_all = []
         streams = self.server.take_streams()
         if not (outbox or streams or self._directed or self.downlink.queue):
             return  # most physics ticks: nothing due
@@ -243,7 +251,7 @@ class Runner:
             v = self.vehicle
             c = v.commander
             self.logs.truth.write(
-                v.t_s, c.mode.label, c.armed, v.landed, v.x, tuple(v.w_cmd), tuple(v.dist)
+                v.t_s, c.mode_label, c.armed, v.landed, v.x, tuple(v.w_cmd), tuple(v.dist)
             )
             self.logs.ulog.sample(v, self.server)
 
@@ -342,7 +350,7 @@ class Runner:
             self._process(batch, t_sim, budget_end)
             self.server.rx_clock_s = None
         self.server.after_change()
-        if self.server.outbox or self._directed or self.downlink.queue:
+        if self.server.outbox or self.server.outbox_all or self._directed or self.downlink.queue:
             self._flush_outbox(now, t_sim)
 
     def _process(self, batch: list[tuple[bytes, tuple]], t_sim: float, budget_end: float) -> None:
@@ -389,9 +397,17 @@ class Runner:
                 else:
                     self._directed.append((m, addr))
 
+    def _apply_signing_setup(self) -> None:
+        """A SETUP_SIGNING the persona accepted (ArduPilot) takes effect now."""
+        req = getattr(self.server.persona, "new_signing_key", None)
+        if req is not None:
+            self.server.persona.new_signing_key = None
+            self.codec.set_signing_key(req[0], req[1], self.unix_time())
+
     def _handle_datagram(self, data: bytes, addr, t_sim: float) -> None:  # noqa: ANN001
         for msg in self._decode(data, t_sim, addr):
             sp = self.server.handle(msg, t_sim, addr)
+            self._apply_signing_setup()
             if sp is not None:
                 v = self.vehicle
                 v.submit_setpoint(sp)
@@ -406,6 +422,7 @@ class Runner:
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:
         v, server = self.vehicle, self.server
+        handshake = server.persona.handshake_ids
         self._last_hb = self.monotonic()
         n = 0
         while not self.stop and (max_steps is None or n < max_steps):
@@ -413,8 +430,8 @@ class Runner:
             if self.fail_at_s is not None and t_k >= self.fail_at_s:
                 raise RuntimeError(f"injected fault at vehicle time {t_k:.3f} s")
             server.after_change()
-            server.telemetry(t_k, self.transport.peers, force=HANDSHAKE)
-            self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+            server.telemetry(t_k, self.transport.peers, force=handshake)
+            self._flush_outbox(t_k, t_k, exempt=handshake)
             t_wait0 = self.monotonic()
             if not self._await_answer(t_k):
                 break
@@ -460,23 +477,27 @@ class Runner:
     def _lockstep_handle(self, msg: M.MAVLink_message, addr: tuple, t_k: float) -> bool:
         """One message in lockstep; True if it is the setpoint that answers the step."""
         server = self.server
+        persona = server.persona
         if self.uplink.outages and self.uplink.in_outage(t_k):
             self.uplink.outage_lost += 1  # lost; a setpoint still answers the step
-            if msg.get_type() in SETPOINT_TYPES:
+            if msg.get_type() in persona.setpoint_types:
                 self._last_hb = self.monotonic()
                 return True
             return False
         sp = server.handle(msg, t_k, addr)
-        if msg.get_type() in SETPOINT_TYPES and not server.refused_last:
+        self._apply_signing_setup()
+        if (
+            msg.get_type() in persona.setpoint_types and not server.refused_last
+        ) or persona.is_lockstep_tick(msg):
             self._last_hb = self.monotonic()
             if sp is not None:
                 self.uplink.push(t_k, sp)  # the queue of setpoints, in simulated time
             return True
         server.after_change()  # replies are not impaired in lockstep (time stands still)
-        if _sets_handshake_rate(msg):
+        if _sets_handshake_rate(msg, persona.handshake_ids):
             # a client that came late (it missed this step's state): the handshake of
             # t_k again (a client ignores a repeated time)
-            server.telemetry(t_k, (addr,), force=HANDSHAKE)
+            server.telemetry(t_k, (addr,), force=persona.handshake_ids)
         self._flush_outbox(t_k, t_k, impair=False)
         return False
 

@@ -39,6 +39,7 @@ class Phase(enum.Enum):
     PRESTREAM = "prestream"
     ARM = "arm"
     SWITCH = "switch"
+    CLIMB = "climb"  # ArduCopter: NAV_TAKEOFF, flown by the autopilot
     TAKEOFF = "takeoff"
     SETTLE = "settle"
     FLY = "fly"
@@ -54,9 +55,12 @@ TRANSITIONS: dict[Phase, frozenset[Phase]] = {
     P.WAIT_HEARTBEAT: frozenset({P.CONFIGURE, P.DONE}),
     P.CONFIGURE: frozenset({P.WAIT_STATE, P.DONE}),
     P.WAIT_STATE: frozenset({P.PRESTREAM, P.FLY, P.DONE}),  # FLY: already armed in OFFBOARD
-    P.PRESTREAM: frozenset({P.ARM, P.SWITCH, P.SAFE, P.DISARM, P.DONE}),  # SWITCH: armed
-    P.ARM: frozenset({P.SWITCH, P.SAFE, P.DISARM, P.DONE}),
-    P.SWITCH: frozenset({P.TAKEOFF, P.SAFE, P.DONE}),
+    # PX4 arms, then switches (SWITCH at once if armed); ArduCopter switches to GUIDED,
+    # arms, then climbs by itself (CLIMB at once if in GUIDED and armed)
+    P.PRESTREAM: frozenset({P.ARM, P.SWITCH, P.CLIMB, P.SAFE, P.DISARM, P.DONE}),
+    P.ARM: frozenset({P.SWITCH, P.CLIMB, P.SAFE, P.DISARM, P.DONE}),
+    P.SWITCH: frozenset({P.TAKEOFF, P.ARM, P.CLIMB, P.SAFE, P.DONE}),
+    P.CLIMB: frozenset({P.TAKEOFF, P.SAFE, P.DONE}),
     P.TAKEOFF: frozenset({P.SETTLE, P.SAFE, P.DONE}),
     P.SETTLE: frozenset({P.FLY, P.SAFE, P.DONE}),
     P.FLY: frozenset({P.SAFE, P.DONE}),
@@ -67,9 +71,11 @@ TRANSITIONS: dict[Phase, frozenset[Phase]] = {
 }
 # setpoints are streamed (one per control tick)
 STREAMING_PHASES = frozenset(
-    {P.PRESTREAM, P.ARM, P.SWITCH, P.TAKEOFF, P.SETTLE, P.FLY, P.SAFE, P.LANDING, P.DISARM}
-)
-CONTROLLED_PHASES = frozenset({P.TAKEOFF, P.SETTLE, P.FLY})  # offboard flies the vehicle
+    {P.PRESTREAM, P.ARM, P.SWITCH, P.CLIMB, P.TAKEOFF, P.SETTLE, P.FLY, P.SAFE, P.LANDING,
+     P.DISARM}
+)  # fmt: skip
+# airborne under offboard's mode (CLIMB: the autopilot flies its own takeoff in it)
+CONTROLLED_PHASES = frozenset({P.CLIMB, P.TAKEOFF, P.SETTLE, P.FLY})
 PRE_VEHICLE_PHASES = frozenset({P.WAIT_HEARTBEAT, P.CONFIGURE, P.WAIT_STATE})  # nothing sent
 ENDING_PHASES = frozenset({P.SAFE, P.LANDING, P.DISARM})  # the safe state is under way
 
@@ -105,6 +111,8 @@ class EndReason(enum.Enum):
     SIGTERM = "sigterm"
     INTERRUPTED_TWICE = "interrupted_twice"
     INTERNAL_ERROR = "internal_error"
+    OUTPUT_LEVEL_UNSUPPORTED = "output_level_unsupported"  # the autopilot has no such input
+    GUID_OPTIONS_NOT_SET = "guid_options_not_set"  # ArduCopter: thrust not as thrust
 
 
 R = EndReason
@@ -128,6 +136,8 @@ EXIT_CODES: dict[EndReason, ExitCode] = {
     R.SIGTERM: ExitCode.TERMINATED,
     R.INTERRUPTED_TWICE: ExitCode.INTERRUPTED,
     R.INTERNAL_ERROR: ExitCode.INTERNAL_ERROR,
+    R.OUTPUT_LEVEL_UNSUPPORTED: ExitCode.USAGE,
+    R.GUID_OPTIONS_NOT_SET: ExitCode.COMMAND_FAILED,
 }
 # the vehicle took over (it left OFFBOARD, disarmed, went silent): offboard stops at
 # once without fighting it (no safe-mode sequence), and reports it even after a

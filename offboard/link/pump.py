@@ -3,9 +3,10 @@ no control law).
 
 It drains the transport, decodes each datagram (every frame into the .tlog),
 answers the target at the address its own messages came from (not whoever spoke
-last), assembles states (ODOMETRY, completed by the ACTUATOR_OUTPUT_STATUS or ESC
-telemetry of the same time with eq 2's Omega_T) and hands them and the other
-messages to the session, which owns the newest state. It sends what the session and
+last), assembles states (ODOMETRY, or ArduCopter's LOCAL_POSITION_NED +
+ATTITUDE_QUATERNION pair, completed by the ACTUATOR_OUTPUT_STATUS or ESC telemetry
+of the same time with eq 2's Omega_T) and hands them and the other messages to the
+session, which owns the newest state. It sends what the session and
 the tick runner produce, each frame into the .tlog too.
 """
 
@@ -15,9 +16,10 @@ from collections import deque
 from collections.abc import Callable
 
 from offboard.config import LinkSpec
+from offboard.link.autopilot import ArduPilotStateAssembler
 from offboard.link.codec import MavCodec
 from offboard.link.session import Session
-from offboard.link.telemetry import decode_odometry, decode_rotor_speeds
+from offboard.link.telemetry import StateSample, decode_odometry, decode_rotor_speeds
 from offboard.link.transport import Transport
 from offboard.timing.clock import Clock
 from quadcore.airframe import Mixer
@@ -48,8 +50,10 @@ class LinkPump:
         # (local rx time, vehicle time_usec) of the recent states
         self.arrivals: deque[tuple[float, int]] = deque(maxlen=ARRIVALS_KEPT)
         self.rotor_seen = False  # the vehicle sends rotor speeds (lockstep waits for them)
+        self.rotor_stamped = True  # False: ESC_TELEMETRY_1_TO_4 (no time field)
         self.rotor_time_usec = -1
         self.rotor_sum_rad_s = 0.0
+        self.ap_state = ArduPilotStateAssembler()  # ArduCopter: LPN + ATTITUDE_QUATERNION
 
     def send(self, msg) -> None:  # noqa: ANN001 (a pymavlink message)
         frame = self.codec.encode(msg)
@@ -82,14 +86,18 @@ class LinkPump:
 
     def _handle(self, msg, now: float) -> bool:  # noqa: ANN001
         """One message of the target; True if it was a new state."""
-        if msg.get_type() == "ODOMETRY":
+        kind = msg.get_type()
+        if kind == "ODOMETRY":
             return self._odometry(msg, now)
+        if kind in ("LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"):  # ArduCopter
+            return self._ardupilot_state(msg, kind, now)
         rs = decode_rotor_speeds(msg, actuator_output_is_rpm=self.actuator_output_is_rpm)
         if rs is None:
             self.session.on_message(msg, now)
             return False
         t_us, w = rs
         self.rotor_seen = True
+        self.rotor_stamped = kind != "ESC_TELEMETRY_1_TO_4"
         self.rotor_time_usec = t_us
         self.rotor_sum_rad_s = self.mixer.signed_speed_sum(w)
         self.session.on_rotor_speeds(t_us, self.rotor_sum_rad_s)
@@ -100,6 +108,23 @@ class LinkPump:
         if sample is None:
             self.invalid_states += 1
             return False
+        return self._on_state(sample, now)
+
+    def _ardupilot_state(self, msg, kind: str, now: float) -> bool:  # noqa: ANN001
+        """One half of ArduCopter's state; True if it completed a new one."""
+        asm = self.ap_state
+        bad = asm.invalid
+        pair = (asm.on_local_position(msg) if kind == "LOCAL_POSITION_NED"
+                else asm.on_attitude_quaternion(msg))  # fmt: skip
+        self.invalid_states += asm.invalid - bad
+        if pair is None:
+            return False
+        t_ms, st = pair
+        st = st._replace(rotor_speed_sum_rad_s=self.rotor_sum_rad_s)
+        return self._on_state(StateSample(t_ms * 1000, st), now)
+
+    def _on_state(self, sample: StateSample, now: float) -> bool:
+        """A decoded state: True if it is new (and now the session's latest)."""
         if not self.session.accept_state_time(sample.time_usec, now):
             return False  # duplicate / reordered / from before a vehicle restart
         self.latest_rx_s = now

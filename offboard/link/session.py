@@ -27,6 +27,12 @@ Commands, the parameter read and TIMESYNC are helpers of their own
 A vehicle that is already armed in OFFBOARD when the first state arrives
 (sim_bridge started airborne with start_mode offboard) goes straight to FLY:
 the first answered state is the scenario's t = 0.
+
+ArduCopter (offboard/link/autopilot.py): CONFIGURE raises LOCAL_POSITION_NED +
+ATTITUDE_QUATERNION (+ ESC_TELEMETRY_1_TO_4) instead of ODOMETRY and sets
+GUID_OPTIONS bit 3 (thrust is thrust); then SWITCH (GUIDED) -> ARM -> CLIMB
+(MAV_CMD_NAV_TAKEOFF to the reference start's height above home, flown by the
+autopilot, no setpoints sent) -> TAKEOFF (the transfer) -> ... as above.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from offboard.config import SessionSpec
+from offboard.link import autopilot as ap
 from offboard.link.commands import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_SET_MODE,
@@ -46,7 +53,7 @@ from offboard.link.commands import (
     offboard_mode_params,
     safe_mode_params,
 )
-from offboard.link.param_read import ParamReader
+from offboard.link.param_read import ParamReader, param_name
 from offboard.link.phases import (
     CONTROLLED_PHASES,
     ENDING_PHASES,
@@ -67,7 +74,9 @@ from offboard.timing.latency import TimesyncEstimator
 from quadcore.scenario import HoverSpec, PointToPointSpec, ReferenceSpec
 
 MSG_ID_ODOMETRY = 331
+MAV_CMD_NAV_TAKEOFF = 22
 MAV_LANDED_STATE_ON_GROUND = 1
+MAV_LANDED_STATE_TAKEOFF = 3
 
 
 @dataclass(frozen=True)
@@ -79,6 +88,9 @@ class TickPlan:
     reset_controller: bool  # reset the controller's internal states first
     phase: Phase
     t_scenario_s: float | None  # scenario time in FLY, else None
+    # False: send no setpoint (ArduCopter before and during its own takeoff, where a
+    # SET_ATTITUDE_TARGET would take over GUIDED); in lockstep a tick answers instead
+    send: bool = True
 
 
 class Transition(NamedTuple):
@@ -140,6 +152,7 @@ class Session:
         self.heartbeat: Heartbeat | None = None
         self.autopilot = "unknown"
         self.landed_state: int | None = None
+        self.guid_options: int | None = None  # ArduCopter GUID_OPTIONS as last read
         self.was_offboard = False  # seen armed in OFFBOARD
         self.last_rx_s: float | None = None
         self.latest: StateSample | None = None
@@ -150,6 +163,7 @@ class Session:
         self.hold_ref: RefSample | None = None  # where the vehicle was at the first tick
         self.transfer: Transfer | None = None
         self.fly_start_tick: int | None = None  # tick k of scenario t = 0
+        self.output_level: str | None = None  # set by the application: checked per autopilot
         self._outcome: Outcome | None = None
         self._stop: Outcome | None = None
         self._phase = Phase.WAIT_HEARTBEAT
@@ -197,6 +211,10 @@ class Session:
     def hover_thrust_norm(self) -> float | None:
         """The vehicle's hover thrust parameter, once read."""
         return self.hover_param.value
+
+    @property
+    def profile(self) -> ap.AutopilotProfile:
+        return ap.profile(self.autopilot)
 
     @property
     def hover_thrust_param(self) -> str:
@@ -366,12 +384,7 @@ class Session:
         first = self.heartbeat is None
         self.heartbeat = hb
         if first:
-            self.autopilot = hb.autopilot
-            self.events.add(
-                now_s,
-                f"autopilot heartbeat: {hb.autopilot}, mode {hb.mode_name}, "
-                f"{'armed' if hb.armed else 'disarmed'}",
-            )
+            self._first_heartbeat(hb, now_s)
         if hb.in_offboard and hb.armed:
             self.was_offboard = True
         if self._phase in CONTROLLED_PHASES and self.was_offboard and self._stop is None:
@@ -385,11 +398,30 @@ class Session:
                     now_s,
                 )
 
+    def _first_heartbeat(self, hb: Heartbeat, now_s: float) -> None:
+        self.autopilot = hb.autopilot
+        self.events.add(
+            now_s,
+            f"autopilot heartbeat: {hb.autopilot}, mode {hb.mode_name}, "
+            f"{'armed' if hb.armed else 'disarmed'}",
+        )
+        levels = self.profile.output_levels
+        if self.output_level and self.output_level not in levels:
+            self._end(
+                EndReason.OUTPUT_LEVEL_UNSUPPORTED,
+                f"{hb.autopilot} takes no '{self.output_level}' setpoints "
+                f"(output levels: {', '.join(levels)})",
+                now_s,
+            )
+
     def _on_command_ack(self, msg, _now_s: float) -> None:
         self.commands.on_ack(msg.command, msg.result)
 
     def _on_param_value(self, msg, _now_s: float) -> None:
-        self.hover_param.on_param_value(self.hover_thrust_param, msg.param_id, msg.param_value)
+        if self.hover_param.on_param_value(self.hover_thrust_param, msg.param_id, msg.param_value):
+            return
+        if param_name(msg.param_id) == "GUID_OPTIONS" and math.isfinite(msg.param_value):
+            self.guid_options = int(round(msg.param_value))  # ArduPilot: C cast
 
     def _on_timesync(self, msg, now_s: float) -> None:
         reply = self.timesync_client.on_timesync(msg.tc1, msg.ts1, now_s)
@@ -413,6 +445,18 @@ class Session:
             self.events.add(now_s, f"{reason} (already ending the flight)")
             return
         self._end(EndReason.VEHICLE_RESTARTED, reason, now_s)
+
+    def _begin_arming(self, now_s: float) -> None:
+        """After the prestream: PX4 arms (or, armed already, switches to OFFBOARD);
+        ArduCopter switches to GUIDED first (in GUIDED already: arms, or climbs)."""
+        hb = self.heartbeat
+        armed = hb is not None and hb.armed
+        if not self.profile.switch_before_arm:
+            self._go(Phase.SWITCH if armed else Phase.ARM, now_s)
+        elif hb is not None and hb.in_offboard:
+            self._go(Phase.CLIMB if armed else Phase.ARM, now_s)
+        else:
+            self._go(Phase.SWITCH, now_s)
 
     def _start_transfer(self, st, t: float, now_s: float) -> Transfer:
         start = st.pos_enu if st is not None else self.ref_start.pos_enu
@@ -475,23 +519,57 @@ class _Configure(_Handler):
 
     def __init__(self, s: Session, now_s: float) -> None:
         super().__init__(s, now_s)
-        s.commands.add(
-            "SET_MESSAGE_INTERVAL ODOMETRY",
-            MAV_CMD_SET_MESSAGE_INTERVAL,
-            (float(MSG_ID_ODOMETRY), 1e6 / s.odometry_rate_hz),
-        )
+        prof, add = s.profile, s.commands.add
+        interval = ap.state_interval_us(prof.name, s.odometry_rate_hz)
+        for msg_id in prof.state_msg_ids:
+            name = "ODOMETRY" if msg_id == MSG_ID_ODOMETRY else str(msg_id)
+            add(f"SET_MESSAGE_INTERVAL {name}", MAV_CMD_SET_MESSAGE_INTERVAL,
+                (float(msg_id), interval), required=msg_id in prof.required_state_ids)  # fmt: skip
+        if prof.name == "ardupilot":  # its streams are off by default
+            add("SET_MESSAGE_INTERVAL EXTENDED_SYS_STATE", MAV_CMD_SET_MESSAGE_INTERVAL,
+                (float(ap.MSG_EXTENDED_SYS_STATE), 2e5), required=False)  # fmt: skip
         for msg_id in s.spec.streams_off_ids:
-            s.commands.add(
-                f"SET_MESSAGE_INTERVAL {msg_id} off",
-                MAV_CMD_SET_MESSAGE_INTERVAL,
-                (float(msg_id), -1.0),
-                required=False,
-            )
+            if msg_id not in prof.state_msg_ids:
+                add(f"SET_MESSAGE_INTERVAL {msg_id} off", MAV_CMD_SET_MESSAGE_INTERVAL,
+                    (float(msg_id), -1.0), required=False)  # fmt: skip
         self.warned_param = False
+        self.guid_sent_s, self.guid_attempts = -math.inf, 0
 
     def poll(self, now_s: float) -> None:
-        if self.s._pump(now_s) and self._hover_thrust(now_s) and self._timesync(now_s):
-            self.s._go(Phase.WAIT_STATE, now_s)
+        s = self.s
+        if not s._pump(now_s):
+            return
+        if s.profile.name == "ardupilot" and not self._guid_options(now_s):
+            return
+        if self._hover_thrust(now_s) and self._timesync(now_s):
+            s._go(Phase.WAIT_STATE, now_s)
+
+    def _guid_options(self, now_s: float) -> bool:
+        """ArduCopter: GUID_OPTIONS bit 3 on, so that SET_ATTITUDE_TARGET's thrust is
+        thrust (else ArduCopter reads it as a climb rate). Reads it, sets it with the bit
+        added, until a PARAM_VALUE shows the bit; fails after 2 x ``command_attempts``
+        tries (exit 4)."""
+        s, sp = self.s, self.s.spec
+        opts, bit = s.guid_options, ap.GUID_OPTIONS_THRUST_AS_THRUST
+        if opts is not None and opts & bit:
+            return True
+        if now_s - self.guid_sent_s < sp.param_timeout_s:
+            return False
+        if self.guid_attempts >= 2 * sp.command_attempts:
+            reason = "GUID_OPTIONS bit 3 (thrust as thrust) could not be set"
+            s.events.add(now_s, f"command failed: {reason}")
+            s._end(EndReason.GUID_OPTIONS_NOT_SET, reason, now_s)
+            return False
+        name, (sysid, compid) = b"GUID_OPTIONS", s.target
+        if opts is None:
+            msg = s.mav.param_request_read_encode(sysid, compid, name, -1)
+        else:
+            msg = s.mav.param_set_encode(sysid, compid, name, float(opts | bit), 6)
+            s.events.add(now_s, f"GUID_OPTIONS {opts} -> {opts | bit} (thrust as thrust)")
+        s._send(msg)
+        self.guid_sent_s = now_s
+        self.guid_attempts += 1
+        return False
 
     def _hover_thrust(self, now_s: float) -> bool:
         s = self.s
@@ -548,9 +626,9 @@ class _Prestream(_Handler):
 
     def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
         s = self.s
-        if t - self.first_tick_t >= s.spec.prestream_s:
-            armed = s.heartbeat is not None and s.heartbeat.armed
-            s._go(Phase.SWITCH if armed else Phase.ARM, now_s)
+        prestream_s = 0.0 if s.profile.switch_before_arm else s.spec.prestream_s
+        if t - self.first_tick_t >= prestream_s:
+            s._begin_arming(now_s)
         return _hold_where_it_is(s, Phase.PRESTREAM)
 
 
@@ -560,15 +638,23 @@ class _Arm(_Handler):
         s.commands.add("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
 
     def poll(self, now_s: float) -> None:
-        s = self.s
+        s, sp = self.s, self.s.spec
         if not s._pump(now_s):
             return
-        if s.heartbeat is not None and s.heartbeat.armed:
+        armed = s.heartbeat is not None and s.heartbeat.armed
+        if s.profile.switch_before_arm:  # ArduCopter: armed in GUIDED, then its climb
+            if armed:
+                s._go(Phase.CLIMB, now_s)
+            elif now_s - self.entered_s > max(sp.mode_shown_timeout_s, sp.heartbeat_timeout_s):
+                s._end(EndReason.NOT_ARMED, "never armed", now_s)
+        elif armed:
             s._go(Phase.SWITCH, now_s)
-        elif now_s - self.entered_s > s.spec.heartbeat_timeout_s:
+        elif now_s - self.entered_s > sp.heartbeat_timeout_s:
             s._end(EndReason.NOT_ARMED, "arm accepted but never armed", now_s)
 
     def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        if self.s.profile.autopilot_takeoff:
+            return _send_nothing(self.s, Phase.ARM)
         return _hold_where_it_is(self.s, Phase.ARM)
 
 
@@ -580,22 +666,58 @@ class _Switch(_Handler):
 
     def __init__(self, s: Session, now_s: float) -> None:
         super().__init__(s, now_s)
-        s.commands.add("switch to OFFBOARD", MAV_CMD_DO_SET_MODE, offboard_mode_params(s.autopilot))
+        name = "switch to GUIDED" if s.profile.switch_before_arm else "switch to OFFBOARD"
+        s.commands.add(name, MAV_CMD_DO_SET_MODE, offboard_mode_params(s.autopilot))
 
     def poll(self, now_s: float) -> None:
-        s = self.s
+        s, sp = self.s, self.s.spec
         if not s._pump(now_s):
             return
         hb = s.heartbeat
-        if hb is not None and hb.in_offboard and hb.armed:
+        if s.profile.switch_before_arm:  # ArduCopter: in GUIDED, then arm (or climb)
+            if hb is not None and hb.in_offboard:
+                s._go(Phase.CLIMB if hb.armed else Phase.ARM, now_s)
+            elif now_s - self.entered_s > max(sp.mode_shown_timeout_s, sp.heartbeat_timeout_s):
+                s._end(EndReason.MODE_NOT_SHOWN, "GUIDED accepted but not shown", now_s)
+        elif hb is not None and hb.in_offboard and hb.armed:
             s.was_offboard = True
             s._go(Phase.TAKEOFF, now_s)
-        elif now_s - self.entered_s > s.spec.mode_shown_timeout_s:
-            detail = f"OFFBOARD accepted but not shown in {s.spec.mode_shown_timeout_s:g} s"
+        elif now_s - self.entered_s > sp.mode_shown_timeout_s:
+            detail = f"OFFBOARD accepted but not shown in {sp.mode_shown_timeout_s:g} s"
             s._end(EndReason.MODE_NOT_SHOWN, detail, now_s)
 
     def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        if self.s.profile.autopilot_takeoff:
+            return _send_nothing(self.s, Phase.SWITCH)
         return _transfer_tick(self.s, Phase.SWITCH, t, st, now_s)
+
+
+class _Climb(_Handler):
+    """ArduCopter: MAV_CMD_NAV_TAKEOFF in GUIDED to the reference start's height above
+    home (the ENU origin is home; p3 = 0: the autopilot navigates); offboard sends no
+    setpoint until the vehicle is there and still, then the transfer begins."""
+
+    def __init__(self, s: Session, now_s: float) -> None:
+        super().__init__(s, now_s)
+        self.alt_m = s.ref_start.pos_enu[2]
+        nan = math.nan
+        s.commands.add("GUIDED takeoff", MAV_CMD_NAV_TAKEOFF,
+                       (nan, nan, 0.0, nan, nan, nan, self.alt_m))  # fmt: skip
+
+    def poll(self, now_s: float) -> None:
+        self.s._pump(now_s)  # the takeoff command; the ticks see the climb
+
+    def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
+        s = self.s
+        if st is not None:
+            there = abs(st.pos_enu[2] - self.alt_m) < 0.2 and abs(st.vel_enu[2]) < 0.2
+            if there and s.landed_state != MAV_LANDED_STATE_TAKEOFF:
+                s.events.add(now_s, f"climbed to {st.pos_enu[2]:.2f} m: transfer starts")
+                s._go(Phase.TAKEOFF, now_s)
+            elif t - self.first_tick_t > s.spec.settle_timeout_s:
+                detail = f"GUIDED takeoff not complete within {s.spec.settle_timeout_s} s"
+                s._end(EndReason.NOT_SETTLED, detail, now_s)
+        return _send_nothing(s, Phase.CLIMB)
 
 
 class _Takeoff(_Handler):
@@ -711,6 +833,7 @@ HANDLERS: dict[Phase, type[_Handler]] = {
     Phase.PRESTREAM: _Prestream,
     Phase.ARM: _Arm,
     Phase.SWITCH: _Switch,
+    Phase.CLIMB: _Climb,
     Phase.TAKEOFF: _Takeoff,
     Phase.SETTLE: _Settle,
     Phase.FLY: _Fly,
@@ -719,6 +842,12 @@ HANDLERS: dict[Phase, type[_Handler]] = {
     Phase.DISARM: _Disarm,
     Phase.DONE: _Done,
 }
+
+
+def _send_nothing(s: Session, phase: Phase) -> TickPlan:
+    """ArduCopter before and during its own takeoff: a SET_ATTITUDE_TARGET now would
+    take GUIDED over (and, with thrust, lift off): no setpoint."""
+    return TickPlan(False, s.hold_ref or s.ref_start, False, phase, None, send=False)
 
 
 def _hold_where_it_is(s: Session, phase: Phase) -> TickPlan:

@@ -11,6 +11,11 @@ Setpoint -> actuator semantics (docs/sim_bridge.md):
 (The scales are quadcore.wire.scales, the definition offboard encodes with.)
 - RatesSetpoint: rate loop -> mixer; AttitudeSetpoint: attitude -> rate -> mixer;
   PositionSetpoint: position/velocity -> attitude -> rate -> mixer.
+- AttitudeClimbSetpoint (ArduCopter): attitude (or rates) -> rate -> mixer, the
+  collective from the vertical controller on the climb rate, tilt-compensated as
+  ArduCopter's angle boost; on the ground with no positive climb rate: idle.
+- ``angle_boost`` on an attitude/rates setpoint (ArduCopter thrust as thrust): the
+  collective divided by the cosine of the target tilt (loops.angle_boost).
 - Disarmed: rotors at w_min. Armed on the ground in Hold/Land: idle (w_min).
 """
 
@@ -26,9 +31,19 @@ from quadcore.wire.scales import (
 )
 from sim_bridge.config import FcSpec
 from sim_bridge.fc.commander import Commander
-from sim_bridge.fc.loops import AttitudeControl, PositionControl, RateControl, StateNed, yaw_of
+from sim_bridge.fc.loops import (
+    AttitudeControl,
+    PositionControl,
+    RateControl,
+    StateNed,
+    VerticalControl,
+    angle_boost,
+    cos_tilt_of,
+    yaw_of,
+)
 from sim_bridge.fc.modes import Mode
 from sim_bridge.fc.setpoints import (
+    AttitudeClimbSetpoint,
     AttitudeSetpoint,
     MotorsSetpoint,
     PositionSetpoint,
@@ -58,6 +73,7 @@ class OnboardControl:
         self.pos_ctl = PositionControl(fc.gains, params)
         self.att_ctl = AttitudeControl(fc.gains)
         self.rate_ctl = RateControl(fc.gains, params)
+        self.vert_ctl = VerticalControl(fc.gains, params)
         r = fc.gains.max_rate_rad_s
         self.max_rate_rad_s = (r.x, r.y, r.z)
         # its own MPC_THR_HOVER is the physics value (offboard may fall back to it)
@@ -70,6 +86,7 @@ class OnboardControl:
             ThrustTorqueSetpoint: self._sp_thrust_torque,
             RatesSetpoint: self._sp_rates,
             AttitudeSetpoint: self._sp_attitude,
+            AttitudeClimbSetpoint: self._sp_attitude_climb,
             PositionSetpoint: self._sp_position,
         }
         self.reset()
@@ -77,7 +94,10 @@ class OnboardControl:
     def reset(self) -> None:
         self.pos_ctl.reset()
         self.rate_ctl.reset()
+        self.vert_ctl.reset(None)
         self.q_sp = None
+        self.climb_rate = None  # an AttitudeClimbSetpoint's climb rate while one applies
+        self.boost = False
         self.thrust_norm = 0.0
         self.yaw_ff = 0.0
         self.rate_sp: Vec3 = (0.0, 0.0, 0.0)
@@ -92,6 +112,9 @@ class OnboardControl:
         if name != self._source:
             self.pos_ctl.reset()
             self.rate_ctl.reset()
+            self.vert_ctl.reset(None)
+            self.climb_rate = None
+            self.boost = False
             self._source = name
 
     def update(
@@ -108,7 +131,7 @@ class OnboardControl:
             return self.w_idle
         mode = cmd.mode
         if mode is _OFFBOARD and setpoint is not None:
-            direct = self._offboard[type(setpoint)](k, state, cmd, setpoint)
+            direct = self._offboard[type(setpoint)](k, state, cmd, setpoint, landed)
             if direct is not None:
                 return direct  # motors, thrust_torque: no loops
         else:
@@ -122,32 +145,56 @@ class OnboardControl:
 
     # OFFBOARD, one method per setpoint level (self._offboard); a direct level returns
     # the rotor speeds, the others set the loops' setpoints and return None
-    def _sp_motors(self, _k, _state, _cmd, setpoint: MotorsSetpoint) -> tuple[float, ...]:
+    def _sp_motors(self, _k, _state, _cmd, setpoint: MotorsSetpoint, _landed) -> tuple[float, ...]:
         self._chain("motors")
         if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
             self._motors = (setpoint, motor_speed_from_u(setpoint.u_norm, self.scales))
         self.w_cmd = self._motors[1]
         return self.w_cmd
 
-    def _sp_thrust_torque(self, _k, _state, _cmd, setpoint: ThrustTorqueSetpoint):
+    def _sp_thrust_torque(self, _k, _state, _cmd, setpoint: ThrustTorqueSetpoint, _landed):
         self._chain("thrust_torque")
         self.torque_frd = torque_frd_from_controls(setpoint.torque_norm_frd, self.scales)
         self.thrust_norm = setpoint.thrust_norm
         return self._mix()
 
-    def _sp_rates(self, _k, _state, _cmd, setpoint: RatesSetpoint) -> None:
+    def _sp_rates(self, _k, _state, _cmd, setpoint: RatesSetpoint, _landed) -> None:
         self._chain("rates")
         self.q_sp = None
         self.rate_sp = setpoint.omega_frd_rad_s
         self.thrust_norm = setpoint.thrust_norm
+        self.boost = setpoint.angle_boost
 
-    def _sp_attitude(self, _k, _state, _cmd, setpoint: AttitudeSetpoint) -> None:
+    def _sp_attitude(self, _k, _state, _cmd, setpoint: AttitudeSetpoint, _landed) -> None:
         self._chain("attitude")
         self.q_sp = setpoint.q_ned_frd
         self.yaw_ff = setpoint.yaw_rate_ff_rad_s
         self.thrust_norm = setpoint.thrust_norm
+        self.boost = setpoint.angle_boost
 
-    def _sp_position(self, k: int, state: StateNed, cmd: Commander, setpoint: PositionSetpoint):
+    def _sp_attitude_climb(self, k: int, state: StateNed, _cmd, setpoint: AttitudeClimbSetpoint,
+                           landed: bool) -> tuple[float, ...] | None:  # fmt: skip
+        """ArduCopter: attitude (or rates), the collective from the climb rate."""
+        self._chain("attitude_climb")
+        climb = setpoint.climb_rate_m_s
+        if landed and climb <= 0.0:  # ArduCopter make_safe_ground_handling
+            self.reset()
+            self._source = "attitude_climb"
+            return self.w_idle
+        self.q_sp = setpoint.q_ned_frd
+        if self.q_sp is None:
+            self.rate_sp = setpoint.omega_frd_rad_s
+        self.yaw_ff = 0.0
+        if k % self.div_pos == 0 or self.climb_rate is None:
+            self.climb_rate = climb
+            hover_z = self.vert_ctl.update(state, climb, self.dt * self.div_pos)
+            q_t = self.q_sp if self.q_sp is not None else state.q_ned_frd
+            self.thrust_norm = angle_boost(hover_z, cos_tilt_of(state.q_ned_frd), cos_tilt_of(q_t))
+        return None
+
+    def _sp_position(
+        self, k: int, state: StateNed, cmd: Commander, setpoint: PositionSetpoint, _landed
+    ) -> None:
         self._chain("position")
         if k % self.div_pos == 0:
             yaw = setpoint.yaw_rad
@@ -155,8 +202,9 @@ class OnboardControl:
                 yaw = yaw_of(state.q_ned_frd) if setpoint.yaw_rate_rad_s else cmd.hold_yaw_rad
             self.yaw_ff = setpoint.yaw_rate_rad_s or 0.0
             self.q_sp, self.thrust_norm = self.pos_ctl.update(
-                state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos
-            )
+                state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos,
+                setpoint.acc_ned_m_s2,
+            )  # fmt: skip
 
     def _auto_position(self, state: StateNed, cmd: Commander, mode: Mode) -> None:
         """Hold, Land, Takeoff: the position loop's setpoint from the commander."""
@@ -185,6 +233,13 @@ class OnboardControl:
             self.torque_frd = self.rate_ctl.update(
                 state.omega_frd_rad_s, self.rate_sp, self.dt * div_rate, self.saturated, landed
             )
+            if self.boost:  # ArduCopter thrust as thrust: boosted at the output
+                q_t = self.q_sp if self.q_sp is not None else state.q_ned_frd
+                base = self.thrust_norm
+                self.thrust_norm = angle_boost(base, cos_tilt_of(state.q_ned_frd), cos_tilt_of(q_t))
+                w = self._mix()
+                self.thrust_norm = base
+                return w
             return self._mix()
         return self.w_cmd
 

@@ -18,7 +18,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+# ardupilotmega: common plus ArduPilot's own messages (EKF_STATUS_REPORT,
+# ESC_TELEMETRY_1_TO_4, MEMINFO, ...) that the ArduPilot persona sends
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from quadcore.wire.datagram import DatagramDecoder  # noqa: E402
 from quadcore.wire.signing import MSG_ID_HEARTBEAT, MSG_ID_RADIO_STATUS, SigningVerifier  # noqa: E402
@@ -59,13 +61,15 @@ class Codec:
         compid: int = COMPID,
         signing_key: bytes | None = None,
         unix_time_s: float = 0.0,
+        unsigned_allowed: frozenset[int] | None = None,
     ) -> None:
         self.mav = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
+        self._unsigned_allowed = UNSIGNED_ALLOWED if unsigned_allowed is None else unsigned_allowed
         self.signing: SigningVerifier | None = None
         if signing_key is not None:
             self.signing = SigningVerifier(
-                signing_key, self.mav.signing, unix_time_s, UNSIGNED_ALLOWED
+                signing_key, self.mav.signing, unix_time_s, self._unsigned_allowed
             )
         # keyless: decodes signed frames, the verifier judges them
         rx = mavlink.MAVLink(_Sink(), srcSystem=sysid, srcComponent=compid)
@@ -86,6 +90,19 @@ class Codec:
     def fast_dropped(self) -> list[tuple[bytes, int, int, int]]:
         """(frame, msgid, sysid, compid) of each frame the last decode() dropped unparsed."""
         return self.decoder.dropped
+
+    def set_signing_key(self, key: bytes, initial_timestamp: int, unix_time_s: float) -> None:
+        """SETUP_SIGNING (ArduPilot GCS_Signing.cpp): sign with ``key`` from now on, the
+        timestamp at least ``initial_timestamp``; an all-zero key and timestamp turn
+        signing off."""
+        if initial_timestamp == 0 and not any(key):
+            self.signing = None
+            self.mav.signing.sign_outgoing = False
+        else:
+            self.signing = SigningVerifier(key, self.mav.signing, unix_time_s,
+                                           self._unsigned_allowed)  # fmt: skip
+            self.signing.tx.timestamp = max(self.signing.tx.timestamp, initial_timestamp)
+        self.decoder.verifier = self.signing
 
     def encode(self, msg: mavlink.MAVLink_message, link: object = None) -> bytes | None:
         """One MAVLink 2 frame of ``msg`` for ``link`` (any hashable naming the peer

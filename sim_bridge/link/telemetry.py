@@ -123,15 +123,22 @@ class TelemetryScheduler:
     """One link's per-message intervals; ``due(t)`` says which streams to send at t.
 
     ``rates``: the config's rates (the API link) or a rate per stream id (the GCS
-    link: :data:`NORMAL_MODE_HZ`); they are also what an interval of 0 restores."""
+    link: :data:`NORMAL_MODE_HZ`; a persona's own table); they are also what an
+    interval of 0 restores. ``stream_ids``: the messages this link can stream (default
+    :data:`STREAMS`, PX4's)."""
 
-    def __init__(self, rates: TelemetryRatesSpec | dict[int, float]) -> None:
+    def __init__(
+        self,
+        rates: TelemetryRatesSpec | dict[int, float],
+        stream_ids: tuple[int, ...] | None = None,
+    ) -> None:
+        ids = tuple(STREAMS) if stream_ids is None else stream_ids
         self.default_interval_s: dict[int, float | None] = {}
-        for msg_id, field_name in STREAMS.items():
-            hz = rates[msg_id] if isinstance(rates, dict) else getattr(rates, field_name)
+        for msg_id in ids:
+            hz = rates[msg_id] if isinstance(rates, dict) else getattr(rates, STREAMS[msg_id])
             self.default_interval_s[msg_id] = 1.0 / hz if hz > 0 else None
         self.interval_s = dict(self.default_interval_s)
-        self.next_due = {m: 0.0 for m in STREAMS}
+        self.next_due = {m: 0.0 for m in ids}
         self._active = [m for m, i in self.interval_s.items() if i is not None]
         self._earliest = 0.0  # no stream is due before this time
 
@@ -140,7 +147,7 @@ class TelemetryScheduler:
     ) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval [us].
         ``other_links_hz``: what the other links send [msg/s], for the budget."""
-        if msg_id not in STREAMS or not math.isfinite(interval_us):
+        if msg_id not in self.default_interval_s or not math.isfinite(interval_us):
             return False
         if interval_us > MAX_INTERVAL_US:  # MESSAGE_INTERVAL.interval_us is an int32
             return False
@@ -157,11 +164,16 @@ class TelemetryScheduler:
         proposed[msg_id] = new
         if self.total_rate_hz(proposed) + other_links_hz > max(MAX_TOTAL_RATE_HZ, old_total):
             return False  # telemetry budget: a client cannot make the vehicle flood
-        self.interval_s[msg_id] = new
+        self.set_interval_s(msg_id, new, t)
+        return True
+
+    def set_interval_s(self, msg_id: int, interval_s: float | None, t: float) -> None:
+        """Set one stream's interval [s] (None: off) from time t, no questions asked
+        (the persona's rules come first)."""
+        self.interval_s[msg_id] = interval_s
         self.next_due[msg_id] = t
         self._active = [m for m, i in self.interval_s.items() if i is not None]
         self._earliest = min(t, self._earliest)
-        return True
 
     def restart(self, t: float) -> None:
         """Every stream due at t (as at start)."""
@@ -203,9 +215,13 @@ class Status:
     landed_state: int
     prearm_ok: bool
     thrust_norm: float = 0.0  # collective thrust command / maximum thrust (VFR_HUD)
+    base_mode: int = 0  # the HEARTBEAT's base_mode where the persona computes it
 
 
 class TelemetryBuilder:
+    status_messages = STATUS_MESSAGES  # built from the FC status (Status)
+    state_messages = STATE_MESSAGES  # built from the state snapshot
+
     def __init__(
         self, mav: M.MAVLink, home_lat_deg: float, home_lon_deg: float, home_alt_m: float,
         home_ned_m: tuple[float, float, float],
@@ -265,16 +281,16 @@ class TelemetryBuilder:
 
     def _attitude(self, s: Snapshot, _st) -> M.MAVLink_message:
         roll, pitch, yaw = euler_from_quat(s.q_ned_frd)
-        return M.MAVLink_attitude_message(int(s.t_s * 1000.0), roll, pitch, yaw,
+        return M.MAVLink_attitude_message(_t_ms(s), roll, pitch, yaw,
                                           *s.omega_frd_rad_s)  # fmt: skip
 
     def _attitude_quaternion(self, s: Snapshot, _st) -> M.MAVLink_message:
         return M.MAVLink_attitude_quaternion_message(
-            int(s.t_s * 1000.0), *s.q_ned_frd, *s.omega_frd_rad_s, [0.0] * 4
+            _t_ms(s), *s.q_ned_frd, *s.omega_frd_rad_s, [0.0] * 4
         )
 
     def _local_position_ned(self, s: Snapshot, _st) -> M.MAVLink_message:
-        return M.MAVLink_local_position_ned_message(int(s.t_s * 1000.0), *s.pos_ned_m,
+        return M.MAVLink_local_position_ned_message(_t_ms(s), *s.pos_ned_m,
                                                     *s.vel_ned_m_s)  # fmt: skip
 
     def _odometry(self, s: Snapshot, _st) -> M.MAVLink_message:
@@ -283,7 +299,7 @@ class TelemetryBuilder:
         v_frd = quat_rotate(quat_conj(s.q_ned_frd), s.vel_ned_m_s)
         nan21 = [math.nan] * 21
         return M.MAVLink_odometry_message(
-            int(round(s.t_s * 1e6)), M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
+            _t_us(s), M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
             n, e, d, list(s.q_ned_frd),
             *v_frd, p, q, r, nan21, nan21, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100,
         )  # fmt: skip
@@ -295,7 +311,7 @@ class TelemetryBuilder:
         yaw = euler_from_quat(s.q_ned_frd)[2]
         hdg = round(math.degrees(yaw) * 100.0) % 36000
         return M.MAVLink_global_position_int_message(
-            int(s.t_s * 1000.0), lat, lon, round((self.alt0 - d) * 1000), round(-d * 1000),
+            _t_ms(s), lat, lon, round((self.alt0 - d) * 1000), round(-d * 1000),
             _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg,
         )  # fmt: skip
 
@@ -306,7 +322,7 @@ class TelemetryBuilder:
         vel = round(math.hypot(vn, ve) * 100)
         cog = round(math.degrees(math.atan2(ve, vn)) * 100) % 36000 if vel > 0 else 0
         return M.MAVLink_gps_raw_int_message(
-            int(round(s.t_s * 1e6)), 3, lat, lon, round((self.alt0 - d) * 1000), 100, 100,
+            _t_us(s), 3, lat, lon, round((self.alt0 - d) * 1000), 100, 100,
             min(vel, 65534), cog, 12,
         )  # fmt: skip
 
@@ -315,7 +331,7 @@ class TelemetryBuilder:
         alt = self.alt0 - s.pos_ned_m[2]
         press_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
         return M.MAVLink_highres_imu_message(
-            int(round(s.t_s * 1e6)), *s.accel_frd_m_s2, *s.omega_frd_rad_s, *mag, press_hpa,
+            _t_us(s), *s.accel_frd_m_s2, *s.omega_frd_rad_s, *mag, press_hpa,
             0.0, alt, 25.0, 0x1FFF, 0,
         )  # fmt: skip
 
@@ -335,7 +351,7 @@ class TelemetryBuilder:
     def _altitude(self, s: Snapshot, _st) -> M.MAVLink_message:
         d = s.pos_ned_m[2]
         amsl = self.alt0 - d
-        return M.MAVLink_altitude_message(int(round(s.t_s * 1e6)), amsl, amsl, -d, -d,
+        return M.MAVLink_altitude_message(_t_us(s), amsl, amsl, -d, -d,
                                           math.nan, -d)  # fmt: skip
 
     def _home_position(self, s: Snapshot, _st) -> M.MAVLink_message:
@@ -348,7 +364,7 @@ class TelemetryBuilder:
     def _actuator_output_status(self, s: Snapshot, _st) -> M.MAVLink_message:
         rpm = [w * 60.0 / (2.0 * math.pi) for w in s.rotor_rad_s]
         return M.MAVLink_actuator_output_status_message(
-            int(round(s.t_s * 1e6)), (1 << len(rpm)) - 1, rpm + [0.0] * (32 - len(rpm))
+            _t_us(s), (1 << len(rpm)) - 1, rpm + [0.0] * (32 - len(rpm))
         )
 
     def _vfr_hud(self, s: Snapshot, st: Status) -> M.MAVLink_message:
@@ -363,6 +379,15 @@ class TelemetryBuilder:
             0.0, math.hypot(vn, ve), hdg, max(0, min(throttle, 100)),
             self.alt0 - s.pos_ned_m[2], -vd,
         )  # fmt: skip
+
+
+def _t_ms(s: Snapshot) -> int:
+    """time_boot_ms of a snapshot: its sample time (k dt is not exact in binary)."""
+    return int(round(s.t_s * 1000.0))
+
+
+def _t_us(s: Snapshot) -> int:
+    return int(round(s.t_s * 1e6))
 
 
 def _i16(v: float) -> int:
