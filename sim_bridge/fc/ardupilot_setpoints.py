@@ -133,66 +133,88 @@ def position_target_local_ned(
 ) -> PositionSetpoint | GuidedStop:
     if frame not in GUIDED_FRAMES:
         return _stop(stats, "position_target_frame")
-    pos_ignore = bool(type_mask & POS_IGNORE)
-    vel_ignore = bool(type_mask & VEL_IGNORE)
     acc_ignore = bool(type_mask & ACC_IGNORE)
     if type_mask & FORCE_SET and not acc_ignore:
         return _stop(stats, "position_target_force")
     body = frame in (BODY_NED, BODY_OFFSET_NED)
-    c, s = math.cos(yaw_now_rad), math.sin(yaw_now_rad)
-
-    def rot(v: Vec3) -> Vec3:  # Copter::rotate_body_frame_to_NE
-        return (v[0] * c - v[1] * s, v[0] * s + v[1] * c, v[2]) if body else v
-
-    p_sp = v_sp = None
-    a_sp: Vec3 = (0.0, 0.0, 0.0)
-    clamped = False
-    if not pos_ignore:
-        if not all(math.isfinite(x) for x in pos):
-            return _stop(stats, "position_target_non_finite")
-        p = rot(tuple(float(x) for x in pos))
-        if frame != LOCAL_NED:  # LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED
-            p = (p[0] + pos_ned_m[0], p[1] + pos_ned_m[1], p[2] + pos_ned_m[2])
-        p_sp = []
-        for x in p:
-            x, cl = _clamp(x, -max_abs_pos_m, max_abs_pos_m)
-            p_sp.append(x)
-            clamped |= cl
-    if not vel_ignore:
-        if not all(math.isfinite(x) and abs(x) <= 1000.0 for x in vel):  # sane_vel_or_acc
-            return _stop(stats, "position_target_velocity_insane")
-        v_sp = []
-        for x in rot(tuple(float(x) for x in vel)):
-            x, cl = _clamp(x, -max_abs_vel_m_s, max_abs_vel_m_s)
-            v_sp.append(x)
-            clamped |= cl
-    if not acc_ignore:
-        if not all(math.isfinite(x) for x in acc):
-            return _stop(stats, "position_target_non_finite")  # ArduCopter passes NaN on
-        a_sp = tuple(_clamp(x, -20.0, 20.0)[0] for x in rot(tuple(float(x) for x in acc)))
-    yaw_sp = None
-    if not type_mask & YAW_IGNORE:
-        if not math.isfinite(yaw):
-            return _stop(stats, "position_target_non_finite")
-        yaw_sp = float(yaw) + (yaw_now_rad if body else 0.0)
-    yaw_rate_sp = None
-    if not type_mask & YAW_RATE_IGNORE_P:
-        if not math.isfinite(yaw_rate):
-            return _stop(stats, "position_target_non_finite")
-        yaw_rate_sp = float(yaw_rate)
+    rot = _body_to_ne(yaw_now_rad) if body else (lambda v: v)
+    offset = None if frame == LOCAL_NED else pos_ned_m  # LOCAL_OFFSET_NED, BODY_*
+    targets = _pos_vel_acc(type_mask, pos, vel, acc, rot, offset, max_abs_pos_m,
+                           max_abs_vel_m_s)  # fmt: skip
+    if isinstance(targets, str):
+        return _stop(stats, targets)
+    yaws = _yaw_targets(type_mask, yaw, yaw_rate, yaw_now_rad if body else 0.0)
+    if isinstance(yaws, str):
+        return _stop(stats, yaws)
+    p_sp, v_sp, a_sp, clamped = targets
     none3 = (None, None, None)
     if p_sp is not None and v_sp is not None:  # set_destination_posvelaccel
-        out = PositionSetpoint(tuple(p_sp), tuple(v_sp), yaw_sp, yaw_rate_sp, a_sp)
+        out = PositionSetpoint(p_sp, v_sp, *yaws, a_sp)
     elif p_sp is None and v_sp is not None:  # set_velaccel
-        out = PositionSetpoint(none3, tuple(v_sp), yaw_sp, yaw_rate_sp, a_sp)
+        out = PositionSetpoint(none3, v_sp, *yaws, a_sp)
     elif p_sp is None and v_sp is None and not acc_ignore:
         # set_accel: flown as the current velocity + the acceleration feed-forward
         # (ArduCopter integrates the acceleration into its velocity target)
-        out = PositionSetpoint(none3, vel_ned_m_s, yaw_sp, yaw_rate_sp, a_sp)
+        out = PositionSetpoint(none3, vel_ned_m_s, *yaws, a_sp)
     elif p_sp is not None and v_sp is None and acc_ignore:  # set_destination
-        out = PositionSetpoint(tuple(p_sp), none3, yaw_sp, yaw_rate_sp)
+        out = PositionSetpoint(p_sp, none3, *yaws)
     else:
         return _stop(stats, "position_target_combination")
     stats.clamped += clamped
     stats.accepted += 1
     return out
+
+
+def _body_to_ne(yaw_rad: float):  # noqa: ANN202
+    """Copter::rotate_body_frame_to_NE for the vehicle's current yaw."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return lambda v: (v[0] * c - v[1] * s, v[0] * s + v[1] * c, v[2])
+
+
+def _clamped_all(v, lim: float) -> tuple[tuple[float, ...], bool]:  # noqa: ANN001
+    out, any_clamped = [], False
+    for x in v:
+        x, cl = _clamp(x, -lim, lim)
+        out.append(x)
+        any_clamped |= cl
+    return tuple(out), any_clamped
+
+
+def _pos_vel_acc(type_mask: int, pos: Vec3, vel: Vec3, acc: Vec3, rot, offset, max_pos: float,
+                 max_vel: float):  # noqa: ANN001, ANN202  # fmt: skip
+    """(position, velocity, acceleration targets NED, clamped) of the fields not
+    ignored; the stop reason (a string) if one is unusable."""
+    p_sp = v_sp = None
+    a_sp: Vec3 = (0.0, 0.0, 0.0)
+    clamped = False
+    if not type_mask & POS_IGNORE:
+        if not all(math.isfinite(x) for x in pos):
+            return "position_target_non_finite"
+        p = rot(tuple(float(x) for x in pos))
+        if offset is not None:
+            p = (p[0] + offset[0], p[1] + offset[1], p[2] + offset[2])
+        p_sp, clamped = _clamped_all(p, max_pos)
+    if not type_mask & VEL_IGNORE:
+        if not all(math.isfinite(x) and abs(x) <= 1000.0 for x in vel):  # sane_vel_or_acc
+            return "position_target_velocity_insane"
+        v_sp, cl = _clamped_all(rot(tuple(float(x) for x in vel)), max_vel)
+        clamped |= cl
+    if not type_mask & ACC_IGNORE:
+        if not all(math.isfinite(x) for x in acc):
+            return "position_target_non_finite"  # ArduCopter passes NaN on
+        a_sp = tuple(_clamp(x, -20.0, 20.0)[0] for x in rot(tuple(float(x) for x in acc)))
+    return p_sp, v_sp, a_sp, clamped
+
+
+def _yaw_targets(type_mask: int, yaw: float, yaw_rate: float, yaw_offset_rad: float):  # noqa: ANN202
+    """(yaw, yaw rate) targets (None: ignored); the stop reason if one is not finite."""
+    yaw_sp = yaw_rate_sp = None
+    if not type_mask & YAW_IGNORE:
+        if not math.isfinite(yaw):
+            return "position_target_non_finite"
+        yaw_sp = float(yaw) + yaw_offset_rad
+    if not type_mask & YAW_RATE_IGNORE_P:
+        if not math.isfinite(yaw_rate):
+            return "position_target_non_finite"
+        yaw_rate_sp = float(yaw_rate)
+    return yaw_sp, yaw_rate_sp
