@@ -132,6 +132,12 @@ class ArduPilotBuilder(TelemetryBuilder):
         super().__init__(*args)
         self.persona = persona
         self.esc_count = 0
+        own = ("SYS_STATUS", "VFR_HUD", "ESC_TELEMETRY_1_TO_4", "EKF_STATUS_REPORT",
+               "POWER_STATUS", "MEMINFO", "SYSTEM_TIME", "VIBRATION", "RAW_IMU",
+               "SCALED_PRESSURE", "SERVO_OUTPUT_RAW", "RC_CHANNELS", "GPS_GLOBAL_ORIGIN",
+               "ATTITUDE_TARGET", "TIMESYNC")  # fmt: skip
+        for name in own:
+            self._builders[getattr(M, f"MAVLINK_MSG_ID_{name}")] = getattr(self, f"_{name.lower()}")
 
     def heartbeat(self, st: Status) -> M.MAVLink_message:
         return M.MAVLink_heartbeat_message(
@@ -156,71 +162,86 @@ class ArduPilotBuilder(TelemetryBuilder):
             int(t_s * 1e6),
         )  # fmt: skip
 
-    def stream(self, msg_id: int, s: Snapshot, st: Status | None) -> M.MAVLink_message | None:
-        v = self.persona.server.vehicle
-        t_ms = int(s.t_s * 1000.0)
-        t_us = int(round(s.t_s * 1e6))
-        n, e, d = s.pos_ned_m
+    # ArduCopter's own builders, over the shared ones (TelemetryBuilder._builders)
+    def _sys_status(self, _s: Snapshot, st: Status) -> M.MAVLink_message:
+        present = SENSORS | AP_CONTROL | PREARM_CHECK
+        health = SENSORS | AP_CONTROL | (PREARM_CHECK if st.prearm_ok else 0)
+        return M.MAVLink_sys_status_message(
+            present, present, health, 200, 16200, -1, 100, 0, 0, 0, 0, 0, 0
+        )
+
+    def _vfr_hud(self, s: Snapshot, st: Status) -> M.MAVLink_message:
+        # GCS_MAVLINK::send_vfr_hud: airspeed = GPS ground speed (no airspeed
+        # sensor), heading [deg], throttle = motors' throttle x 100, AMSL, climb
         vn, ve, vd = s.vel_ned_m_s
-        if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
-            present = SENSORS | AP_CONTROL | PREARM_CHECK
-            health = SENSORS | AP_CONTROL | (PREARM_CHECK if st.prearm_ok else 0)
-            return M.MAVLink_sys_status_message(
-                present, present, health, 200, 16200, -1, 100, 0, 0, 0, 0, 0, 0
-            )
-        if msg_id == M.MAVLINK_MSG_ID_VFR_HUD:
-            # GCS_MAVLINK::send_vfr_hud: airspeed = GPS ground speed (no airspeed
-            # sensor), heading [deg], throttle = motors' throttle x 100, AMSL, climb
-            gs = math.hypot(vn, ve)
-            hdg = int(math.degrees(yaw_of(s.q_ned_frd)) % 360.0)
-            throttle = abs(int(st.thrust_norm * 100.0)) if st.armed else 0
-            return M.MAVLink_vfr_hud_message(gs, gs, hdg, min(throttle, 100), self.alt0 - d, -vd)
-        if msg_id == M.MAVLINK_MSG_ID_ESC_TELEMETRY_1_TO_4:
-            rpm = [min(65535, round(w * 60.0 / (2.0 * math.pi))) for w in s.rotor_rad_s[:4]]
-            self.esc_count = (self.esc_count + 1) & 0xFFFF
-            return M.MAVLink_esc_telemetry_1_to_4_message(
-                [0] * 4, [1620] * 4, [0] * 4, [0] * 4, rpm, [self.esc_count] * 4
-            )
-        if msg_id == M.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
-            return M.MAVLink_ekf_status_report_message(EKF_FLAGS_OK, 0.01, 0.01, 0.01, 0.01, 0.0)
-        if msg_id == M.MAVLINK_MSG_ID_POWER_STATUS:
-            return M.MAVLink_power_status_message(5000, 0, 0)
-        if msg_id == M.MAVLINK_MSG_ID_MEMINFO:
-            return M.MAVLink_meminfo_message(0, 65535, 200000)
-        if msg_id == M.MAVLINK_MSG_ID_SYSTEM_TIME:
-            return M.MAVLink_system_time_message(0, t_ms)
-        if msg_id == M.MAVLINK_MSG_ID_VIBRATION:
-            return M.MAVLink_vibration_message(t_us, 0.0, 0.0, 0.0, 0, 0, 0)
-        if msg_id == M.MAVLINK_MSG_ID_RAW_IMU:
-            ax, ay, az = s.accel_frd_m_s2
-            p, q, r = s.omega_frd_rad_s
-            mg = 1000.0 / 9.80665
-            return M.MAVLink_raw_imu_message(
-                t_us, _i16(ax * mg), _i16(ay * mg), _i16(az * mg), _i16(p * 1000),
-                _i16(q * 1000), _i16(r * 1000), 0, 0, 0, 0, 2500,
-            )  # fmt: skip
-        if msg_id == M.MAVLINK_MSG_ID_SCALED_PRESSURE:
-            alt = self.alt0 - d
-            press_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-            return M.MAVLink_scaled_pressure_message(t_ms, press_hpa, 0.0, 2500, 0)
-        if msg_id == M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
-            pw = self.persona.pwm_us(s.rotor_rad_s)
-            return M.MAVLink_servo_output_raw_message(
-                t_us & 0xFFFFFFFF, 0, *pw, *([0] * (8 - len(pw))), *([0] * 8)
-            )
-        if msg_id == M.MAVLINK_MSG_ID_RC_CHANNELS:  # no RC receiver
-            return M.MAVLink_rc_channels_message(t_ms, 0, *([0] * 18), 255)
-        if msg_id == M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
-            lat, lon = self.latlon_e7(0.0, 0.0)
-            return M.MAVLink_gps_global_origin_message(lat, lon, round(self.alt0 * 1000), t_us)
-        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_TARGET:
-            on = v.onboard
-            q = on.q_sp if on.q_sp is not None else s.q_ned_frd
-            return M.MAVLink_attitude_target_message(t_ms, 0, list(q), *on.rate_sp, on.thrust_norm)
-        if msg_id == M.MAVLINK_MSG_ID_TIMESYNC:
-            # GCS_MAVLINK::timesync_timestamp_ns: micros x 1000 + the system id
-            return M.MAVLink_timesync_message(0, int(round(s.t_s * 1e9)) + SYSID)
-        return super().stream(msg_id, s, st)
+        gs = math.hypot(vn, ve)
+        hdg = int(math.degrees(yaw_of(s.q_ned_frd)) % 360.0)
+        throttle = abs(int(st.thrust_norm * 100.0)) if st.armed else 0
+        alt = self.alt0 - s.pos_ned_m[2]
+        return M.MAVLink_vfr_hud_message(gs, gs, hdg, min(throttle, 100), alt, -vd)
+
+    def _esc_telemetry_1_to_4(self, s: Snapshot, _st) -> M.MAVLink_message:
+        rpm = [min(65535, round(w * 60.0 / (2.0 * math.pi))) for w in s.rotor_rad_s[:4]]
+        self.esc_count = (self.esc_count + 1) & 0xFFFF
+        return M.MAVLink_esc_telemetry_1_to_4_message(
+            [0] * 4, [1620] * 4, [0] * 4, [0] * 4, rpm, [self.esc_count] * 4
+        )
+
+    def _ekf_status_report(self, _s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_ekf_status_report_message(EKF_FLAGS_OK, 0.01, 0.01, 0.01, 0.01, 0.0)
+
+    def _power_status(self, _s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_power_status_message(5000, 0, 0)
+
+    def _meminfo(self, _s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_meminfo_message(0, 65535, 200000)
+
+    def _system_time(self, s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_system_time_message(0, int(s.t_s * 1000.0))
+
+    def _vibration(self, s: Snapshot, _st) -> M.MAVLink_message:
+        return M.MAVLink_vibration_message(int(round(s.t_s * 1e6)), 0.0, 0.0, 0.0, 0, 0, 0)
+
+    def _raw_imu(self, s: Snapshot, _st) -> M.MAVLink_message:
+        ax, ay, az = s.accel_frd_m_s2
+        p, q, r = s.omega_frd_rad_s
+        mg = 1000.0 / 9.80665
+        return M.MAVLink_raw_imu_message(
+            int(round(s.t_s * 1e6)), _i16(ax * mg), _i16(ay * mg), _i16(az * mg),
+            _i16(p * 1000), _i16(q * 1000), _i16(r * 1000), 0, 0, 0, 0, 2500,
+        )  # fmt: skip
+
+    def _scaled_pressure(self, s: Snapshot, _st) -> M.MAVLink_message:
+        alt = self.alt0 - s.pos_ned_m[2]
+        press_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return M.MAVLink_scaled_pressure_message(int(s.t_s * 1000.0), press_hpa, 0.0, 2500, 0)
+
+    def _servo_output_raw(self, s: Snapshot, _st) -> M.MAVLink_message:
+        pw = self.persona.pwm_us(s.rotor_rad_s)
+        t_us = int(round(s.t_s * 1e6))
+        return M.MAVLink_servo_output_raw_message(
+            t_us & 0xFFFFFFFF, 0, *pw, *([0] * (8 - len(pw))), *([0] * 8)
+        )
+
+    def _rc_channels(self, s: Snapshot, _st) -> M.MAVLink_message:  # no RC receiver
+        return M.MAVLink_rc_channels_message(int(s.t_s * 1000.0), 0, *([0] * 18), 255)
+
+    def _gps_global_origin(self, s: Snapshot, _st) -> M.MAVLink_message:
+        lat, lon = self.latlon_e7(0.0, 0.0)
+        return M.MAVLink_gps_global_origin_message(
+            lat, lon, round(self.alt0 * 1000), int(round(s.t_s * 1e6))
+        )
+
+    def _attitude_target(self, s: Snapshot, _st) -> M.MAVLink_message:
+        on = self.persona.server.vehicle.onboard
+        q = on.q_sp if on.q_sp is not None else s.q_ned_frd
+        return M.MAVLink_attitude_target_message(
+            int(s.t_s * 1000.0), 0, list(q), *on.rate_sp, on.thrust_norm
+        )
+
+    def _timesync(self, s: Snapshot, _st) -> M.MAVLink_message:
+        # GCS_MAVLINK::timesync_timestamp_ns: micros x 1000 + the system id
+        return M.MAVLink_timesync_message(0, int(round(s.t_s * 1e9)) + SYSID)
 
 
 class ArduPilotPersona(Persona):
@@ -342,70 +363,107 @@ class ArduPilotPersona(Persona):
 
     # --------------------------------------------------------- commands
     def command(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
+        handler = self._commands.get(command)
+        if handler is None:
+            self.server.stats.unsupported_commands += 1
+            self.server.ack(msg, command, MAV_RESULT_UNSUPPORTED)
+        else:
+            handler(msg, command, p, t)
+
+    @property
+    def _commands(self) -> dict:
+        """One method per command ArduCopter answers here."""
+        return {
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            M.MAV_CMD_DO_SET_MODE: self._do_set_mode,
+            M.MAV_CMD_NAV_TAKEOFF: self._takeoff,
+            M.MAV_CMD_NAV_LAND: self._mode_command,
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._mode_command,
+            M.MAV_CMD_NAV_LOITER_UNLIM: self._mode_command,
+            M.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
+            M.MAV_CMD_GET_HOME_POSITION: self._home,
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval_command,
+            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_interval_command,
+        }
+
+    def _state_yaw(self):  # noqa: ANN202
+        st = self.server.vehicle.state_ned()
+        return st, yaw_of(st.q_ned_frd)
+
+    def _arm_disarm(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
         s = self.server
         v, c = s.vehicle, s.vehicle.commander
-        st = v.state_ned()
-        yaw = yaw_of(st.q_ned_frd)
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        own = s.ownership
-        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] == 1.0:
-                if s.deny_not_owner(msg, command, "Arming"):
-                    return
-                force = p[1] in (FORCE_ARM, FORCE_ARM_DISARM)
-                s.outcome(msg, command, c.arm(t, v.landed, force))
-            elif p[0] == 0.0:
-                s.outcome(msg, command, c.disarm(t, v.landed, p[1] == FORCE_ARM_DISARM))
-            else:
-                s.ack(msg, command, MAV_RESULT_UNSUPPORTED)
-        elif command == M.MAV_CMD_DO_SET_MODE:
-            # _set_mode_common: CUSTOM_MODE_ENABLED -> set_mode(custom_mode) or FAILED
-            base = int(p[0]) if _finite(p[0]) else 0
-            if not base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not _finite(p[1]):
-                s.ack(msg, command, MAV_RESULT_DENIED)
+        if p[0] == 1.0:
+            if s.deny_not_owner(msg, command, "Arming"):
                 return
-            self._set_mode(msg, command, int(p[1]), st, yaw, t)
-        elif command == M.MAV_CMD_NAV_TAKEOFF:
-            if not own.allows_command(src, c.in_offboard):
-                s.ack(msg, command, MAV_RESULT_DENIED)
-                s.refused(src, "Takeoff")
-                return
-            # handle_MAV_CMD_NAV_TAKEOFF: p7 = altitude above home [m] (relative
-            # frame), p3 = 0: the vehicle must navigate (ALT_HOLD cannot)
-            s.outcome(msg, command, c.takeoff(t, p[6], st.pos_ned_m, v.landed, p[2] == 0.0))
-        elif command in (M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-                         M.MAV_CMD_NAV_LOITER_UNLIM):  # fmt: skip
-            mode = {M.MAV_CMD_NAV_LAND: ApMode.LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH: ApMode.RTL,
-                    M.MAV_CMD_NAV_LOITER_UNLIM: ApMode.LOITER}[command]  # fmt: skip
-            self._set_mode(msg, command, int(mode), st, yaw, t)
-        elif command == M.MAV_CMD_REQUEST_MESSAGE:
-            mid = int(p[0]) if _finite(p[0]) else -1
-            if mid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
-                self._get_interval(msg, command, int(p[1]) if _finite(p[1]) else -1)
-            elif mid in REQUESTABLE:
-                s.send_once(mid)
-                s.ack(msg, command, MAV_RESULT_ACCEPTED)
-            else:
-                s.ack(msg, command, MAV_RESULT_FAILED)
-        elif command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            if p[0] != 1.0:
-                s.ack(msg, command, MAV_RESULT_FAILED)
-                return
-            s.send_once(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            s.ack(msg, command, MAV_RESULT_ACCEPTED)
-        elif command == M.MAV_CMD_GET_HOME_POSITION:
-            s.send_once(M.MAVLINK_MSG_ID_HOME_POSITION)
-            s.send_once(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
-            s.ack(msg, command, MAV_RESULT_ACCEPTED)
-        elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            if s.on_owner_link() and s.deny_not_owner(msg, command, "Interval change"):
-                return
-            s.ack(msg, command, self._set_interval(p, t))
-        elif command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            self._get_interval(msg, command, int(p[0]) if _finite(p[0]) else -1)
+            force = p[1] in (FORCE_ARM, FORCE_ARM_DISARM)
+            s.outcome(msg, command, c.arm(t, v.landed, force))
+        elif p[0] == 0.0:
+            s.outcome(msg, command, c.disarm(t, v.landed, p[1] == FORCE_ARM_DISARM))
         else:
-            s.stats.unsupported_commands += 1
             s.ack(msg, command, MAV_RESULT_UNSUPPORTED)
+
+    def _do_set_mode(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
+        # _set_mode_common: CUSTOM_MODE_ENABLED -> set_mode(custom_mode) or FAILED
+        base = int(p[0]) if _finite(p[0]) else 0
+        if not base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not _finite(p[1]):
+            self.server.ack(msg, command, MAV_RESULT_DENIED)
+            return
+        self._set_mode(msg, command, int(p[1]), *self._state_yaw(), t)
+
+    def _takeoff(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
+        s = self.server
+        v, c = s.vehicle, s.vehicle.commander
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if not s.ownership.allows_command(src, c.in_offboard):
+            s.ack(msg, command, MAV_RESULT_DENIED)
+            s.refused(src, "Takeoff")
+            return
+        # handle_MAV_CMD_NAV_TAKEOFF: p7 = altitude above home [m] (relative frame),
+        # p3 = 0: the vehicle must navigate (ALT_HOLD cannot)
+        st = v.state_ned()
+        s.outcome(msg, command, c.takeoff(t, p[6], st.pos_ned_m, v.landed, p[2] == 0.0))
+
+    def _mode_command(self, msg: M.MAVLink_message, command: int, _p: tuple, t: float) -> None:
+        """NAV_LAND, NAV_RETURN_TO_LAUNCH, NAV_LOITER_UNLIM: the mode of that name."""
+        mode = {M.MAV_CMD_NAV_LAND: ApMode.LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH: ApMode.RTL,
+                M.MAV_CMD_NAV_LOITER_UNLIM: ApMode.LOITER}[command]  # fmt: skip
+        self._set_mode(msg, command, int(mode), *self._state_yaw(), t)
+
+    def _request_message(self, msg: M.MAVLink_message, command: int, p: tuple, _t) -> None:
+        s = self.server
+        mid = int(p[0]) if _finite(p[0]) else -1
+        if mid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
+            self._get_interval(msg, command, int(p[1]) if _finite(p[1]) else -1)
+        elif mid in REQUESTABLE:
+            s.send_once(mid)
+            s.ack(msg, command, MAV_RESULT_ACCEPTED)
+        else:
+            s.ack(msg, command, MAV_RESULT_FAILED)
+
+    def _capabilities(self, msg: M.MAVLink_message, command: int, p: tuple, _t) -> None:
+        s = self.server
+        if p[0] != 1.0:
+            s.ack(msg, command, MAV_RESULT_FAILED)
+            return
+        s.send_once(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        s.ack(msg, command, MAV_RESULT_ACCEPTED)
+
+    def _home(self, msg: M.MAVLink_message, command: int, _p: tuple, _t) -> None:
+        s = self.server
+        s.send_once(M.MAVLINK_MSG_ID_HOME_POSITION)
+        s.send_once(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
+        s.ack(msg, command, MAV_RESULT_ACCEPTED)
+
+    def _set_interval_command(self, msg: M.MAVLink_message, command: int, p: tuple, t: float):
+        s = self.server
+        if s.on_owner_link() and s.deny_not_owner(msg, command, "Interval change"):
+            return
+        s.ack(msg, command, self._set_interval(p, t))
+
+    def _get_interval_command(self, msg: M.MAVLink_message, command: int, p: tuple, _t) -> None:
+        self._get_interval(msg, command, int(p[0]) if _finite(p[0]) else -1)
 
     def _set_mode(self, msg, command: int, number: int, st, yaw: float, t: float) -> None:  # noqa: ANN001
         s = self.server
@@ -486,44 +544,53 @@ class ArduPilotPersona(Persona):
         return msg.get_type() == "NAMED_VALUE_FLOAT" and _name(msg.name) == "LOCKSTEP"
 
     def handle_other(self, msg: M.MAVLink_message, mtype: str, t: float) -> None:
+        handler = {
+            "HEARTBEAT": self._on_gcs_heartbeat,
+            "SET_MODE": self._on_set_mode,
+            "REQUEST_DATA_STREAM": self._on_request_data_stream,
+            "SETUP_SIGNING": self._on_setup_signing,
+        }.get(mtype)
+        if handler is not None:
+            handler(msg, t)
+
+    def _on_gcs_heartbeat(self, msg: M.MAVLink_message, t: float) -> None:
+        self.server.vehicle.commander.on_gcs_heartbeat(t, msg.get_srcSystem())
+
+    def _on_set_mode(self, msg: M.MAVLink_message, t: float) -> None:
+        # GCS_MAVLINK::handle_set_mode: _set_mode_common, then a COMMAND_ACK whose
+        # command is the message id 11 ("extraordinarily improper", says the source)
+        if msg.target_system != SYSID:
+            return
+        if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.server.ack(msg, M.MAVLINK_MSG_ID_SET_MODE, MAV_RESULT_DENIED)
+            return
+        self._set_mode(msg, M.MAVLINK_MSG_ID_SET_MODE, int(msg.custom_mode), *self._state_yaw(), t)
+
+    def _on_request_data_stream(self, msg: M.MAVLink_message, t: float) -> None:
         s = self.server
-        if mtype == "HEARTBEAT":
-            s.vehicle.commander.on_gcs_heartbeat(t, msg.get_srcSystem())
-        elif mtype == "SET_MODE":
-            # GCS_MAVLINK::handle_set_mode: _set_mode_common, then a COMMAND_ACK whose
-            # command is the message id 11 ("extraordinarily improper", says the source)
-            if msg.target_system != SYSID:
-                return
-            if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                s.ack(msg, M.MAVLINK_MSG_ID_SET_MODE, MAV_RESULT_DENIED)
-                return
-            st = s.vehicle.state_ned()
-            self._set_mode(
-                msg, M.MAVLINK_MSG_ID_SET_MODE, int(msg.custom_mode), st, yaw_of(st.q_ned_frd), t
-            )
-        elif mtype == "REQUEST_DATA_STREAM":
-            if msg.target_system not in (0, SYSID) or msg.target_component not in (0, COMPID):
-                return
-            if msg.start_stop not in (0, 1):
-                return
-            rate = msg.req_message_rate if msg.start_stop == 1 else 0
-            rate = rate - 65536 if rate > 32767 else rate  # an int16 in ArduPilot
-            ch = self._channel(s._rx_addr)
-            sched = s.link(s._rx_addr)
-            if msg.req_stream_id == 0:  # MAV_DATA_STREAM_ALL: every group but PARAMS
-                groups = [g for g in app.STREAM_GROUPS if g != "PARAMS"]
-            elif msg.req_stream_id in DATA_STREAM_GROUP:
-                groups = [DATA_STREAM_GROUP[msg.req_stream_id]]
-            else:
-                return
-            for g in groups:
-                if ch is not None:
-                    self.stream_rates[ch][app.STREAM_GROUPS.index(g)] = rate
-                self._set_group(sched, g, rate, t)
-        elif mtype == "SETUP_SIGNING":
-            if msg.target_system not in (0, SYSID):
-                return
-            self.new_signing_key = (bytes(msg.secret_key), int(msg.initial_timestamp))
+        if msg.target_system not in (0, SYSID) or msg.target_component not in (0, COMPID):
+            return
+        if msg.start_stop not in (0, 1):
+            return
+        rate = msg.req_message_rate if msg.start_stop == 1 else 0
+        rate = rate - 65536 if rate > 32767 else rate  # an int16 in ArduPilot
+        if msg.req_stream_id == 0:  # MAV_DATA_STREAM_ALL: every group but PARAMS
+            groups = [g for g in app.STREAM_GROUPS if g != "PARAMS"]
+        elif msg.req_stream_id in DATA_STREAM_GROUP:
+            groups = [DATA_STREAM_GROUP[msg.req_stream_id]]
+        else:
+            return
+        ch = self._channel(s._rx_addr)
+        sched = s.link(s._rx_addr)
+        for g in groups:
+            if ch is not None:
+                self.stream_rates[ch][app.STREAM_GROUPS.index(g)] = rate
+            self._set_group(sched, g, rate, t)
+
+    def _on_setup_signing(self, msg: M.MAVLink_message, _t: float) -> None:
+        if msg.target_system not in (0, SYSID):
+            return
+        self.new_signing_key = (bytes(msg.secret_key), int(msg.initial_timestamp))
 
 
 def _name(raw: str | bytes) -> str:
