@@ -87,40 +87,16 @@ class Vehicle:
             takeoff_speed_m_s=fc.takeoff_speed_m_s,
             land_speed_m_s=fc.land_speed_m_s,
         )
-        st = self.state_ned()
-        yaw = yaw_of(st.q_ned_frd)
         from sim_bridge.fc.onboard import OnboardControl  # local: avoids a cycle at import
 
         self.onboard = OnboardControl(fc, params, self.physics_rate_hz)
         self.persona = persona
-        start_offboard = airborne and fc.start_mode == "offboard"
         self.setpoint: Setpoint | None = None
+        start_offboard = airborne and fc.start_mode == "offboard"
         if persona == "ardupilot":
-            # ArduCopter boots in STABILIZE (INITIAL_MODE 0); airborne starts in
-            # LOITER (hold) or GUIDED (offboard: flying a level hover-thrust target)
-            from sim_bridge.fc.ardupilot_commander import ApMode, ApParams, ArduCopterCommander
-
-            self.ap_params = ApParams()
-            ap_mode = ApMode.GUIDED if start_offboard else ApMode.LOITER
-            self.commander = ArduCopterCommander(
-                self.ap_params, st.pos_ned_m, yaw, self.home_ned_m, armed=airborne,
-                ap_mode=ap_mode if airborne else ApMode.STABILIZE, airborne=airborne,
-                hover_thrust_norm=self.onboard.hover_thrust_norm,
-            )  # fmt: skip
-            if start_offboard:
-                self.setpoint = AttitudeSetpoint(
-                    st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0, angle_boost=True
-                )
-                self.commander.on_setpoint(0.0, self.setpoint)
+            self._start_ardupilot(airborne, start_offboard)
         else:
-            start_mode = Mode.OFFBOARD if start_offboard else Mode.HOLD
-            self.commander = Commander(
-                self.fc_params, st.pos_ned_m, yaw, armed=airborne, mode=start_mode,
-                airborne=airborne,
-            )  # fmt: skip
-            if start_offboard:
-                self.setpoint = AttitudeSetpoint(st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0)
-                self.commander.on_setpoint(0.0)
+            self._start_px4(airborne, start_offboard)
         self.setpoint_stats = SetpointStats()
         self.w_cmd: tuple[float, ...] = tuple(self.x[ROTORS])
         self.dist: tuple[float, ...] = (0.0,) * 6
@@ -130,6 +106,38 @@ class Vehicle:
         self._last_step: tuple | None = None
         self._has_disturbances = bool(scenario.disturbances)
         self.max_rate_rad_s = self.onboard.max_rate_rad_s
+
+    def _start_px4(self, airborne: bool, start_offboard: bool) -> None:
+        """PX4's commander; airborne starts in Hold, or OFFBOARD flying a level
+        hover-thrust target."""
+        st = self.state_ned()
+        start_mode = Mode.OFFBOARD if start_offboard else Mode.HOLD
+        self.commander = Commander(
+            self.fc_params, st.pos_ned_m, yaw_of(st.q_ned_frd), armed=airborne,
+            mode=start_mode, airborne=airborne,
+        )  # fmt: skip
+        if start_offboard:
+            self.setpoint = AttitudeSetpoint(st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0)
+            self.commander.on_setpoint(0.0)
+
+    def _start_ardupilot(self, airborne: bool, start_offboard: bool) -> None:
+        """ArduCopter boots in STABILIZE (INITIAL_MODE 0); airborne starts in LOITER
+        (hold) or GUIDED (offboard: flying a level hover-thrust target)."""
+        from sim_bridge.fc.ardupilot_commander import ApMode, ApParams, ArduCopterCommander
+
+        st = self.state_ned()
+        self.ap_params = ApParams()
+        ap_mode = ApMode.GUIDED if start_offboard else ApMode.LOITER
+        self.commander = ArduCopterCommander(
+            self.ap_params, st.pos_ned_m, yaw_of(st.q_ned_frd), self.home_ned_m,
+            armed=airborne, ap_mode=ap_mode if airborne else ApMode.STABILIZE,
+            airborne=airborne, hover_thrust_norm=self.onboard.hover_thrust_norm,
+        )  # fmt: skip
+        if start_offboard:
+            self.setpoint = AttitudeSetpoint(
+                st.q_ned_frd, self.onboard.hover_thrust_norm, 0.0, angle_boost=True
+            )
+            self.commander.on_setpoint(0.0, self.setpoint)
 
     # ---------------------------------------------------------------- time
     @property

@@ -79,9 +79,6 @@ def build_table(
     def add(name: str, ptype: int, gs: tuple, lo: float, hi: float, choices=()) -> None:  # noqa: ANN001
         defs.append(ParamDef(name, ptype, gs[0], gs[1], lo, hi, tuple(choices)))
 
-    def ro(name: str, ptype: int, get: Callable[[], float]) -> None:
-        defs.append(ParamDef(name, ptype, get, None, -math.inf, math.inf))
-
     # ATC_ (AC_AttitudeControl): angle P [1/s], rate limits [deg/s] (0: none), boost
     add("ATC_ANG_RLL_P", F, ext("ATC_ANG_RLL_P"), 3.0, 12.0)
     add("ATC_ANG_PIT_P", F, ext("ATC_ANG_PIT_P"), 3.0, 12.0)
@@ -112,6 +109,18 @@ def build_table(
     add("FS_GCS_ENABLE", I8, field("FS_GCS_ENABLE"), 0, 5, (0, 1, 5))
     add("FS_GCS_TIMEOUT", F, field("FS_GCS_TIMEOUT"), 2.0, 120.0)  # s
     add("SYSID_MYGCS", I16, field("SYSID_MYGCS"), 1, 255)
+    defs += _read_only_defs(vehicle, sysid)
+    defs += _stream_rate_defs(stream_rates)
+    return ArduPilotParamTable.from_defs(defs, bytewise=False, read_only_text="denied")
+
+
+def _read_only_defs(vehicle: Vehicle, sysid: int) -> list[ParamDef]:
+    """The read-only parameters (a PARAM_SET is denied)."""
+    defs: list[ParamDef] = []
+
+    def ro(name: str, ptype: int, get: Callable[[], float]) -> None:
+        defs.append(ParamDef(name, ptype, get, None, -math.inf, math.inf))
+
     # read-only here: what the airframe is (ArduPilot learns MOT_THST_HOVER in flight
     # with MOT_HOVER_LEARN; here it is the exact m g / thrust_max of the vehicle)
     ro("MOT_THST_HOVER", F, lambda: vehicle.onboard.hover_thrust_norm)
@@ -120,6 +129,12 @@ def build_table(
     ro("FRAME_TYPE", I8, lambda: 1)  # X
     ro("SCHED_LOOP_RATE", I16, lambda: 400)  # Hz: caps stream rates (GCS_Common.cpp)
     ro("ARMING_CHECK", I32, lambda: 1)  # all (MAVProxy warns when 0)
+    return defs
+
+
+def _stream_rate_defs(stream_rates: list[list[int]]) -> list[ParamDef]:
+    """SRn_<group> [Hz] of each channel, bound to ``stream_rates``."""
+    defs = []
     for ch in range(N_CHANNELS):
         for gi, group in enumerate(STREAM_GROUPS):
             row = stream_rates[ch]
@@ -127,7 +142,7 @@ def build_table(
                 f"SR{ch}_{group}", I16, (lambda r=row, i=gi: r[i]),
                 (lambda v, r=row, i=gi: r.__setitem__(i, int(v))), 0, 50,
             ))  # fmt: skip
-    return ArduPilotParamTable.from_defs(defs, bytewise=False, read_only_text="denied")
+    return defs
 
 
 def default_extra() -> dict[str, float]:
