@@ -31,6 +31,8 @@ OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")
 
 @dataclass(frozen=True)
 class LinkSpec:
+    """offboard's MAVLink link: where it listens, who it is, whom it flies."""
+
     bind_address: str = spec(doc="local address offboard binds (loopback by default)")
     port: int = spec(**PORT, doc="UDP port offboard binds; the vehicle sends to it")
     sysid: int = spec(**MAVLINK_ID, doc="our MAVLink system id")

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from quadcore.config import spec
+from quadcore.config import must_be_below, spec
 
 LAYOUTS = ("plus", "quad_x")
 
@@ -61,8 +61,9 @@ class VehicleParams:
     rotor_speed_max_rad_s: float = spec(min=0.0, min_exclusive=True)
 
     def validate(self) -> str | None:
-        if self.rotor_speed_min_rad_s >= self.rotor_speed_max_rad_s:
-            return "rotor_speed_min_rad_s must be below rotor_speed_max_rad_s"
+        below = must_be_below(self, "rotor_speed_min_rad_s", "rotor_speed_max_rad_s")
+        if below:
+            return below
         if self.thrust_max_N <= self.mass_kg * self.gravity_m_s2:
             return (
                 f"the rotors cannot lift the vehicle: max thrust {self.thrust_max_N:.2f} N "

@@ -117,6 +117,12 @@ PORT_OR_ZERO = {"min": 0, "max": 65535}  # 0: pick a free one, or off
 MAVLINK_ID = {"min": 1, "max": 255}  # a MAVLink system or component id
 
 
+def must_be_below(obj: object, lo: str, hi: str) -> str | None:
+    """The cross-key check ``lo < hi`` of a schema's ``validate()``: None, or the
+    message (the loader adds file and section)."""
+    return None if getattr(obj, lo) < getattr(obj, hi) else f"{lo} must be below {hi}"
+
+
 def field_range(schema: type, name: str) -> tuple[float | None, float | None]:
     """The (min, max) the :func:`spec` of ``schema.name`` declares: the one place a
     range is written, for the tables and checks that must agree with the config (a

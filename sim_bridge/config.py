@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from quadcore.config import PORT, PORT_OR_ZERO, spec
+from quadcore.config import PORT, PORT_OR_ZERO, must_be_below, spec
 
 BACKENDS = ("mavlink", "px4-sitl", "ardupilot-json")
 PERSONAS = ("px4", "ardupilot")  # sim_bridge/personas/
@@ -204,9 +204,7 @@ class ArduPilotJsonSpec:
     pwm_max_us: float = spec(min=0.0, max=3000.0, doc="PWM of a full-speed rotor (MOT_PWM_MAX)")
 
     def validate(self) -> str | None:
-        if self.pwm_min_us >= self.pwm_max_us:
-            return "pwm_min_us must be below pwm_max_us"
-        return None
+        return must_be_below(self, "pwm_min_us", "pwm_max_us")
 
 
 @dataclass(frozen=True)

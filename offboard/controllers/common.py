@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 from offboard.reference.trajectories import RefSample
 from quadcore.airframe import Mixer, VehicleParams
-from quadcore.config import spec
+from quadcore.config import must_be_below, spec
 from quadcore.rotations import wrap_pi
 
 Vec3 = tuple[float, float, float]
@@ -60,9 +60,7 @@ class Limits:
     position_integral_max_m_s: float = spec(min=0.0, min_exclusive=True)
 
     def validate(self) -> str | None:
-        if self.thrust_min_N >= self.thrust_max_N:
-            return "thrust_min_N must be below thrust_max_N"
-        return None
+        return must_be_below(self, "thrust_min_N", "thrust_max_N")
 
 
 @dataclass(frozen=True)
