@@ -43,7 +43,7 @@ from offboard.link.pump import LinkPump
 from offboard.link.session import Session
 from offboard.link.setpoints import SetpointEncoder
 from offboard.link.transport import Transport, UdpTransport
-from offboard.recorder import Recorder
+from offboard.recorder import Recorder, vehicle_measured_latency
 from offboard.runlog import RunLog, read_ticks
 from offboard.tick import NO_STATE, TickRecord, TickRunner
 from offboard.timing.clock import Clock, WallClock
@@ -54,6 +54,7 @@ from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import ConfigError, load_config, to_dict
 from quadcore.io.realtime import set_timer_slack
 from quadcore.scenario import ScenarioSpec, control_period, load_scenario
+from quadcore.stats import percentile
 from quadcore.wire.scales import WireScales
 
 ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often
@@ -113,6 +114,7 @@ class OffboardApp:
         self.ticks = TickRunner(
             cfg, self.session, self.ctrl, encoder, self.compensator, clock, self.pump.send,
             self._event, controller_period_s=self.period_s,
+            apply_step_s=self._vehicle_apply_step_s(),
         )  # fmt: skip
         self.recorder = Recorder(self.period_s)
         self.vehicle_proc: VehicleProcess | None = None
@@ -142,6 +144,14 @@ class OffboardApp:
             self.rate_hz, self.scenario, cfg.lockstep, rate_key, str(self.scenario_path)
         )
 
+    def _vehicle_apply_step_s(self) -> float | None:
+        """The bundled vehicle applies a rates / attitude setpoint at its next physics
+        step (its physics rate is the scenario's); None: on arrival, or unknown."""
+        cfg = self.cfg
+        if cfg.vehicle == "bundled" and cfg.output in ("rates", "attitude"):
+            return 1.0 / self.scenario.physics_rate_hz
+        return None
+
     def _build_session(self) -> Session:
         cfg = self.cfg
         spec = cfg.session
@@ -151,10 +161,19 @@ class OffboardApp:
                 heartbeat_timeout_s=max(spec.heartbeat_timeout_s, cfg.bundled.startup_timeout_s),
             )
         return Session(
-            spec, self.codec.mav, self.scenario.reference, self.scenario.duration_s,
-            self.period_s, self.rate_hz, (cfg.link.target_sysid, cfg.link.target_compid),
+            spec,
+            self.codec.mav,
+            self.scenario.reference,
+            self.scenario.duration_s,
+            self.period_s,
+            self.rate_hz,
+            (cfg.link.target_sysid, cfg.link.target_compid),
             lockstep=cfg.lockstep,
-        )  # fmt: skip
+            # the nominal m g / thrust_max is the vehicle's only if it is built from the
+            # same vehicle file, or the level does not use the hover thrust
+            hover_thrust_fallback=cfg.vehicle == "bundled"
+            or cfg.output in ("motors", "thrust_torque"),
+        )
 
     # ------------------------------------------------------------ lifecycle
     def open_logs(self) -> None:
@@ -458,6 +477,7 @@ class OffboardApp:
     def summary(self, code: ExitCode, reason: str) -> dict:
         flight = self.recorder.flight.summary()
         sess = self.session
+        timing_flight = self.recorder.timing_flight.statistics(self._flight_overruns)
         out = {
             "exit_code": int(code),
             "exit_name": code.name,
@@ -479,7 +499,8 @@ class OffboardApp:
                 )
             },  # fmt: skip
             "timing": self.recorder.timing.statistics(self.overruns),
-            "timing_flight": self.recorder.timing_flight.statistics(self._flight_overruns),
+            "timing_flight": timing_flight,
+            "e2e_latency": self._e2e_summary(timing_flight),
             "session": dict(sess.stats),
             "compensation_failures": self.compensator.failures,
             "link": self._link_statistics(),
@@ -496,6 +517,47 @@ class OffboardApp:
             "received_messages": p["received_messages"],
             "invalid_states": p["invalid_states"],
         }
+
+    def _e2e_summary(self, flight: dict) -> dict:
+        """offboard's end-to-end latency estimate over the flight next to the
+        vehicle's own measurement of the same setpoints (docs/offboard.md), and the
+        TIMESYNC round trips that bound the estimate's uncertainty."""
+        rtts = self.session.timesync.rtts
+        out = {
+            "estimate_p50_ms": flight["e2e_latency_p50_ms"],
+            "estimate_p99_ms": flight["e2e_latency_p99_ms"],
+            "timesync_rtt_min_ms": min(rtts) * 1e3 if rtts else math.nan,
+            "timesync_rtt_p50_ms": percentile(rtts, 50) * 1e3,
+            "timesync_rtt_p99_ms": percentile(rtts, 99) * 1e3,
+            # the measurement that has the estimate's origin: in real time the
+            # vehicle clock (the state's time), in lockstep the wall clock
+            "measured_clock": "wall" if self.cfg.lockstep else "vehicle",
+            "measured_p50_ms": math.nan,
+            "measured_p99_ms": math.nan,
+            "vehicle": None,
+            "vehicle_unavailable": None,
+        }
+        path = self.run_dir / "vehicle" / "setpoints.csv" if self.run_dir else None
+        if self.cfg.vehicle != "bundled":
+            out["vehicle_unavailable"] = (
+                "external vehicle: MAVLink carries no measurement of when a setpoint took effect"
+            )
+        elif path is None or not path.exists():
+            out["vehicle_unavailable"] = "the bundled vehicle wrote no setpoints.csv"
+        else:
+            ms = self.cfg.output in ("rates", "attitude")  # time_boot_ms stamps
+            try:
+                v = vehicle_measured_latency(
+                    path, self.recorder.flight_stamps_us, 1000 if ms else 1
+                )
+            except (OSError, ValueError, KeyError) as exc:
+                out["vehicle_unavailable"] = f"{path}: {exc}"
+            else:
+                out["vehicle"] = v
+                clock = out["measured_clock"]
+                out["measured_p50_ms"] = v[f"{clock}_p50_ms"]
+                out["measured_p99_ms"] = v[f"{clock}_p99_ms"]
+        return out
 
 
 def format_summary(s: dict) -> str:
@@ -539,7 +601,32 @@ def format_summary(s: dict) -> str:
             t["stale_ticks"],
         )
     )
+    e = s.get("e2e_latency")
+    if e is not None and s["flight_ticks"]:
+        lines.append(_e2e_line(e))
     return "\n".join(lines)
+
+
+def _e2e_line(e: dict) -> str:
+    """The summary line of summary.json ``e2e_latency``: the estimate next to the
+    vehicle's measurement (or why there is none) and the TIMESYNC round trips."""
+    if e["vehicle"] is None:
+        measured = f"vehicle-measured unavailable ({e['vehicle_unavailable']})"
+    else:
+        v = e["vehicle"]
+        lockstep = e["measured_clock"] == "wall"  # the other clock, shown after
+        other, name = ("vehicle", "simulated time") if lockstep else ("wall", "wall clock")
+        measured = (
+            f"vehicle-measured {e['measured_p50_ms']:.3f}/{e['measured_p99_ms']:.3f} ms "
+            f"({e['measured_clock']} clock; {name} {v[other + '_p50_ms']:.3f}/"
+            f"{v[other + '_p99_ms']:.3f} ms; {v['setpoints']} setpoints, "
+            f"{v['unmatched']} unmatched)"
+        )
+    return (
+        f"  e2e latency (flight) p50/p99: estimate {e['estimate_p50_ms']:.3f}/"
+        f"{e['estimate_p99_ms']:.3f} ms, {measured}; TIMESYNC rtt min/p50 "
+        f"{e['timesync_rtt_min_ms']:.3f}/{e['timesync_rtt_p50_ms']:.3f} ms"
+    )
 
 
 def new_run_dir(cfg: OffboardConfig, unix_time: float) -> Path:

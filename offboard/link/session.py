@@ -129,12 +129,16 @@ class Session:
         odometry_rate_hz: float,
         target: tuple[int, int] = (1, 1),
         lockstep: bool = False,
+        hover_thrust_fallback: bool = True,
     ) -> None:
+        """``hover_thrust_fallback``: without the vehicle's hover thrust parameter, fly
+        with the nominal m g / thrust_max (right only for the bundled vehicle or a level
+        that does not use it); False: stop before arming, exit 4 (docs/offboard.md)."""
         self.spec, self.mav, self.target, self.lockstep = spec, mav, target, lockstep
         self.trajectory = make_trajectory(reference)
         self.ref_start = self.trajectory.sample(0.0)
         self.duration_s, self.period_s = duration_s, period_s
-        self.odometry_rate_hz = odometry_rate_hz
+        self.odometry_rate_hz, self.hover_thrust_fallback = odometry_rate_hz, hover_thrust_fallback
         self.events = SessionEvents()
         self.transitions: list[Transition] = []  # every phase change, in order
         self._outbox: list = []
@@ -145,9 +149,8 @@ class Session:
                                        lambda v: 0.0 < v < 1.0)  # fmt: skip
         self.timesync_client = TimesyncClient(mav, spec.timesync_pending_max)
         ahead_s = spec.link_timeout_s + spec.future_state_slack_s
-        self.state_filter = StateTimeFilter(
-            ahead_s, spec.restart_backstep_s, spec.restart_confirm_states
-        )
+        self.state_filter = StateTimeFilter(ahead_s, spec.restart_backstep_s,
+                                            spec.restart_confirm_states)  # fmt: skip
         # what the vehicle told us
         self.heartbeat: Heartbeat | None = None
         self.autopilot = "unknown"
@@ -572,14 +575,26 @@ class _Configure(_Handler):
         return False
 
     def _hover_thrust(self, now_s: float) -> bool:
+        """The hover thrust parameter read (each request given param_timeout_s, the
+        last one too); unanswered: the nominal fallback with a warning, or exit 4 where
+        the nominal scale may not be the vehicle's (``hover_thrust_fallback`` False)."""
         s = self.s
         p = s.hover_param
         if p.value is not None:
             return True
-        if not p.exhausted:
+        if not p.exhausted(now_s):
             msg = p.request(now_s, s.hover_thrust_param, s.mav, s.target)
             if msg is not None:
                 s._send(msg)
+            return False
+        if not s.hover_thrust_fallback:
+            s._end(
+                EndReason.HOVER_THRUST_UNKNOWN,
+                f"no {s.hover_thrust_param} from the vehicle after {p.requests} requests: "
+                "the thrust scale of the setpoints is unknown (the nominal m g / thrust_max "
+                "is right only for a vehicle built from the nominal vehicle file)",
+                now_s,
+            )
             return False
         if not self.warned_param:
             self.warned_param = True

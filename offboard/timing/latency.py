@@ -45,6 +45,35 @@ class TimesyncEstimator:
         return vehicle_time_s - self.offset_s
 
 
+def e2e_estimate_s(
+    age_s: float,
+    wake_s: float,
+    sent_s: float,
+    rtt_s: float,
+    apply_step_s: float | None = None,
+) -> float:
+    """Real time: the estimated time from the state's sample at the vehicle to the
+    setpoint answering it taking effect there = state age at the tick (TIMESYNC
+    mapped) + tick -> sent + the uplink transit (half the best round trip). Where the
+    vehicle applies a setpoint at its next physics step (``apply_step_s``: the
+    bundled vehicle's physics period at the rates / attitude levels) the effect is
+    the first step boundary after the arrival; the state's time is itself a step
+    boundary, so that is the estimate rounded up to whole steps."""
+    e = age_s + (sent_s - wake_s) + 0.5 * rtt_s
+    if apply_step_s:
+        e = math.ceil(e / apply_step_s - 1e-9) * apply_step_s
+    return e
+
+
+def e2e_lockstep_estimate_s(rx_s: float, sent_s: float, rtt_s: float) -> float:
+    """Lockstep, on the wall clock: from the state leaving the vehicle to the
+    setpoint answering it reaching the vehicle = its downlink transit (half the best
+    round trip) + state read -> setpoint sent (measured here) + the uplink transit
+    (the other half). Simulated time does not advance meanwhile: the vehicle applies
+    the answer at the state's own time plus any injected latency."""
+    return (sent_s - rx_s) + rtt_s
+
+
 TIMING_WINDOW = 65_536  # per-tick samples kept for the percentiles (4.4 min at 250 Hz)
 
 

@@ -112,10 +112,12 @@ def test_a_parameter_read_is_retried_and_only_a_plausible_value_is_kept():
     other = wire(VEHICLE.mav.param_value_encode(b"MOT_THST_HOVER", 0.3, 9, 1, 0), VEHICLE, OURS)
     assert not r.on_param_value("MPC_THR_HOVER", other.param_id, other.param_value)
     assert r.request(0.5, "MPC_THR_HOVER", OURS.mav, (1, 1)) is not None
-    assert r.request(1.0, "MPC_THR_HOVER", OURS.mav, (1, 1)) is not None and r.exhausted
+    assert r.request(1.0, "MPC_THR_HOVER", OURS.mav, (1, 1)) is not None
+    assert not r.exhausted(1.4)  # the last request is given its timeout too
+    assert r.request(1.5, "MPC_THR_HOVER", OURS.mav, (1, 1)) is None and r.exhausted(1.5)
     good = wire(VEHICLE.mav.param_value_encode(b"MPC_THR_HOVER", 0.34, 9, 1, 0), VEHICLE, OURS)
     assert r.on_param_value("MPC_THR_HOVER", good.param_id, good.param_value)
-    assert abs(r.value - 0.34) < 1e-7 and not r.exhausted  # a late answer still counts
+    assert abs(r.value - 0.34) < 1e-7 and not r.exhausted(2.0)  # a late answer still counts
 
 
 def test_timesync_answers_feed_the_estimator_and_vehicle_requests_are_answered():
