@@ -36,6 +36,8 @@ import math
 from collections import deque
 from typing import NamedTuple
 
+from quadcore.stats import percentile
+
 NAN = math.nan
 
 
@@ -60,13 +62,6 @@ class Arrival(NamedTuple):
     kind: str
     rx_mono_s: float
     rx_vehicle_s: float
-
-
-def _percentile(sorted_vals: list[float], p: float) -> float | None:
-    if not sorted_vals:
-        return None
-    i = min(len(sorted_vals) - 1, max(0, math.ceil(p / 100.0 * len(sorted_vals)) - 1))
-    return sorted_vals[i]
 
 
 class SetpointLatency:
@@ -143,8 +138,7 @@ class SetpointLatency:
         wall, veh, apply = sorted(self.wall_s), sorted(self.vehicle_s), sorted(self.apply_s)
 
         def ms(vals: list[float], p: float) -> float | None:
-            v = _percentile(vals, p)
-            return None if v is None else v * 1e3
+            return percentile(vals, p) * 1e3 if vals else None
 
         return {
             "setpoints": self.count,

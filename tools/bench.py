@@ -58,7 +58,7 @@ def bench_vehicle(q: bool) -> dict:
     """The sim_bridge process alone: CPU share and physics lateness in real time
     while it sits disarmed on the ground (1 kHz physics, ODOMETRY at 250 Hz,
     default streams), and the lockstep real-time factor driven by a minimal 250 Hz
-    client (sim_bridge/lockstep_client.py). Its CPU share while flying is in
+    client (tools/lockstep_client.py). Its CPU share while flying is in
     section ``offboard``."""
     from tools.bench_sim_bridge import bench_lockstep, bench_realtime
 

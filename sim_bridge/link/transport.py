@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import socket
 
-from quadcore.frames import frame_source
-from quadcore.sockets import wait_readable
+from quadcore.io.sockets import wait_readable
 
 Address = tuple[str, int]
 
@@ -50,32 +49,6 @@ class AnswerRateLimit:
         return ok
 
 
-def prioritise(
-    items: list[tuple[bytes, Address]], owner: tuple[int, int] | None
-) -> list[tuple[bytes, Address]]:
-    """Processing order under load (pure): the OFFBOARD owner's datagrams first, then
-    the other sources round-robin (each source's own order kept), so that a flood from
-    one source cannot starve the others when the receive budget runs out."""
-    first: list[tuple[bytes, Address]] = []
-    groups: dict[object, list[tuple[bytes, Address]]] = {}
-    for it in items:
-        src = frame_source(it[0])
-        if owner is not None and src == owner:
-            first.append(it)
-        else:
-            groups.setdefault(src, []).append(it)
-    queues = list(groups.values())
-    i = 0
-    while queues:
-        q = queues[i % len(queues)]
-        first.append(q.pop(0))
-        if not q:
-            queues.remove(q)
-        else:
-            i += 1
-    return first
-
-
 class UdpTransport:
     def __init__(
         self, bind: Address, peers: list[Address], max_peers: int = 8, rcvbuf: int = 1 << 20
@@ -110,7 +83,7 @@ class UdpTransport:
         return out
 
     def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
-        """quadcore.sockets.wait_readable on this socket."""
+        """quadcore.io.sockets.wait_readable on this socket."""
         return wait_readable(self.sock, timeout_s, spin_s)
 
     def send(self, data: bytes, to: Address | None = None) -> None:

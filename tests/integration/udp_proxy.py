@@ -16,7 +16,7 @@ import socket
 import threading
 import time
 
-from quadcore.frames import frame_msgid, split_frames
+from quadcore.wire.datagram import frame_msgid, split_frames
 
 
 class UdpProxy:
