@@ -14,7 +14,7 @@ import traceback
 from typing import Any
 
 from quadcore.config import ConfigError, from_mapping, load_yaml, resolve_path, shipped_config
-from quadcore.signing import SigningKeyError
+from quadcore.io.keyfile import SigningKeyError
 from sim_bridge.config import SimBridgeConfig
 
 DEFAULT_CONFIG = shipped_config("sim_bridge/default.yaml")
@@ -183,8 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             max_steps = round(args.max_time_s * runner.vehicle.physics_rate_hz)
             try:
                 if runner.lockstep:
-                    n_sub = max(1, round(runner.vehicle.physics_rate_hz / runner.lockstep_rate_hz))
-                    runner.run_lockstep(max_steps=max(1, max_steps // n_sub))
+                    runner.run_lockstep(max_steps=max(1, max_steps // runner.lockstep_substeps))
                 else:
                     runner.run_realtime(max_steps=max_steps)
             finally:

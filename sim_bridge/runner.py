@@ -11,10 +11,8 @@ The only place that reads the wall clock (injected, so tests may replace it).
 
 from __future__ import annotations
 
-import ctypes
 import gc
 import json
-import math
 import random
 import time
 from collections import deque
@@ -22,9 +20,11 @@ from collections.abc import Callable
 
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config, resolve_path
-from quadcore.frames import frame_msgid, frame_source
-from quadcore.scenario import ScenarioSpec
-from quadcore.signing import load_signing_key
+from quadcore.io.keyfile import load_signing_key
+from quadcore.io.realtime import set_timer_slack
+from quadcore.scenario import ScenarioSpec, control_period
+from quadcore.stats import percentile
+from quadcore.wire.datagram import frame_msgid, frame_source
 from sim_bridge.config import SimBridgeConfig
 from sim_bridge.fc.setpoints import (
     AttitudeClimbSetpoint,
@@ -80,15 +80,6 @@ SETPOINT_KIND = {
 }
 
 
-def set_timer_slack_ns(ns: int = 1) -> bool:
-    """prctl(PR_SET_TIMERSLACK): sleeps wake closer to their deadline (Linux)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(29, ctypes.c_ulong(ns), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
-
-
 def _sets_handshake_rate(msg: M.MAVLink_message, handshake: tuple[int, ...]) -> bool:
     """SET_MESSAGE_INTERVAL (COMMAND_LONG/INT) for a handshake message."""
     return (
@@ -103,13 +94,6 @@ def build_vehicle(cfg: SimBridgeConfig) -> Vehicle:
     scenario = load_config(resolve_path(cfg.scenario_config), ScenarioSpec)
     start = cfg.start_condition or scenario.start.condition
     return Vehicle(params, scenario, cfg.fc, start, cfg.persona)
-
-
-def _percentile(sorted_vals: list[float], p: float) -> float:
-    if not sorted_vals:
-        return math.nan
-    i = min(len(sorted_vals) - 1, max(0, math.ceil(p / 100.0 * len(sorted_vals)) - 1))
-    return sorted_vals[i]
 
 
 class Runner:
@@ -142,6 +126,7 @@ class Runner:
         self.logs = Logs(cfg.log.directory, self.vehicle.plant.mixer) if cfg.log.directory else None
         self.lockstep = cfg.lockstep.enabled
         self.lockstep_rate_hz = cfg.lockstep.rate_hz or self.vehicle.scenario.control_rate_hz
+        self.lockstep_substeps = self._lockstep_substeps() if self.lockstep else 1
         self.truth_div = max(1, round(self.vehicle.physics_rate_hz / cfg.log.truth_rate_hz))
         self.stop = False
         self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
@@ -164,7 +149,19 @@ class Runner:
         self.lockstep_steps = 0
         self.lockstep_wait_s = 0.0  # waiting for (and handling) the client's answers
         self.lockstep_integrate_s = 0.0  # integrating the control periods
+        self._lockstep_rx: deque[tuple[M.MAVLink_message, tuple]] = deque()  # (msg, its link)
+        self._last_hb = 0.0  # lockstep: wall time of the last HEARTBEAT (one per second)
         self._wall0 = monotonic()
+
+    def _lockstep_substeps(self) -> int:
+        """Lockstep: physics steps per answered control period (ConfigError naming the
+        rate's key and the scenario file unless it is whole)."""
+        cfg = self.cfg
+        key = "lockstep.rate_hz" if cfg.lockstep.rate_hz else "control_rate_hz"
+        period = control_period(
+            self.vehicle.physics_rate_hz, self.lockstep_rate_hz, key, cfg.scenario_config
+        )
+        return period.physics_steps
 
     # ------------------------------------------------------------ shared
     def describe(self) -> str:
@@ -207,22 +204,40 @@ class Runner:
         items = [(m, p) for m, d in items for p in (peers if d is None else (d,))]
         if exempt:  # lockstep: the handshake goes out first, alone, so the client
             # computes its answer while the other streams are still being encoded
-            first = sorted(
-                (it for it in items if it[0].get_msgId() in exempt),
-                key=lambda it: exempt.index(it[0].get_msgId()),
-            )
-            if first:
-                by_link: dict[tuple, list[bytes]] = {}
-                for msg, dest in first:
-                    frame = self.codec.encode(msg, dest)
-                    if frame is not None:
-                        by_link.setdefault(dest, []).append(frame)
-                        if self.logs:
-                            self.logs.tlog.write(self._link_time_unix(t_sim), frame)
-                for dest, frames in by_link.items():
-                    self.transport.send_frames(frames, to=dest)
-                self._handshake_sent_s = self.monotonic()
-                items = [it for it in items if it[0].get_msgId() not in exempt]
+            items = self._send_first(items, exempt, t_sim)
+        directed = self._encode_impaired(items, exempt, impair, t_link, t_sim)
+        if self.downlink.queue:
+            for frame, dest in self.downlink.pop_due(t_link):
+                directed.setdefault(dest, []).append(frame)
+        for dest, frames in directed.items():
+            self.transport.send_frames(frames, to=dest)
+
+    def _send_first(self, items: list, exempt: tuple[int, ...], t_sim: float) -> list:
+        """Send the ``exempt`` messages of ``items`` now, in ``exempt``'s order, one
+        datagram per link; the rest of ``items``."""
+        first = sorted(
+            (it for it in items if it[0].get_msgId() in exempt),
+            key=lambda it: exempt.index(it[0].get_msgId()),
+        )
+        if not first:
+            return items
+        by_link: dict[tuple, list[bytes]] = {}
+        for msg, dest in first:
+            frame = self.codec.encode(msg, dest)
+            if frame is not None:
+                by_link.setdefault(dest, []).append(frame)
+                if self.logs:
+                    self.logs.tlog.write(self._link_time_unix(t_sim), frame)
+        for dest, frames in by_link.items():
+            self.transport.send_frames(frames, to=dest)
+        self._handshake_sent_s = self.monotonic()
+        return [it for it in items if it[0].get_msgId() not in exempt]
+
+    def _encode_impaired(
+        self, items: list, exempt: tuple[int, ...], impair: bool, t_link: float, t_sim: float
+    ) -> dict[tuple, list[bytes]]:
+        """Encode and log ``items``; those due now by link (the rest queued in the
+        downlink impairment, or lost in its outage)."""
         directed: dict[tuple, list[bytes]] = {}
         cut = bool(self.downlink.outages) and self.downlink.in_outage(t_sim)
         for msg, dest in items:
@@ -238,22 +253,18 @@ class Runner:
                 directed.setdefault(dest, []).append(frame)
             else:
                 self.downlink.push(t_link, (frame, dest))
-        if self.downlink.queue:
-            for frame, dest in self.downlink.pop_due(t_link):
-                directed.setdefault(dest, []).append(frame)
-        for dest, frames in directed.items():
-            self.transport.send_frames(frames, to=dest)
+        return directed
 
     def _decode(self, data: bytes, t_sim: float, addr=None) -> list[M.MAVLink_message]:  # noqa: ANN001
         """Decode one datagram; its sender becomes a peer only if it held an
         accepted frame (not for garbage, nor for rejected unsigned frames)."""
         msgs = self.codec.decode(data, self.server.fast_drop)
-        fd = self.codec.fast_dropped
-        if fd is not None:
-            self.server.note_fast_drop(*fd[1:])
+        dropped = self.codec.fast_dropped
+        for frame, msgid, sysid, compid in dropped:
+            self.server.note_fast_drop(msgid, sysid, compid)
             if self.logs:
-                self.logs.tlog.write(self._link_time_unix(t_sim), fd[0])
-        if (msgs or fd is not None) and addr is not None:
+                self.logs.tlog.write(self._link_time_unix(t_sim), frame)
+        if (msgs or dropped) and addr is not None:
             self.transport.learn(addr)
         if self.logs:
             for m in msgs:
@@ -314,7 +325,7 @@ class Runner:
         (COMMAND_ACK, TIMESYNC, PING, parameters) leave at once; a motors or
         thrust_torque setpoint takes effect at its arrival (the step under way is
         split there), the others from the next physics step on."""
-        set_timer_slack_ns(1)
+        set_timer_slack(1)
         v, server = self.vehicle, self.server
         dt = v.dt
         self._t0 = self.monotonic() - v.k * dt
@@ -464,86 +475,105 @@ class Runner:
 
     # ---------------------------------------------------------- lockstep
     def run_lockstep(self, max_steps: int | None = None) -> None:
-        v, server, tr = self.vehicle, self.server, self.transport
-        HANDSHAKE = server.persona.handshake_ids  # noqa: N806
-        SETPOINT_TYPES = server.persona.setpoint_types  # noqa: N806
-        n_sub = max(1, round(v.physics_rate_hz / self.lockstep_rate_hz))
-        spin_s = self.cfg.lockstep.spin_s
-        pending: deque[tuple[M.MAVLink_message, tuple]] = deque()  # (message, its link)
-        queue: Impairment = self.uplink  # setpoints, in simulated time
-        last_hb = self.monotonic()
+        v, server = self.vehicle, self.server
+        handshake = server.persona.handshake_ids
+        self._last_hb = self.monotonic()
         n = 0
         while not self.stop and (max_steps is None or n < max_steps):
             t_k = v.t_s
             if self.fail_at_s is not None and t_k >= self.fail_at_s:
                 raise RuntimeError(f"injected fault at vehicle time {t_k:.3f} s")
             server.after_change()
-            server.telemetry(t_k, tr.peers, force=HANDSHAKE)
-            self._flush_outbox(t_k, t_k, exempt=HANDSHAKE)
+            server.telemetry(t_k, self.transport.peers, force=handshake)
+            self._flush_outbox(t_k, t_k, exempt=handshake)
             self.latency.sampled(v.k, self._handshake_sent_s)
-            answered = False
             t_wait0 = self.monotonic()
-            while not answered and not self.stop:
-                if not pending:
-                    if self.logs:
-                        self.logs.drain()  # while the client computes its answer
-                    now = self.monotonic()
-                    if now - last_hb >= 1.0:
-                        server.heartbeat()
-                        self._flush_outbox(t_k, t_k, impair=False)
-                        last_hb = now
-                    if tr.wait_readable(min(0.1, max(0.0, last_hb + 1.0 - now)), spin_s):
-                        for data, addr in tr.recv_all(1):  # one: no empty read after it
-                            pending.extend((m, addr) for m in self._decode(data, t_k, addr))
-                    continue
-                msg, addr = pending.popleft()
-                if self.uplink.outages and self.uplink.in_outage(t_k):
-                    self.uplink.outage_lost += 1  # lost; a setpoint still answers the step
-                    if msg.get_type() in SETPOINT_TYPES:
-                        answered = True
-                        last_hb = self.monotonic()
-                    continue
-                sp = server.handle(msg, t_k, addr)
-                self._apply_signing_setup()
-                if (
-                    msg.get_type() in SETPOINT_TYPES and not server.refused_last
-                ) or server.persona.is_lockstep_tick(msg):
-                    answered = True
-                    last_hb = self.monotonic()
-                    if sp is not None:
-                        a = self.latency.arrived(
-                            *server.setpoint_stamp_us, SETPOINT_KIND[type(sp)],
-                            self.monotonic(), t_k,
-                        )  # fmt: skip
-                        queue.push(t_k, (sp, a))
-                else:  # replies are not impaired in lockstep (time stands still)
-                    server.after_change()
-                    resend = _sets_handshake_rate(msg, HANDSHAKE)
-                    if resend:
-                        # a client that came late (it missed this step's state): the
-                        # handshake of t_k again (a client ignores a repeated time)
-                        server.telemetry(t_k, (addr,), force=HANDSHAKE)
-                    self._flush_outbox(t_k, t_k, impair=False)
-                    if resend:
-                        self.latency.sampled(v.k, self.monotonic())
-            if not answered:
+            if not self._await_answer(t_k):
                 break
             t_int0 = self.monotonic()
             self.lockstep_wait_s += t_int0 - t_wait0
-            for _ in range(n_sub):
-                due = queue.pop_due(v.t_s + 1e-12)
-                if due:
-                    for _sp, a in due[:-1]:  # more than one due at once: the newest acts
-                        self._log_setpoint(self.latency.replaced(a))
-                    sp, a = due[-1]
-                    v.submit_setpoint(sp)
-                    self._in_effect(a, self.monotonic(), v.t_s)
-                self._step()
+            self._integrate_period()
             self.lockstep_steps += 1
             self.lockstep_integrate_s += self.monotonic() - t_int0
             n += 1
         if self.logs:
             self.logs.flush()
+
+    def _await_answer(self, t_k: float) -> bool:
+        """Handle what arrives (commands are answered at once: time stands still)
+        until the setpoint that answers the state of ``t_k``; False if stopped."""
+        pending = self._lockstep_rx
+        while not self.stop:
+            if not pending:
+                self._lockstep_receive(t_k)
+                continue
+            msg, addr = pending.popleft()
+            if self._lockstep_handle(msg, addr, t_k):
+                return True
+        return False
+
+    def _lockstep_receive(self, t_k: float) -> None:
+        """Wait (at most until the next one-per-wall-second HEARTBEAT) for one
+        datagram and queue its messages; logs are written while the client computes."""
+        if self.logs:
+            self.logs.drain()
+        now = self.monotonic()
+        if now - self._last_hb >= 1.0:
+            self.server.heartbeat()
+            self._flush_outbox(t_k, t_k, impair=False)
+            self._last_hb = now
+        tr = self.transport
+        if tr.wait_readable(
+            min(0.1, max(0.0, self._last_hb + 1.0 - now)), self.cfg.lockstep.spin_s
+        ):
+            for data, addr in tr.recv_all(1):  # one: no empty read after it
+                self._lockstep_rx.extend((m, addr) for m in self._decode(data, t_k, addr))
+
+    def _lockstep_handle(self, msg: M.MAVLink_message, addr: tuple, t_k: float) -> bool:
+        """One message in lockstep; True if it is the setpoint that answers the step."""
+        server = self.server
+        persona = server.persona
+        if self.uplink.outages and self.uplink.in_outage(t_k):
+            self.uplink.outage_lost += 1  # lost; a setpoint still answers the step
+            if msg.get_type() in persona.setpoint_types:
+                self._last_hb = self.monotonic()
+                return True
+            return False
+        sp = server.handle(msg, t_k, addr)
+        self._apply_signing_setup()
+        if (
+            msg.get_type() in persona.setpoint_types and not server.refused_last
+        ) or persona.is_lockstep_tick(msg):
+            self._last_hb = self.monotonic()
+            if sp is not None:
+                a = self.latency.arrived(
+                    *server.setpoint_stamp_us, SETPOINT_KIND[type(sp)], self.monotonic(), t_k
+                )
+                self.uplink.push(t_k, (sp, a))  # the queue of setpoints, in simulated time
+            return True
+        server.after_change()  # replies are not impaired in lockstep (time stands still)
+        resend = _sets_handshake_rate(msg, persona.handshake_ids)
+        if resend:
+            # a client that came late (it missed this step's state): the handshake of
+            # t_k again (a client ignores a repeated time)
+            server.telemetry(t_k, (addr,), force=persona.handshake_ids)
+        self._flush_outbox(t_k, t_k, impair=False)
+        if resend:
+            self.latency.sampled(self.vehicle.k, self.monotonic())
+        return False
+
+    def _integrate_period(self) -> None:
+        """The control period's physics steps, each with the setpoints due by then."""
+        v, queue = self.vehicle, self.uplink
+        for _ in range(self.lockstep_substeps):
+            due = queue.pop_due(v.t_s + 1e-12)
+            if due:
+                for _sp, a in due[:-1]:  # more than one due at once: the newest acts
+                    self._log_setpoint(self.latency.replaced(a))
+                sp, a = due[-1]
+                v.submit_setpoint(sp)
+                self._in_effect(a, self.monotonic(), v.t_s)
+            self._step()
 
     # -------------------------------------------------------- statistics
     def statistics(self) -> dict:
@@ -556,11 +586,11 @@ class Runner:
             "lockstep_steps": self.lockstep_steps,
             "lockstep_wait_s": round(self.lockstep_wait_s, 6),
             "lockstep_integrate_s": round(self.lockstep_integrate_s, 6),
-            "lateness_p50_ms": _percentile(late, 50) * 1e3 if late else None,
-            "lateness_p99_ms": _percentile(late, 99) * 1e3 if late else None,
+            "lateness_p50_ms": percentile(late, 50) * 1e3 if late else None,
+            "lateness_p99_ms": percentile(late, 99) * 1e3 if late else None,
             "lateness_max_ms": late[-1] * 1e3 if late else None,
-            "setpoint_apply_delay_p50_ms": _percentile(apply, 50) * 1e3 if apply else None,
-            "setpoint_apply_delay_p99_ms": _percentile(apply, 99) * 1e3 if apply else None,
+            "setpoint_apply_delay_p50_ms": percentile(apply, 50) * 1e3 if apply else None,
+            "setpoint_apply_delay_p99_ms": percentile(apply, 99) * 1e3 if apply else None,
             "e2e_latency": self.latency.statistics(),
             "overruns": self.overruns,
             "codec": vars(self.codec.stats),

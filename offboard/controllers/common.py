@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 from offboard.reference.trajectories import RefSample
 from quadcore.airframe import Mixer, VehicleParams
-from quadcore.config import spec
+from quadcore.config import must_be_below, spec
 from quadcore.rotations import wrap_pi
 
 Vec3 = tuple[float, float, float]
@@ -60,9 +60,7 @@ class Limits:
     position_integral_max_m_s: float = spec(min=0.0, min_exclusive=True)
 
     def validate(self) -> str | None:
-        if self.thrust_min_N >= self.thrust_max_N:
-            return "thrust_min_N must be below thrust_max_N"
-        return None
+        return must_be_below(self, "thrust_min_N", "thrust_max_N")
 
 
 @dataclass(frozen=True)
@@ -316,7 +314,14 @@ class Cascade:
     tuple, replaced (never mutated) after each successful step, so a step can
     be replayed from a saved state: ``ctrl.state = saved`` (and
     ``ctrl.translational.xi2``).
+
+    ``diag`` holds the subclass's steps 1-2 signals (:attr:`DIAG_ROTATIONAL`, each
+    a 3-vector, in that order), then steps 3-4's (:attr:`DIAG_TRANSLATIONAL`);
+    :meth:`diag_columns` names their components for a log, without a step.
     """
+
+    DIAG_ROTATIONAL: tuple[str, ...] = ()  # declared by the subclass
+    DIAG_TRANSLATIONAL: tuple[str, ...] = ("z3", "z4", "xi2", "a_cmd")
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
         self.vehicle = vehicle
@@ -327,6 +332,11 @@ class Cascade:
         self.rot = RotationalModel(vehicle)
         self.mixer = Mixer(vehicle)
         self.state = None  # set by the subclass's reset()
+
+    def diag_columns(self) -> list[str]:
+        """``diag_<name>_<i>`` for every component of ``diag``, in its order."""
+        names = (*self.DIAG_ROTATIONAL, *self.DIAG_TRANSLATIONAL)
+        return [f"diag_{n}_{i}" for n in names for i in range(3)]
 
     def prepare(self, dt: float) -> None:
         """Precompute what depends on the control period dt [s], so that the first

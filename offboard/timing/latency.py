@@ -10,14 +10,14 @@ A vehicle time maps to local as ``t_local = t_vehicle - offset``.
 
 from __future__ import annotations
 
-import csv
 import math
 from collections import deque
-from collections.abc import Iterable
-from pathlib import Path
 
 from offboard.controllers import VehicleState
 from quadcore.airframe import VehicleParams
+from quadcore.stats import percentile
+
+TIMESYNC_RTTS_KEPT = 10_000  # round trips kept for statistics (1.4 h at 2 per second)
 
 
 class TimesyncEstimator:
@@ -26,7 +26,7 @@ class TimesyncEstimator:
         self.samples = 0
         self.rtt_s: float | None = None
         self.offset_s: float | None = None
-        self.rtts: list[float] = []
+        self.rtts: deque[float] = deque(maxlen=TIMESYNC_RTTS_KEPT)  # every answer's, recent
 
     def on_response(self, tc1_ns: int, ts1_ns: int, now_ns: int) -> None:
         rtt = (now_ns - ts1_ns) * 1e-9
@@ -74,63 +74,45 @@ def e2e_lockstep_estimate_s(rx_s: float, sent_s: float, rtt_s: float) -> float:
     return (sent_s - rx_s) + rtt_s
 
 
-def percentile(xs, q: float) -> float:
-    if not xs:
-        return math.nan
-    s = sorted(xs)
-    i = min(len(s) - 1, max(0, int(math.ceil(q / 100.0 * len(s))) - 1))
-    return s[i]
-
-
-def vehicle_measured_latency(
-    setpoints_csv: Path, stamps_us: Iterable[int], resolution_us: int = 1
-) -> dict:
-    """The bundled vehicle's own measurement of the end-to-end latency of the
-    setpoints answering the states stamped ``stamps_us`` (the flight ticks), read
-    from its ``setpoints.csv`` (docs/sim_bridge.md): state sample -> setpoint in
-    effect, on the wall clock and on the vehicle clock (simulated time in
-    lockstep), p50/p99 [ms], over those that took effect in OFFBOARD.
-    ``resolution_us``: 1000 when the setpoints carry time_boot_ms."""
-    want = {u - u % resolution_us for u in stamps_us}
-    wall: list[float] = []
-    veh: list[float] = []
-    unmatched = 0
-    with open(setpoints_csv, newline="") as f:
-        for row in csv.DictReader(f):
-            if row["in_offboard"] != "1" or round(float(row["stamp_s"]) * 1e6) not in want:
-                continue
-            w, v = float(row["e2e_wall_ms"]), float(row["e2e_vehicle_ms"])
-            if math.isnan(w):
-                unmatched += 1
-                continue
-            wall.append(w)
-            veh.append(v)
-    return {
-        "setpoints": len(wall),
-        "unmatched": unmatched,
-        "wall_p50_ms": percentile(wall, 50),
-        "wall_p99_ms": percentile(wall, 99),
-        "vehicle_p50_ms": percentile(veh, 50),
-        "vehicle_p99_ms": percentile(veh, 99),
-    }
+TIMING_WINDOW = 65_536  # per-tick samples kept for the percentiles (4.4 min at 250 Hz)
 
 
 class TimingStats:
-    """Per-tick timing samples and their summary (``statistics()``)."""
+    """Per-tick timing samples and their summary (``statistics()``). Memory is bounded
+    over any flight: the tick count, span and maximum lateness cover every tick; the
+    percentiles the last ``window`` ticks."""
 
-    def __init__(self, period_s: float) -> None:
+    def __init__(self, period_s: float, window: int = TIMING_WINDOW) -> None:
         self.period_s = period_s
-        self.tick_times_s: list[float] = []
-        self.lateness_s: list[float] = []
-        self.state_age_s: list[float] = []
-        self.e2e_s: list[float] = []
-        self.compute_s: list[float] = []
+        self.ticks = 0
+        self.first_tick_s: float | None = None
+        self.last_tick_s: float | None = None
+        self.lateness_max_s = -math.inf
+        self.lateness_s: deque[float] = deque(maxlen=window)
+        self.state_age_s: deque[float] = deque(maxlen=window)
+        self.e2e_s: deque[float] = deque(maxlen=window)
+        self.compute_s: deque[float] = deque(maxlen=window)
         self.stale = 0
         self.no_state = 0
 
+    def add(
+        self, tick_s: float, lateness_s: float, state_age_s: float, e2e_s: float, compute_s: float
+    ) -> None:
+        """One served tick (local clock, seconds)."""
+        self.ticks += 1
+        if self.first_tick_s is None:
+            self.first_tick_s = tick_s
+        self.last_tick_s = tick_s
+        if lateness_s > self.lateness_max_s:
+            self.lateness_max_s = lateness_s
+        self.lateness_s.append(lateness_s)
+        self.state_age_s.append(state_age_s)
+        self.e2e_s.append(e2e_s)
+        self.compute_s.append(compute_s)
+
     def statistics(self, overruns: int = 0) -> dict[str, float]:
-        n = len(self.tick_times_s)
-        span = self.tick_times_s[-1] - self.tick_times_s[0] if n > 1 else 0.0
+        n = self.ticks
+        span = self.last_tick_s - self.first_tick_s if n > 1 else 0.0
         rate = (n - 1 + overruns) / span if span > 0 else math.nan
         served = (n - 1) / span if span > 0 else math.nan
         ms = 1e3
@@ -141,7 +123,7 @@ class TimingStats:
             "deadline_rate_hz": rate,
             "lateness_p50_ms": percentile(self.lateness_s, 50) * ms,
             "lateness_p99_ms": percentile(self.lateness_s, 99) * ms,
-            "lateness_max_ms": max(self.lateness_s) * ms if self.lateness_s else math.nan,
+            "lateness_max_ms": self.lateness_max_s * ms if n else math.nan,
             "overruns": overruns,
             "state_age_p50_ms": percentile(self.state_age_s, 50) * ms,
             "state_age_p99_ms": percentile(self.state_age_s, 99) * ms,

@@ -104,6 +104,16 @@ class VehicleServer:
         self.log_texts: list[tuple[int, str]] | None = None  # [] once a log wants them
         self._last_shown = self._shown()
         self._snap: Snapshot | None = None
+        self._on_type = {
+            "COMMAND_LONG": self._on_command_long,
+            "COMMAND_INT": self._on_command_int,
+            "TIMESYNC": self._on_timesync,
+            "PING": self._on_ping,
+            "PARAM_REQUEST_LIST": self._on_param_request_list,
+            "PARAM_REQUEST_READ": self._on_param_request_read,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
+            "PARAM_SET": self._on_param_set,
+        }
 
     # ------------------------------------------------------------ status
     def link(self, addr: Address | None) -> TelemetryScheduler:
@@ -221,57 +231,69 @@ class VehicleServer:
         mtype = msg.get_type()
         if mtype in self.persona.setpoint_types:
             return self._setpoint(msg, mtype)
-        if mtype == "COMMAND_LONG":
-            if self._for_us(msg):
-                p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
-                     msg.param7)  # fmt: skip
-                self._command(msg, msg.command, p, t)
-        elif mtype == "COMMAND_INT":
-            if self._for_us(msg):
-                p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
-                     msg.z)  # fmt: skip
-                self._command(msg, msg.command, p, t)
-        elif mtype == "TIMESYNC":
-            if msg.tc1 == 0:
-                t_now = t if self.rx_clock_s is None else self.rx_clock_s
-                self.outbox.append(M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1))
-        elif mtype == "PING":
-            if msg.target_system == 0 and msg.target_component == 0:
-                self.outbox.append(
-                    M.MAVLink_ping_message(
-                        msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
-                    )
-                )
-        elif mtype == "PARAM_REQUEST_LIST":
-            if self._for_us(msg):
-                for i, d in enumerate(self.params.defs):
-                    self._param_value(d, i)
-        elif mtype == "PARAM_REQUEST_READ":
-            if self._for_us(msg):
-                d = self.params.lookup(_param_id(msg.param_id), msg.param_index)
-                if d is not None:
-                    self._param_value(d, self.params.index_of(d.name))
-        elif mtype == "FILE_TRANSFER_PROTOCOL":
-            if msg.target_system in (0, SYSID) and msg.target_component in (0, COMPID):
-                src = (msg.get_srcSystem(), msg.get_srcComponent())
-                reply = self.ftp.reply(msg.payload, src)
-                if reply is not None:
-                    self.outbox.append(
-                        M.MAVLink_file_transfer_protocol_message(0, src[0], src[1], list(reply))
-                    )
-        elif mtype == "PARAM_SET":
-            if self._for_us(msg):
-                name = _param_id(msg.param_id)
-                d, refusal = self.params.set(name, msg.param_value)
-                if refusal:
-                    self._text(SEVERITY_WARNING, refusal)
-                if d is not None:
-                    if not refusal:
-                        self.persona.apply_params()
-                    self.persona.param_set_reply(d)
-        else:
+        on = self._on_type.get(mtype)
+        if on is None:
             self.persona.handle_other(msg, mtype, t)
+        else:
+            on(msg, t)
         return None
+
+    # one method per message type both personas answer alike (self._on_type)
+    def _on_command_long(self, msg: M.MAVLink_message, t: float) -> None:
+        if self._for_us(msg):
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                 msg.param7)  # fmt: skip
+            self._command(msg, msg.command, p, t)
+
+    def _on_command_int(self, msg: M.MAVLink_message, t: float) -> None:
+        if self._for_us(msg):
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                 msg.z)  # fmt: skip
+            self._command(msg, msg.command, p, t)
+
+    def _on_timesync(self, msg: M.MAVLink_message, t: float) -> None:
+        if msg.tc1 == 0:
+            t_now = t if self.rx_clock_s is None else self.rx_clock_s
+            self.outbox.append(M.MAVLink_timesync_message(int(round(t_now * 1e9)), msg.ts1))
+
+    def _on_ping(self, msg: M.MAVLink_message, _t: float) -> None:
+        if msg.target_system == 0 and msg.target_component == 0:
+            self.outbox.append(
+                M.MAVLink_ping_message(
+                    msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
+                )
+            )
+
+    def _on_param_request_list(self, msg: M.MAVLink_message, _t: float) -> None:
+        if self._for_us(msg):
+            for i, d in enumerate(self.params.defs):
+                self._param_value(d, i)
+
+    def _on_param_request_read(self, msg: M.MAVLink_message, _t: float) -> None:
+        if self._for_us(msg):
+            d = self.params.lookup(_param_id(msg.param_id), msg.param_index)
+            if d is not None:
+                self._param_value(d, self.params.index_of(d.name))
+
+    def _on_ftp(self, msg: M.MAVLink_message, _t: float) -> None:
+        if msg.target_system in (0, SYSID) and msg.target_component in (0, COMPID):
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            reply = self.ftp.reply(msg.payload, src)
+            if reply is not None:
+                self.outbox.append(
+                    M.MAVLink_file_transfer_protocol_message(0, src[0], src[1], list(reply))
+                )
+
+    def _on_param_set(self, msg: M.MAVLink_message, _t: float) -> None:
+        if self._for_us(msg):
+            name = _param_id(msg.param_id)
+            d, refusal = self.params.set(name, msg.param_value)
+            if refusal:
+                self._text(SEVERITY_WARNING, refusal)
+            if d is not None:
+                if not refusal:
+                    self.persona.apply_params()
+                self.persona.param_set_reply(d)
 
     def _refused(self, src: tuple[int, int], what: str, t: float | None = None) -> None:
         """STATUSTEXT for a refusal by ownership; for setpoints (``t`` given) at most
