@@ -35,6 +35,8 @@ from dataclasses import dataclass
 from quadcore.config import spec
 
 LAYOUTS = ("plus", "quad_x")
+# what the inverse mixer does with a request the rotors cannot meet (Mixer.rotor_speeds)
+SATURATION_RULES = ("prioritised", "clip")
 
 
 @dataclass(frozen=True)
@@ -92,10 +94,21 @@ def rotor_geometry(layout: str, arm_length_m: float) -> tuple[tuple[float, float
 
 
 class Mixer:
-    """Eq 4 for a given geometry, its inverse and the rotor speed saturation."""
+    """Eq 4 for a given geometry, its inverse and the rotor speed saturation.
 
-    def __init__(self, params: VehicleParams) -> None:
+    ``saturation`` is the rule for a request the rotors cannot meet:
+    ``prioritised`` (the default, and the vehicle's FC mixer) gives way in the
+    order roll/pitch > thrust > yaw (:meth:`rotor_speeds`); ``clip`` clamps each
+    rotor's squared speed to its limits on its own (per-rotor clipping: the
+    roll and pitch moments are then what is left after the clamps)."""
+
+    def __init__(self, params: VehicleParams, saturation: str = "prioritised") -> None:
+        if saturation not in SATURATION_RULES:
+            known = ", ".join(SATURATION_RULES)
+            raise ValueError(f"unknown mixer saturation rule {saturation!r}; known: {known}")
         self.params = params
+        self.saturation = saturation
+        self._clip = saturation == "clip"
         geo = rotor_geometry(params.layout, params.arm_length_m)
         b, d = params.thrust_coeff_N_s2, params.drag_coeff_N_m_s2
         self.spin = tuple(s for (_x, _y, s) in geo)
@@ -127,7 +140,7 @@ class Mixer:
         return sum(s * wi for s, wi in zip(self.spin, w, strict=True))
 
     def rotor_speeds(self, U: tuple[float, ...] | list[float]) -> tuple[tuple[float, ...], bool]:
-        """Inverse of eq 4 with prioritised saturation: (U1..U4) -> (w_1..w_4 [rad/s], saturated).
+        """Inverse of eq 4 with saturation: (U1..U4) -> (w_1..w_4 [rad/s], saturated).
 
         When the exact inverse asks for a squared speed outside [w_min^2, w_max^2],
         the request gives way in the order roll/pitch > thrust > yaw, as PX4's
@@ -137,7 +150,9 @@ class Mixer:
         2. the collective thrust is shifted as little as possible to make room
            for roll and pitch;
         3. yaw is scaled down (never reversed) to fit around that collective.
-        ``saturated`` says that the applied U differs from the request.
+        With the ``clip`` rule each squared speed is clamped to [w_min^2, w_max^2]
+        on its own instead. ``saturated`` says that the applied U differs from the
+        request.
         """
         lo, hi = self._sq_lo, self._sq_hi
         inv = self.inverse
@@ -156,6 +171,14 @@ class Mixer:
                 sqrt(lo if s3 < lo else hi if s3 > hi else s3),
                 sqrt(lo if s4 < lo else hi if s4 > hi else s4),
             ), False
+        if self._clip:  # per-rotor clipping (NaN passes, as above)
+            sqrt = math.sqrt
+            return (
+                sqrt(lo if s1 < lo else hi if s1 > hi else s1),
+                sqrt(lo if s2 < lo else hi if s2 > hi else s2),
+                sqrt(lo if s3 < lo else hi if s3 > hi else s3),
+                sqrt(lo if s4 < lo else hi if s4 > hi else s4),
+            ), True
         rp = [row[1] * U2 + row[2] * U3 for row in inv]
         yw = [row[3] * U4 for row in inv]
         if not math.isfinite(sum(rp) + sum(yw) + U1):  # moments beyond float range

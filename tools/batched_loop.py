@@ -17,7 +17,10 @@ What the runs of one batch must share (checked, ValueError otherwise): the
 controller kind, the physics and control rates, the duration, the reference,
 and the kinds of the disturbance profiles (values and times may differ;
 Gauss-Markov profiles draw from Python's ``random`` one sample at a time
-and are not batched: use the scalar path).
+and are not batched: use the scalar path; nor is latency compensation).
+The controller options may differ per run: IBS's derivative filter, IBS-CF's
+eps compensation and filter start, the mixer's saturation rule (each a
+per-run mask; a run without an option computes the plain law's floats).
 
 Which scalar function each block mirrors (same operations, same order; a
 change there must be made here too):
@@ -36,7 +39,8 @@ block here                  scalar original                                  equ
 ``_g0_mul`` ``_g0_t_mul``   common.g0_mul, g0_t_mul, g0_inv_mul              3, 7
 ``_g0_inv_mul``
 ``_moments``                common.RotationalModel.moments                   7, 8, 22, 53
-``_ibs``                    offboard/controllers/ibs.py _rotational          9-22
+``_ibs``                    offboard/controllers/ibs.py _rotational,         9-22
+                            low_pass
 ``_ibs_cf``                 offboard/controllers/ibs_cf.py _rotational       41-54
 ``_rotor_speeds``           quadcore/airframe.py Mixer.rotor_speeds          4 (inverse)
 ``_step_controller``        common.Cascade.step and _fallback                (cascade)
@@ -66,8 +70,8 @@ from quadcore.airframe import Mixer
 from quadcore.scenario import ScenarioSpec
 from sim_bridge.dynamics.plant import QuadrotorPlant
 from tools.closed_loop import (
+    COS_DIVERGED_TILT,
     DIVERGED_ERROR_M,
-    DIVERGED_ROLL_RAD,
     N_NOISE,
     RunLog,
     RunSetup,
@@ -197,8 +201,23 @@ def _controller_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace
         sq_hi=sq_hi,
         sq_lo_tol=sq_lo - tol,
         sq_hi_tol=sq_hi + tol,
+        clip=np.array([p.mixer_saturation == "clip" for p in ps]),  # Mixer's per-rotor rule
     )
-    if c.kind == "ibs_cf":  # IBSCFController._discretise
+    if c.kind == "ibs":  # IBSController.prepare: the derivative filters (0: none)
+        filt = [p.derivative_filter for p in ps]
+        c.dfilt = np.array([f is not None for f in filt])
+        c.dfilt_any = bool(c.dfilt.any())
+        c.fx = np.array(
+            [[0.0] * 3 if f is None else [*(math.exp(-w * dt) for w in f.x1d_bandwidth_1_s), 0.0]
+             for f in filt]
+        ).T  # fmt: skip
+        c.fv = np.array(
+            [[0.0] * 3 if f is None else [math.exp(-w * dt) for w in f.v1_bandwidth_1_s]
+             for f in filt]
+        ).T  # fmt: skip
+    if c.kind == "ibs_cf":  # IBSCFController._discretise and its options
+        c.eps_on = np.array([p.eps_compensation for p in ps])
+        c.measured = np.array([p.filter_start == "measured" for p in ps])
         c.cf_f = np.array([[lag_factor(g, dt) for g in p.command_filter.Gamma_1_s] for p in ps]).T
         c.Gamma = np.array([p.command_filter.Gamma_1_s for p in ps], dtype=float).T
         c.eps_f = np.array([[lag_factor(a, dt) for a in p.gains.A1_1_s] for p in ps]).T
@@ -475,16 +494,22 @@ def _ibs(C, S, euler, omega, Omega_T, t, x1d, dpsi_d, dt):
         np.where(prev, (x1d[1] - S.x1d_prev[1]) / dt, 0.0),
         np.full_like(x1d[0], dpsi_d),
     ])  # fmt: skip
+    if C.dfilt_any:  # ibs.low_pass where derivative_filter is set (after the first step)
+        dx1d = np.where(C.dfilt & prev, dx1d + C.fx * (S.dx1d_f - dx1d), dx1d)
     z1 = np.stack([x1d[0] - euler[0], x1d[1] - euler[1], _wrap_pi(x1d[2] - euler[2])])  # eq 10
     v1 = _g0_inv_mul(t, C.L1 * S.xi1 + dx1d + C.A1 * z1)  # eq 13
     z2 = v1 - omega  # eq 17
     dv1 = np.where(prev, (v1 - S.v1_prev) / dt, 0.0)
+    if C.dfilt_any:
+        dv1 = np.where(C.dfilt & prev, dv1 + C.fv * (S.dv1_f - dv1), dv1)
     U234 = _moments(C, omega, Omega_T, _g0_t_mul(t, z1), dv1, z2)  # eq 22
     new = SimpleNamespace(
         xi1=_integrate_clamped(S.xi1, z1, dt, C.att_int_max),
         x1d_prev=x1d,
         v1_prev=v1,
         has_prev=np.ones_like(prev),
+        dx1d_f=dx1d,
+        dv1_f=dv1,
     )
     return U234, v1, new
 
@@ -492,6 +517,13 @@ def _ibs(C, S, euler, omega, Omega_T, t, x1d, dpsi_d, dt):
 def _ibs_cf(C, S, euler, omega, Omega_T, t, x1d, dpsi_d, dt):
     """ibs_cf.py IBSCFController._rotational -> (U2..U4, v1f, the new state)."""
     started = S.started
+    if C.measured.any() and not started.all():  # filter_start measured: x1, g0 x2, x2
+        first = C.measured & ~started
+        S = SimpleNamespace(**vars(S))
+        S.alpha1 = np.where(first, euler, S.alpha1)
+        S.alpha2 = np.where(first, _g0_mul(t, omega), S.alpha2)
+        S.v1f = np.where(first, omega, S.v1f)
+        started = started | first
     alpha1 = np.where(started, S.alpha1, x1d)  # eq 42: x1f^d = alpha1
     al2 = S.alpha2  # eq 42: x1f^d-dot = alpha2
     z1 = np.stack(
@@ -509,6 +541,7 @@ def _ibs_cf(C, S, euler, omega, Omega_T, t, x1d, dpsi_d, dt):
     # the filters over [t_k, t_k+1) (exact ZOH, filters.py)
     v1f_next = v1 - C.cf_f * dv  # eq 41
     eps_next = C.eps_f * eps + C.eps_g * (_g0_mul(t, dv) - C.L1 * xi1)  # eq 53
+    eps_next = np.where(C.eps_on, eps_next, eps)  # eps_compensation off: eps stays 0
     e = np.stack([alpha1[0] - x1d[0], alpha1[1] - x1d[1], _wrap_pi(alpha1[2] - x1d[2])])
     a11, a12, a21, a22 = C.td  # eq 43, per axis
     new = SimpleNamespace(
@@ -552,7 +585,7 @@ def _rotor_speeds(C, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     k = np.maximum(k, 0.0)
     w_sat = np.sqrt(np.minimum(np.maximum(c + rp + k * yw, lo), hi))
     w_sat = np.where(finite, w_sat, c_inf)
-    return np.where(fits, w_fit, w_sat), ~fits
+    return np.where(fits | C.clip, w_fit, w_sat), ~fits  # clip: w_fit is the per-rotor clamp
 
 
 def _step_controller(C, S, xi2, pos, vel, euler, omega, Omega_T, ref, dt):
@@ -581,7 +614,9 @@ def _step_controller(C, S, xi2, pos, vel, euler, omega, Omega_T, ref, dt):
 def _initial_controller_state(kind: str, B: int) -> SimpleNamespace:
     z = np.zeros((3, B))
     if kind == "ibs":
-        return SimpleNamespace(xi1=z, x1d_prev=z, v1_prev=z, has_prev=np.zeros(B, dtype=bool))
+        return SimpleNamespace(
+            xi1=z, x1d_prev=z, v1_prev=z, has_prev=np.zeros(B, dtype=bool), dx1d_f=z, dv1_f=z
+        )
     return SimpleNamespace(xi1=z, alpha1=z, alpha2=z, v1f=z, eps=z, started=np.zeros(B, bool))
 
 
@@ -634,6 +669,8 @@ def _shared(setups: Sequence[RunSetup]) -> tuple[ScenarioSpec, float | None]:
     sc, rate = first.scenario, first.control_rate_hz or first.scenario.control_rate_hz
     for i, s in enumerate(setups):
         what = None
+        if s.latency_compensation:
+            raise ValueError(f"run {i}: latency compensation is not batched: use the scalar path")
         if s.controller_params.kind != first.controller_params.kind:
             what = "controller kind"
         elif (s.control_rate_hz or s.scenario.control_rate_hz) != rate:
@@ -733,11 +770,8 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
             log.rotor_saturated[k] = sat
             e = pos - np.array(ref.pos_enu)[:, None]
             err = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-            bad = (
-                ~np.isfinite(err)
-                | (err > DIVERGED_ERROR_M)
-                | (np.abs(euler[0]) > DIVERGED_ROLL_RAD)
-            )
+            tilt_cos = np.cos(euler[0]) * np.cos(euler[1])
+            bad = ~np.isfinite(err) | (err > DIVERGED_ERROR_M) | ~(tilt_cos >= COS_DIVERGED_TILT)
             new_dead = alive & bad
             if new_dead.any():
                 log.n_rows[new_dead] = k + 1
@@ -766,14 +800,15 @@ def batch_plan(
     """How :func:`run_many` flies the setups: ("batched" or "scalar", indices) groups.
     Setups share a batch if they share the controller kind, rates, duration,
     reference and disturbance kinds; Gauss-Markov disturbances, groups smaller than
-    ``min_batch`` and ``batch=False`` go to the scalar path (the same floats)."""
+    ``min_batch`` and ``batch=False`` go to the scalar path (the same floats), as do
+    runs with latency compensation (offboard's LatencyCompensator is scalar code)."""
     if not batch:
         return [("scalar", list(range(len(setups))))]
     groups: dict[tuple, list[int]] = {}
     scalar: list[int] = []
     for i, s in enumerate(setups):
         sc = s.scenario
-        if any(d.kind == "gauss_markov" for d in sc.disturbances):
+        if s.latency_compensation or any(d.kind == "gauss_markov" for d in sc.disturbances):
             scalar.append(i)
             continue
         key = (

@@ -27,12 +27,25 @@ the plain one above, float for float):
 The draws come from numpy generators seeded from ``LoopImpairments.seed``
 only (:func:`impairment_draws`: noise from SeedSequence(seed, spawn_key=(0,)),
 jitter from spawn_key=(1,)), so a run is reproducible from its seed.
+
+Latency compensation (``latency_compensation=True``; off by default): as the
+offboard process does (offboard/app.py, the same
+:class:`~offboard.timing.latency.LatencyCompensator` on the nominal vehicle),
+the state read at t_k is predicted to t_k + d dt_phys, when this tick's command
+will act, replaying the commands still in flight; the controller steps on the
+prediction.
+
+Divergence: a run stops (``diverged``) when its position error exceeds
+:data:`DIVERGED_ERROR_M`, its state is not finite, or its tilt (the angle of
+body z from world z, arccos(cos phi cos theta): roll and pitch) exceeds
+:data:`DIVERGED_TILT_RAD`.
 """
 
 from __future__ import annotations
 
 import math
 import random
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -41,6 +54,7 @@ import numpy as np
 from offboard.controllers import ControlOutput, VehicleState, make_controller
 from offboard.controllers.common import ControllerParams
 from offboard.reference import make_trajectory
+from offboard.timing.latency import LatencyCompensator
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import euler_from_quat
 from quadcore.scenario import ScenarioSpec
@@ -48,7 +62,8 @@ from sim_bridge.disturbances import Disturbances
 from sim_bridge.dynamics.plant import QuadrotorPlant
 
 DIVERGED_ERROR_M = 20.0  # a run whose position error exceeds this is unstable
-DIVERGED_ROLL_RAD = 1.5  # ... or whose roll exceeds this
+DIVERGED_TILT_RAD = math.radians(80.0)  # ... or whose tilt (roll and pitch) exceeds this
+COS_DIVERGED_TILT = math.cos(DIVERGED_TILT_RAD)  # tilt > limit <=> cos phi cos theta < this
 N_NOISE = 12  # noise channels per tick: position, velocity, Euler angles, body rates
 
 
@@ -138,6 +153,7 @@ class RunSetup:
     control_rate_hz: float | None = None  # default: the scenario's
     x0: tuple[float, ...] | None = None  # plant state at t = 0 (default: the scenario's start)
     impairments: LoopImpairments = NO_IMPAIRMENTS
+    latency_compensation: bool = False  # predict the state over the latency (module docstring)
 
     def run(self) -> RunLog:
         """This run on the scalar path."""
@@ -149,6 +165,7 @@ class RunSetup:
             control_rate_hz=self.control_rate_hz,
             x0=None if self.x0 is None else list(self.x0),
             impairments=self.impairments,
+            latency_compensation=self.latency_compensation,
         )
 
 
@@ -200,6 +217,7 @@ def run_closed_loop(
     observe_fn: Callable[[list[float], QuadrotorPlant, int], VehicleState] | None = None,
     actuate_fn: Callable[[ControlOutput, QuadrotorPlant, int], Sequence[float]] | None = None,
     impairments: LoopImpairments = NO_IMPAIRMENTS,
+    latency_compensation: bool = False,
 ) -> RunLog:
     """Fly ``scenario`` with the true ``vehicle``; the controller is built on
     ``nominal_vehicle`` (default: the true one, as in the paper). ``x0``
@@ -210,13 +228,19 @@ def run_closed_loop(
     :func:`observe` and ``out.rotor_speeds_rad_s``); time_usec is the physics
     time of the sample. tools/closed_loop_mavlink_view.py uses them to pass both
     edges through MAVLink's float32 encoding. ``impairments``: latency, jitter and
-    sensor noise (module docstring); none by default."""
+    sensor noise (module docstring); none by default. ``latency_compensation``:
+    offboard's LatencyCompensator predicts each state over the latency."""
     plant = QuadrotorPlant(vehicle)
     ctrl = make_controller(nominal_vehicle or vehicle, controller_params)
     traj = make_trajectory(scenario.reference)
     dist = Disturbances(scenario.disturbances, random.Random(scenario.seed))
     n_sub, dt_phys, dt_ctrl, n_ticks = loop_timing(scenario, control_rate_hz)
     x = list(x0) if x0 is not None else initial_state(plant, scenario)
+    compensator = None
+    if latency_compensation and impairments.latency_steps:
+        compensator = LatencyCompensator(nominal_vehicle or vehicle)
+        horizon = impairments.latency_steps * dt_phys  # state sample -> command acting
+        in_flight: deque[tuple[float, tuple[float, ...]]] = deque(maxlen=256)  # as offboard/app.py
     if impairments.active:
         noise = noise_draws(impairments, n_ticks).tolist() if any(impairments.noise_std) else None
         acting = command_schedule(impairments, n_ticks, n_sub).tolist()
@@ -234,19 +258,20 @@ def run_closed_loop(
         ref = traj.sample(t)
         if impairments.active and noise is not None:
             n = noise[k]
-            out = ctrl.step(
-                VehicleState(
-                    (s.pos_enu[0] + n[0], s.pos_enu[1] + n[1], s.pos_enu[2] + n[2]),
-                    (s.vel_enu[0] + n[3], s.vel_enu[1] + n[4], s.vel_enu[2] + n[5]),
-                    (s.euler_rad[0] + n[6], s.euler_rad[1] + n[7], s.euler_rad[2] + n[8]),
-                    (s.omega_flu[0] + n[9], s.omega_flu[1] + n[10], s.omega_flu[2] + n[11]),
-                    s.rotor_speed_sum_rad_s,
-                ),
-                ref,
-                dt_ctrl,
+            seen = VehicleState(
+                (s.pos_enu[0] + n[0], s.pos_enu[1] + n[1], s.pos_enu[2] + n[2]),
+                (s.vel_enu[0] + n[3], s.vel_enu[1] + n[4], s.vel_enu[2] + n[5]),
+                (s.euler_rad[0] + n[6], s.euler_rad[1] + n[7], s.euler_rad[2] + n[8]),
+                (s.omega_flu[0] + n[9], s.omega_flu[1] + n[10], s.omega_flu[2] + n[11]),
+                s.rotor_speed_sum_rad_s,
             )
         else:
-            out = ctrl.step(s, ref, dt_ctrl)
+            seen = s
+        if compensator is not None and in_flight:  # predict to when this command acts
+            seen = compensator.predict_piecewise(seen, list(in_flight), t, t + horizon)
+        out = ctrl.step(seen, ref, dt_ctrl)
+        if compensator is not None:
+            in_flight.append((t + horizon, out.U))
         rows["t"].append(t)
         rows["pos"].append(s.pos_enu)
         rows["vel"].append(s.vel_enu)
@@ -263,7 +288,7 @@ def run_closed_loop(
         if (
             not math.isfinite(err)
             or err > DIVERGED_ERROR_M
-            or abs(s.euler_rad[0]) > DIVERGED_ROLL_RAD
+            or not math.cos(s.euler_rad[0]) * math.cos(s.euler_rad[1]) >= COS_DIVERGED_TILT
         ):
             diverged_at = t
             break

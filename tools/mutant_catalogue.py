@@ -1107,8 +1107,8 @@ CATALOGUE: tuple[Mutant, ...] = (
         (
             E(
                 "tools/closed_loop.py",
-                "out = ctrl.step(s, ref, dt_ctrl)",
-                "out = ctrl.step(s, ref, dt_phys)",
+                "out = ctrl.step(seen, ref, dt_ctrl)",
+                "out = ctrl.step(seen, ref, dt_phys)",
             ),
             E(
                 "offboard/app.py",

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from offboard.reference.trajectories import RefSample
-from quadcore.airframe import Mixer, VehicleParams
+from quadcore.airframe import SATURATION_RULES, Mixer, VehicleParams
 from quadcore.config import spec
 from quadcore.rotations import wrap_pi
 
@@ -81,14 +81,46 @@ class TrackingDifferentiatorParams:
 
 
 @dataclass(frozen=True)
+class DerivativeFilterParams:
+    """IBS's x1d-dot (roll, pitch) and v1-dot as low-passed backward differences.
+
+    Each derivative d is the first-order lag d' = w (delta - d) of the backward
+    difference delta_k = (u_k - u_{k-1}) / dt, held over the period and
+    propagated exactly: d_k = delta_k + e^(-w dt) (d_{k-1} - delta_k) (the
+    "dirty derivative" of a sampled signal; w -> infinity gives the raw
+    difference). w is a bandwidth [1/s], like IBS-CF's Gamma (eq 41), given for
+    x1d's roll and pitch (psi_d-dot is analytic) and for v1's three axes.
+    """
+
+    x1d_bandwidth_1_s: tuple[float, ...] = spec(length=2, min=0.0, min_exclusive=True)  # phi, theta
+    v1_bandwidth_1_s: tuple[float, ...] = spec(length=3, min=0.0, min_exclusive=True)
+
+
+FILTER_STARTS = ("bumpless", "measured")
+
+
+@dataclass(frozen=True)
 class ControllerParams:
-    """configs/controller/*.yaml. IBS-CF needs the two filter sections."""
+    """configs/controller/*.yaml. IBS-CF needs the two filter sections.
+
+    Options (each default keeps the paper's law as first implemented here):
+    ``mixer_saturation`` the inverse mixer's rule (quadcore.airframe.Mixer:
+    prioritised or per-rotor clip); IBS only: ``derivative_filter`` (null: raw
+    backward differences); IBS-CF only: ``eps_compensation`` (false: eqs 50 and
+    53 without eps, zbar1 = z1~) and ``filter_start`` (bumpless: alpha1 = x1d,
+    alpha2 = 0, v1f = v1 on the first step; measured: alpha1 = x1, alpha2 = the
+    measured Euler rates g0 x2, v1f = x2).
+    """
 
     kind: str = spec(choices=("ibs", "ibs_cf"))
     gains: Gains = spec()
     limits: Limits = spec()
     command_filter: CommandFilterParams | None = spec(default=None)
     tracking_differentiator: TrackingDifferentiatorParams | None = spec(default=None)
+    mixer_saturation: str = spec(choices=SATURATION_RULES, default="prioritised")
+    derivative_filter: DerivativeFilterParams | None = spec(default=None)
+    eps_compensation: bool = spec(default=True)
+    filter_start: str = spec(choices=FILTER_STARTS, default="bumpless")
 
     def validate(self) -> str | None:
         if self.kind == "ibs_cf" and (
@@ -97,6 +129,10 @@ class ControllerParams:
             return "kind ibs_cf needs 'command_filter' and 'tracking_differentiator'"
         if self.kind == "ibs" and (self.command_filter or self.tracking_differentiator):
             return "kind ibs takes no 'command_filter' or 'tracking_differentiator'"
+        if self.kind == "ibs" and (not self.eps_compensation or self.filter_start != "bumpless"):
+            return "kind ibs has no filters: 'eps_compensation' and 'filter_start' are IBS-CF's"
+        if self.kind == "ibs_cf" and self.derivative_filter is not None:
+            return "kind ibs_cf filters by eqs 41-43: 'derivative_filter' is IBS's"
         return None
 
 
@@ -325,7 +361,7 @@ class Cascade:
         self.limits = params.limits
         self.translational = TranslationalLaw(vehicle, params.gains, params.limits)
         self.rot = RotationalModel(vehicle)
-        self.mixer = Mixer(vehicle)
+        self.mixer = Mixer(vehicle, params.mixer_saturation)
         self.state = None  # set by the subclass's reset()
 
     def prepare(self, dt: float) -> None:

@@ -14,8 +14,13 @@ Discretisation (offboard/controllers/filters.py): every filter is linear with
 its input held over the control period, so each is propagated exactly. The
 filter states at t_k come from inputs up to t_{k-1}; the inputs computed at t_k
 (x1d, v1, the eps forcing) drive them over [t_k, t_k+1). The first step
-initialises alpha1 = x1d, alpha2 = 0, v1f = v1 and eps = 0 (bumpless start).
-The yaw channel of the differentiator works on wrapped differences.
+initialises alpha1 = x1d, alpha2 = 0, v1f = v1 and eps = 0 (bumpless start);
+with ``filter_start: measured`` it starts them at the measured state instead:
+alpha1 = x1, alpha2 = g0 x2 (the measured Euler rates), v1f = x2. The yaw
+channel of the differentiator works on wrapped differences.
+
+With ``eps_compensation: false`` eps stays zero, so zbar1 = z1~ (eqs 50, 53
+without the compensation: the plain command-filtered law).
 
 Internal state (:class:`IBSCFState`): xi1~ (eq 44, rectangle rule), alpha1,
 alpha2, v1f, eps.
@@ -54,6 +59,8 @@ class IBSCFController(Cascade):
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
         super().__init__(vehicle, params)
         self._disc_dt: float | None = None
+        self._eps_on = params.eps_compensation
+        self._measured_start = params.filter_start == "measured"
         self.reset()
 
     def reset(self) -> None:
@@ -86,6 +93,8 @@ class IBSCFController(Cascade):
         L1, A1, A2 = G.Lambda1_1_s2, G.A1_1_s, G.A2_1_s
         Gm = self.params.command_filter.Gamma_1_s
         s = self.state
+        if s.alpha1 is None and self._measured_start:  # the filters start at the measured state
+            s = s._replace(alpha1=x.euler_rad, alpha2=g0_mul(t, x.omega_flu), v1f=x.omega_flu)
         alpha1 = x1d if s.alpha1 is None else s.alpha1  # eq 42: x1f^d = alpha1
         al2 = s.alpha2  # eq 42: x1f^d-dot = alpha2
         z1 = attitude_error(alpha1, x.euler_rad)  # eq 44: z1~ = x1f^d - x1
@@ -114,10 +123,14 @@ class IBSCFController(Cascade):
         gdv = g0_mul(t, dv)
         ef, eg = self._eps_f, self._eps_g
         eps_next = (
-            ef[0] * eps[0] + eg[0] * (gdv[0] - L1[0] * xi1[0]),
-            ef[1] * eps[1] + eg[1] * (gdv[1] - L1[1] * xi1[1]),
-            ef[2] * eps[2] + eg[2] * (gdv[2] - L1[2] * xi1[2]),
-        )
+            (
+                ef[0] * eps[0] + eg[0] * (gdv[0] - L1[0] * xi1[0]),
+                ef[1] * eps[1] + eg[1] * (gdv[1] - L1[1] * xi1[1]),
+                ef[2] * eps[2] + eg[2] * (gdv[2] - L1[2] * xi1[2]),
+            )
+            if self._eps_on
+            else eps
+        )  # eps_compensation off: eps stays 0
         # eq 43 in error coordinates e = alpha1 - x1d (wrapped in yaw)
         (a11, a12, a21, a22), (b11, b12, b21, b22), (c11, c12, c21, c22) = self._td
         e0, e1 = alpha1[0] - x1d[0], alpha1[1] - x1d[1]

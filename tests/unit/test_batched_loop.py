@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from offboard.controllers import load_controller_params
+from offboard.controllers.common import DerivativeFilterParams
 from quadcore.airframe import Inertia, VehicleParams
 from quadcore.config import load_config
 from quadcore.rotations import quat_from_euler
@@ -75,6 +76,53 @@ def _assert_same(setups: list[RunSetup]) -> tuple[list[float], list]:
         diffs.append(d)
         logs.append(want)
     return diffs, logs
+
+
+def _option_setups(kind: str, duration_s: float) -> list[RunSetup]:
+    """The controller options, each beside the plain law in one batch (the per-run
+    masks mixed), from a large-error start that saturates the mixer."""
+    sc = dataclasses.replace(PAPER, duration_s=duration_s)
+    p = PARAMS[kind]
+    x0 = initial_state(QuadrotorPlant(VEHICLE), sc)
+    x0[3:6] = [0.8, -0.5, 0.3]
+    x0[6:10] = quat_from_euler(0.35, -0.3, 0.2)
+    x0[10:13] = [2.0, -1.5, 0.8]
+    opts = [{}, {"mixer_saturation": "clip"}]
+    if kind == "ibs":
+        opts.append({"derivative_filter": DerivativeFilterParams((30.0, 25.0), (40.0, 35.0, 20.0))})
+        opts.append({**opts[-1], "mixer_saturation": "clip"})
+    else:
+        opts += [
+            {"eps_compensation": False},
+            {"filter_start": "measured"},
+            {"filter_start": "measured", "eps_compensation": False, "mixer_saturation": "clip"},
+        ]
+    setups = [RunSetup(VEHICLE, dataclasses.replace(p, **o), sc, x0=tuple(x0)) for o in opts]
+    setups.append(RunSetup(VEHICLE, dataclasses.replace(p, **opts[-1]), sc))  # the plain start
+    return setups
+
+
+@pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
+def test_batched_equals_scalar_with_the_controller_options(kind):
+    setups = _option_setups(kind, 1.05)
+    _diffs, logs = _assert_same(setups)
+    # the options change the flight (else this would not test them)
+    plain = logs[0].U_cmd
+    for log in logs[1:-1]:
+        assert np.abs(log.U_cmd[: len(plain)] - plain[: len(log.U_cmd)]).max() > 1e-3
+    assert logs[0].rotor_saturated.any()  # the start saturates: the mixer rule matters
+
+
+def test_latency_compensation_flies_on_the_scalar_path():
+    sc = dataclasses.replace(PAPER, duration_s=0.1)
+    comp = RunSetup(
+        VEHICLE, PARAMS["ibs"], sc, impairments=LoopImpairments(latency_steps=5),
+        latency_compensation=True,
+    )  # fmt: skip
+    plan = batch_plan([comp] * 9 + [RunSetup(VEHICLE, PARAMS["ibs"], sc)] * 8)
+    assert plan == [("batched", list(range(9, 17))), ("scalar", list(range(9)))]
+    with pytest.raises(ValueError, match="latency compensation"):
+        run_batched([comp])
 
 
 @pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
