@@ -1,22 +1,39 @@
-"""Reproduce the paper's study (section V): IBS vs IBS-CF on the helix with step
-disturbances, in process (tools/closed_loop.py).
+"""The paper's study (section V) and the study past it, in process (tools/closed_loop.py).
 
-    python -m tools.paper_study --out runs/paper            # figures + metrics
-    python -m tools.paper_study --out runs/paper --sweep    # + rate x ESC sweep
+    python -m tools.paper_study --out runs/paper                  # everything
+    python -m tools.paper_study --out runs/paper --study noise,latency --no-mavlink
+    python -m tools.paper_study --out runs/paper --doc docs/paper_claims.md \
+        --stability runs/stability                                # + the claims page
 
-Writes to --out: fig01_trajectory.png ... fig12_U3.png (paper Figs 1-12, when
-matplotlib is installed), metrics.json and metrics.md (each controller and the
-IBS-CF / IBS ratio), and with --sweep sweep.json and sweep.md (controller rate
-{50, 100, 250, 500} Hz x ESC gain K_m {10, 25, 50, none}).
+Writes to --out:
+
+- the paper pair (IBS and IBS-CF on the paper scenario at its 250 Hz, the
+  vehicle's K_m): fig01_trajectory.png ... fig12_U3.png (paper Figs 1-12,
+  when matplotlib is installed), metrics.json and metrics.md (each
+  controller and the IBS-CF / IBS ratio);
+- for each study scenario of configs/scenario/study/ (tools/study_scenarios.py;
+  ``--study`` picks some, ``none`` skips them): ``study/<name>.json`` (one row per
+  run: what it is and its metrics, tools/study_metrics.py) and
+  ``study/<name>.md`` (the rows grouped over seeds and starts); a scenario's
+  ``mavlink`` case is also flown over MAVLink in lockstep
+  (``study/<name>_mavlink.json``; ``--no-mavlink`` skips it);
+- with ``--doc PAGE``: the claims page (tools/paper_claims.py) written from
+  these results and the stability map's (``--stability``, the output folder of
+  ``python -m tools.stability``).
+
+The runs of all scenarios fly together on ``--workers`` processes
+(tools/study_runs.py: runs that can share a batch of the batched simulator do).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
+import os
+import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,53 +43,17 @@ from quadcore.airframe import VehicleParams
 from quadcore.config import ConfigError, load_config
 from quadcore.scenario import ScenarioSpec, load_scenario
 from tools.closed_loop import RunLog, run_closed_loop
+from tools.study_metrics import (  # re-exported: tools/sweep.py imports them from here
+    STARTUP_S,
+    WINDOW_S,
+    disturbance_steps,
+    metrics,
+    peak_cmd_moment,
+)
 
-STARTUP_S = 2.0  # "after start-up": the initial 1 m/s velocity error is gone by then
-WINDOW_S = 0.5  # peak moments are taken within this window after each step
+__all__ = ["STARTUP_S", "WINDOW_S", "disturbance_steps", "main", "metrics", "peak_cmd_moment"]
+
 KINDS = ("ibs", "ibs_cf")
-SWEEP_RATES_HZ = (50.0, 100.0, 250.0, 500.0)
-SWEEP_KM = (10.0, 25.0, 50.0, None)
-
-
-def disturbance_steps(scenario: ScenarioSpec) -> list[float]:
-    return sorted(d.start_s for d in scenario.disturbances if d.kind == "step")
-
-
-def metrics(log: RunLog, scenario: ScenarioSpec) -> dict[str, float | bool | None]:
-    """The study's figures of merit for one run (units in the key names)."""
-    e = log.pos_enu - log.ref_pos_enu
-    e3 = np.linalg.norm(e, axis=1)
-    t = log.t
-    dt = t[1] - t[0] if len(t) > 1 else 0.0
-    after = t >= STARTUP_S
-    m: dict[str, float | bool | None] = {
-        "stable": not log.diverged,
-        "diverged_at_s": log.diverged_at_s,
-        "rmse_x_m": float(np.sqrt(np.mean(e[:, 0] ** 2))),
-        "rmse_y_m": float(np.sqrt(np.mean(e[:, 1] ** 2))),
-        "rmse_z_m": float(np.sqrt(np.mean(e[:, 2] ** 2))),
-        "rmse_3d_m": float(np.sqrt(np.mean(e3**2))),
-        "max_err_after_startup_m": float(e3[after].max()) if after.any() else math.nan,
-    }
-    for ts in disturbance_steps(scenario):
-        w = (t >= ts) & (t < ts + WINDOW_S)
-        if not w.any():
-            continue
-        tag = f"{ts:g}s"
-        m[f"peak_cmd_U2_after_{tag}_Nm"] = float(np.abs(log.U_cmd[w, 1]).max())
-        m[f"peak_cmd_U3_after_{tag}_Nm"] = float(np.abs(log.U_cmd[w, 2]).max())
-        m[f"peak_applied_U2_after_{tag}_Nm"] = float(np.abs(log.U_applied[w, 1]).max())
-        m[f"peak_applied_U3_after_{tag}_Nm"] = float(np.abs(log.U_applied[w, 2]).max())
-    effort = log.U_cmd[:, 1] ** 2 + log.U_cmd[:, 2] ** 2
-    m["effort_U2U3_N2m2s"] = float(effort.sum() * dt)
-    m["effort_U2U3_after_startup_N2m2s"] = float(effort[after].sum() * dt)
-    applied = log.U_applied[:, 1] ** 2 + log.U_applied[:, 2] ** 2  # what the rotors produced
-    m["effort_applied_U2U3_N2m2s"] = float(applied.sum() * dt)
-    m["peak_U1_N"] = float(log.U_cmd[:, 0].max())
-    tilt = np.arccos(np.clip(np.cos(log.euler_rad[:, 0]) * np.cos(log.euler_rad[:, 1]), -1, 1))
-    m["max_tilt_deg"] = float(np.degrees(tilt.max()))
-    m["rotor_saturated_fraction"] = float(log.rotor_saturated.mean())
-    return m
 
 
 def ratios(a: dict, b: dict) -> dict[str, float]:
@@ -107,92 +88,6 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
-
-
-def sweep(vehicle: VehicleParams, scenario: ScenarioSpec, controller_dir: Path) -> list[dict]:
-    rows = []
-    for km in SWEEP_KM:
-        veh = dataclasses.replace(vehicle, esc_gain_1_s=km)
-        for rate in SWEEP_RATES_HZ:
-            _logs, mets = run_pair(veh, scenario, controller_dir, rate)
-            rows.append(
-                {
-                    "control_rate_hz": rate,
-                    "esc_gain_1_s": km,
-                    **{k: mets[k] for k in KINDS},
-                    "ratio": ratios(mets["ibs"], mets["ibs_cf"]),
-                }
-            )
-            print(
-                f"  K_m={km} rate={rate:g} Hz: stable ibs={mets['ibs']['stable']} "
-                f"ibs_cf={mets['ibs_cf']['stable']}",
-                file=sys.stderr,
-            )
-    return rows
-
-
-def sweep_markdown(rows: list[dict], steps: list[float]) -> str:
-    """One table: stability, RMSE, peak moments after the steps and their ratios."""
-
-    def peak(m):
-        keys = [k for k in m if k.startswith("peak_cmd_U")]
-        return max((m[k] for k in keys), default=math.nan)
-
-    head = (
-        "| K_m [1/s] | rate [Hz] | stable IBS / CF | RMSE 3D IBS [m] | RMSE 3D CF [m] "
-        "| peak cmd U2,U3 IBS [N m] | peak CF [N m] | peak ratio CF/IBS "
-        "| effort ratio CF/IBS (after start-up) |"
-    )
-    lines = [head, "|" + "---|" * 9]
-    for r in rows:
-        a, b = r["ibs"], r["ibs_cf"]
-        pa, pb = peak(a), peak(b)
-        eff = r["ratio"].get("effort_U2U3_after_startup_N2m2s", math.nan)
-        km = "none" if r["esc_gain_1_s"] is None else f"{r['esc_gain_1_s']:g}"
-        lines.append(
-            f"| {km} | {r['control_rate_hz']:g} | {a['stable']} / {b['stable']} "
-            f"| {a['rmse_3d_m']:.4f} | {b['rmse_3d_m']:.4f} | {pa:.3f} | {pb:.3f} "
-            f"| {pb / pa if a['stable'] and b['stable'] else math.nan:.3f} | {eff:.3f} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def robustness(vehicle: VehicleParams, controller_dir: Path, n_starts: int) -> list[dict]:
-    """Hover recovery from n seeded random large-error starts, for every
-    controller config in controller_dir (1 m, 0.5 m/s, 0.3 rad, 1 rad/s offsets)."""
-    import random
-
-    from quadcore.rotations import quat_from_euler
-    from sim_bridge.dynamics.plant import QuadrotorPlant
-
-    hover = load_scenario("configs/scenario/hover.yaml")
-    paper = load_scenario("configs/scenario/paper_helix.yaml")
-    plant = QuadrotorPlant(vehicle)
-    starts = []
-    for seed in range(1, n_starts + 1):
-        rng = random.Random(seed)
-        u = rng.uniform
-        x0 = plant.hover_state((u(-1, 1), u(-1, 1), 2.0 + u(-1, 1)))
-        x0[3:6] = [u(-0.5, 0.5) for _ in range(3)]
-        x0[6:10] = quat_from_euler(u(-0.3, 0.3), u(-0.3, 0.3), u(-0.3, 0.3))
-        x0[10:13] = [u(-1, 1) for _ in range(3)]
-        starts.append(x0)
-    rows = []
-    for path in sorted(controller_dir.glob("*.yaml")):
-        params = load_controller_params(str(path))
-        lost = sum(run_closed_loop(vehicle, params, hover, x0=x0).diverged for x0 in starts)
-        m = metrics(run_closed_loop(vehicle, params, paper), paper)
-        peak = max(v for k, v in m.items() if k.startswith("peak_cmd_U"))
-        rows.append(
-            {
-                "controller": path.name,
-                "starts": n_starts,
-                "diverged": lost,
-                "paper_rmse_3d_m": m["rmse_3d_m"],
-                "paper_peak_cmd_moment_Nm": peak,
-            }
-        )
-    return rows
 
 
 def plot_figures(logs: dict[str, RunLog], out: Path) -> list[Path]:
@@ -271,33 +166,171 @@ def plot_figures(logs: dict[str, RunLog], out: Path) -> list[Path]:
     return paths
 
 
+# ----------------------------------------------------------------- study scenarios
+def group_rows(rows: list[dict]) -> list[dict]:
+    """The rows of one scenario grouped over seeds and starts: per (controller, rate,
+    K_m, case) the run count, how many were stable and settled, and medians (over the
+    stable runs) or maxima of the figures."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        key = (r["controller"], r["rate_hz"], r["esc_gain_1_s"], r["case"])
+        groups.setdefault(key, []).append(r)
+    out = []
+    for (c, rate, km, case), rs in groups.items():
+        ok = [r for r in rs if r["stable"]]
+
+        def med(key, rs=ok):
+            vals = [r[key] for r in rs if r.get(key) is not None]
+            return statistics.median(vals) if vals else None
+
+        peaks = [p for r in ok if (p := peak_cmd_moment(r)) is not None]
+        out.append(
+            {
+                "controller": c, "rate_hz": rate, "esc_gain_1_s": km, "case": case,
+                "runs": len(rs), "stable": len(ok), "settled": sum(r["settled"] for r in rs),
+                "rmse_3d_m": med("rmse_3d_m"),
+                "max_err_after_startup_m": max(
+                    (r["max_err_after_startup_m"] for r in ok
+                     if r["max_err_after_startup_m"] is not None), default=None),
+                "peak_cmd_moment_Nm": statistics.median(peaks) if peaks else None,
+                "effort_cmd_after_startup": med("effort_cmd_U2U3_after_startup_N2m2s"),
+                "effort_applied_after_startup": med("effort_applied_U2U3_after_startup_N2m2s"),
+                "saturated_time_share": med("saturated_time_share", rs),
+                "max_tilt_deg": max(r["max_tilt_deg"] for r in rs),
+            }
+        )  # fmt: skip
+    return out
+
+
+def _g(v, fmt="{:.4g}") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float) and math.isnan(v):
+        return "nan"
+    return fmt.format(v)
+
+
+def study_markdown(title: str, rows: list[dict]) -> str:
+    lines = [
+        f"## {title}",
+        "",
+        "| controller | rate [Hz] | K_m [1/s] | case | stable / settled / runs | RMSE 3D [m] "
+        "| max err after start-up [m] | peak cmd U2,U3 [N m] | effort cmd / applied after "
+        "start-up [N^2 m^2 s] | saturated share | max tilt [deg] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for g in group_rows(rows):
+        km = "ideal" if g["esc_gain_1_s"] is None else f"{g['esc_gain_1_s']:g}"
+        lines.append(
+            f"| {g['controller']} | {g['rate_hz']:g} | {km} | {g['case']} "
+            f"| {g['stable']} / {g['settled']} / {g['runs']} | {_g(g['rmse_3d_m'])} "
+            f"| {_g(g['max_err_after_startup_m'])} | {_g(g['peak_cmd_moment_Nm'])} "
+            f"| {_g(g['effort_cmd_after_startup'])} / {_g(g['effort_applied_after_startup'])} "
+            f"| {_g(g['saturated_time_share'], '{:.3f}')} | {_g(g['max_tilt_deg'], '{:.1f}')} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def run_studies(names: list[str], out: Path, workers: int, mavlink: bool) -> dict[str, dict]:
+    """Fly every run of the named study scenarios together; write their JSON and
+    Markdown; fly their MAVLink cases. -> {name: {"rows": ..., "mavlink": ...}}."""
+    from tools.study_runs import fly_many
+    from tools.study_scenarios import load_study, run_metrics, study_files, study_runs
+
+    files = {p.stem: p for p in study_files()}
+    unknown = [n for n in names if n not in files]
+    if unknown:
+        raise ConfigError(f"no study scenario {unknown[0]!r}; known: {', '.join(files)}")
+    studies = [load_study(files[n]) for n in names]
+    runs = [(st, setup, row) for st in studies for setup, row in study_runs(st)]
+    t0 = time.time()
+    print(f"paper_study: {len(runs)} runs of {len(studies)} study scenarios on {workers} "
+          f"process(es)", file=sys.stderr)  # fmt: skip
+    mets = fly_many([s for _st, s, _r in runs], workers, reduce=run_metrics)
+    print(f"paper_study: flown in {time.time() - t0:.0f} s", file=sys.stderr)
+    folder = out / "study"
+    folder.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict] = {}
+    for st in studies:
+        rows = [{**row, **m} for (s_, _setup, row), m in zip(runs, mets, strict=True) if s_ is st]
+        results[st.name] = {"title": st.spec.title, "path": st.path, "rows": rows}
+        (folder / f"{st.name}.json").write_text(json.dumps(results[st.name], indent=1))
+        (folder / f"{st.name}.md").write_text(study_markdown(st.spec.title, rows))
+    if mavlink:
+        for st in studies:
+            if st.spec.mavlink is not None:
+                results[st.name]["mavlink"] = fly_mavlink_case(st, folder)
+    return results
+
+
+def fly_mavlink_case(st, folder: Path) -> list[dict]:
+    """The scenario's ``mavlink`` case over MAVLink (lockstep), each of its controllers,
+    beside the same configuration in process."""
+    from tools.study_scenarios import run_metrics, study_runs
+    from tools.sweep_mavlink import fly_setup_mavlink
+
+    spec = st.spec.mavlink
+    rate = spec.rate_hz or st.rates_hz[0]
+    out = []
+    for setup, row in study_runs(st):
+        if (row["case"], row["rate_hz"], row["seed"]) != (spec.case, rate, st.spec.seeds[0]):
+            continue
+        if row["controller"] not in spec.controllers:
+            continue
+        t0 = time.time()
+        sub = folder / f"{st.name}_mavlink" / row["controller"]
+        res = fly_setup_mavlink(setup, sub)
+        s = res["summary"] or {}
+        out.append({
+            **row, "exit_code": res["exit_code"], "wall_s": time.time() - t0,
+            "tracking_rmse_m": s.get("tracking_rmse_m"), "summary": s,
+            "stderr_tail": res["stderr"][-2000:], "in_process": run_metrics(setup.run(), setup),
+        })  # fmt: skip
+        print(f"paper_study: {st.name} over MAVLink, {row['controller']}: exit "
+              f"{res['exit_code']}, RMSE {s.get('tracking_rmse_m')}", file=sys.stderr)  # fmt: skip
+    (folder / f"{st.name}_mavlink.json").write_text(json.dumps(out, indent=1, default=str))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--out", required=True, help="output folder (created)")
+    ap.add_argument("--out", default="runs/paper", help="output folder (created)")
     ap.add_argument("--vehicle", default="configs/vehicle/paper_plus.yaml")
-    ap.add_argument("--scenario", default="configs/scenario/paper_helix.yaml")
+    ap.add_argument("--scenario", default="configs/scenario/paper_helix.yaml",
+                    help="the paper pair's scenario")  # fmt: skip
+    ap.add_argument("--controller-dir", default="configs/controller",
+                    help="folder holding the paper pair's ibs.yaml and ibs_cf.yaml")  # fmt: skip
     ap.add_argument(
-        "--controller-dir",
-        default="configs/controller",
-        help="folder holding ibs.yaml and ibs_cf.yaml",
+        "--study",
+        default="all",
+        help="study scenarios (names in configs/scenario/study), 'all' or 'none'",
     )
-    ap.add_argument("--sweep", action="store_true", help="also sweep controller rate x ESC gain")
-    ap.add_argument(
-        "--robustness",
-        type=int,
-        metavar="N",
-        default=0,
-        help="also count divergences from N random large-error starts, per controller config",
-    )
+    ap.add_argument("--workers", type=int, default=2, help="processes for the study's runs")
+    ap.add_argument("--no-mavlink", action="store_true", help="skip the MAVLink cases")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument(
+        "--doc", metavar="PAGE", help="also write the claims page (tools/paper_claims.py)"
+    )
+    ap.add_argument("--stability", default="runs/stability",
+                    help="the stability map's output folder, for --doc")  # fmt: skip
     args = ap.parse_args(argv)
+    wall0 = time.time()
+    load0 = os.getloadavg()[0]
     try:
         vehicle = load_config(args.vehicle, VehicleParams)
         scenario = load_scenario(args.scenario)
         controller_dir = Path(args.controller_dir)
         logs, mets = run_pair(vehicle, scenario, controller_dir)
+        if args.study == "none":
+            names = []
+        elif args.study == "all":
+            from tools.study_scenarios import study_files
+
+            names = [p.stem for p in study_files()]
+        else:
+            names = [n for n in args.study.split(",") if n]
     except ConfigError as exc:
         print(f"paper_study: {exc}", file=sys.stderr)
         return 2
@@ -322,27 +355,31 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_figures:
         figs = plot_figures(logs, out)
         print(f"{len(figs)} figures written" if figs else "matplotlib not installed: no figures")
-    if args.sweep:
-        rows = sweep(vehicle, scenario, controller_dir)
-        (out / "sweep.json").write_text(json.dumps(rows, indent=2))
-        md = sweep_markdown(rows, disturbance_steps(scenario))
-        (out / "sweep.md").write_text(md)
-        print(md)
-    if args.robustness:
-        rows = robustness(vehicle, controller_dir, args.robustness)
-        (out / "robustness.json").write_text(json.dumps(rows, indent=2))
-        md = [
-            "| controller | diverged / starts | paper RMSE 3D [m] | paper peak cmd U2,U3 [N m] |",
-            "|---|---|---|---|",
-        ]
-        md += [
-            f"| {r['controller']} | {r['diverged']} / {r['starts']} | {r['paper_rmse_3d_m']:.4f} "
-            f"| {r['paper_peak_cmd_moment_Nm']:.3f} |"
-            for r in rows
-        ]
-        (out / "robustness.md").write_text("\n".join(md) + "\n")
-        print("\n".join(md))
-    print(f"results in {out}/")
+    if names:
+        try:
+            run_studies(names, out, args.workers, not args.no_mavlink)
+        except ConfigError as exc:
+            print(f"paper_study: {exc}", file=sys.stderr)
+            return 2
+    run_info = {
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "wall_s": time.time() - wall0,
+        "load": f"{load0:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs",
+        "studies": names,
+        "workers": args.workers,
+        "mavlink": not args.no_mavlink,
+    }
+    (out / "run.json").write_text(json.dumps(run_info, indent=2))
+    if args.doc:
+        from tools.paper_claims import write_page
+
+        try:
+            write_page(Path(args.doc), out, Path(args.stability))
+        except (OSError, KeyError, ValueError) as exc:
+            print(f"paper_study: cannot write {args.doc}: {exc}", file=sys.stderr)
+            return 1
+        print(f"claims page written: {args.doc}")
+    print(f"results in {out}/ ({run_info['wall_s']:.0f} s)")
     return 0
 
 

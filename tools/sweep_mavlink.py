@@ -30,6 +30,7 @@ from pathlib import Path
 import yaml
 
 from quadcore.config import load_yaml, resolve_path, to_dict
+from tools.closed_loop import RunSetup
 from tools.sweep import replay
 from tools.sweep_spec import Sweep, build_run
 
@@ -62,11 +63,18 @@ def not_carried(setup, row: dict) -> list[str]:
 
 
 def write_configs(sweep: Sweep, run: int, folder: Path) -> dict[str, Path]:
-    setup, row = build_run(sweep, run)
+    """The configs of sweep run ``run`` (:func:`write_setup_configs`)."""
+    setup, _row = build_run(sweep, run)
+    return write_setup_configs(setup, folder)
+
+
+def write_setup_configs(setup: RunSetup, folder: Path) -> dict[str, Path]:
+    """The resolved configs of an in-process run, for sim_bridge and offboard."""
     folder.mkdir(parents=True, exist_ok=True)
+    nominal = setup.nominal_vehicle or setup.vehicle
     files = {
         "vehicle": _dump(folder / "vehicle_true.yaml", to_dict(setup.vehicle)),
-        "nominal": _dump(folder / "vehicle_nominal.yaml", to_dict(setup.nominal_vehicle)),
+        "nominal": _dump(folder / "vehicle_nominal.yaml", to_dict(nominal)),
         "scenario": _dump(folder / "scenario.yaml", to_dict(setup.scenario)),
         "controller": _dump(folder / "controller.yaml", to_dict(setup.controller_params)),
     }
@@ -76,6 +84,7 @@ def write_configs(sweep: Sweep, run: int, folder: Path) -> dict[str, Path]:
     sim.setdefault("fc", {})["start_mode"] = "offboard"
     std = setup.impairments.noise_std
     sim["noise"] = {
+        **sim.get("noise", {}),
         "enabled": any(std),
         "seed": setup.impairments.seed % 2**31,
         "position_std_m": std[0],
@@ -93,14 +102,13 @@ def write_configs(sweep: Sweep, run: int, folder: Path) -> dict[str, Path]:
     return files
 
 
-def replay_mavlink(sweep: Sweep, run: int, out: Path) -> int:
-    setup, row = build_run(sweep, run)
-    folder = out / "replay" / f"run-{run:06d}"
-    files = write_configs(sweep, run, folder)
+def fly_setup_mavlink(setup: RunSetup, folder: Path, timeout_s: float = 600.0) -> dict:
+    """Fly an in-process run's configuration over MAVLink in lockstep: sim_bridge
+    (the true vehicle, airborne at the start) and ``offboard --vehicle external
+    --lockstep`` (the nominal vehicle, motors level) on a free loopback port.
+    -> exit code, offboard's summary.json (None if it wrote none), stdout/stderr."""
+    files = write_setup_configs(setup, folder)
     rate = setup.control_rate_hz or setup.scenario.control_rate_hz
-    missing = not_carried(setup, row)
-    if missing:
-        print("sweep: the MAVLink replay does not carry " + "; ".join(missing), file=sys.stderr)
     port = _free_udp_port()
     sim_cmd = [
         sys.executable, "-m", "sim_bridge.cli", "--config", str(files["sim_bridge"]),
@@ -119,25 +127,38 @@ def replay_mavlink(sweep: Sweep, run: int, out: Path) -> int:
     with open(folder / "sim_bridge.out", "w") as log:
         sim = subprocess.Popen(sim_cmd, stdout=log, stderr=subprocess.STDOUT)
         try:
-            res = subprocess.run(off_cmd, capture_output=True, text=True, timeout=600)
+            res = subprocess.run(off_cmd, capture_output=True, text=True, timeout=timeout_s)
         finally:
             sim.terminate()
             try:
                 sim.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 sim.kill()
-    print(res.stdout, end="")
-    print(res.stderr, end="", file=sys.stderr)
+    summaries = sorted((folder / "runs").glob("*/summary.json"))
+    summary = json.loads(summaries[-1].read_text()) if summaries else None
+    return {"exit_code": res.returncode, "summary": summary, "stdout": res.stdout,
+            "stderr": res.stderr, "commands": [sim_cmd, off_cmd]}  # fmt: skip
+
+
+def replay_mavlink(sweep: Sweep, run: int, out: Path) -> int:
+    setup, row = build_run(sweep, run)
+    folder = out / "replay" / f"run-{run:06d}"
+    missing = not_carried(setup, row)
+    if missing:
+        print("sweep: the MAVLink replay does not carry " + "; ".join(missing), file=sys.stderr)
+    res = fly_setup_mavlink(setup, folder)
+    print(res["stdout"], end="")
+    print(res["stderr"], end="", file=sys.stderr)
     ref = replay(sweep, run)
     print(
         json.dumps(
             {
                 "in_process_rmse_3d_m": ref["rmse_3d_m"],
                 "in_process_diverged_at_s": ref["diverged_at_s"],
-                "offboard_exit_code": res.returncode,
+                "offboard_exit_code": res["exit_code"],
                 "configs": str(folder),
             },
             indent=2,
         )
     )
-    return res.returncode
+    return res["exit_code"]

@@ -78,7 +78,11 @@ def test_the_wheel_lists_every_package_and_ships_every_config():
         for init in (REPO / top).rglob("__init__.py")
     }
     configs = REPO / "configs"
-    data = {f"quadcore.configs.{d.name}" for d in configs.iterdir() if list(d.glob("*.yaml"))}
+    data = {
+        "quadcore.configs." + ".".join(d.relative_to(configs).parts)
+        for d in configs.rglob("*")
+        if d.is_dir() and list(d.glob("*.yaml"))
+    }
     assert set(tool["packages"]) == found | {"quadcore.configs"} | data
     assert tool["package-dir"] == {"quadcore.configs": "configs"}
     (glob,) = tool["package-data"]["quadcore.configs"]
