@@ -43,7 +43,7 @@ from tools.sweep_spec import PARAMETERS, Sweep, build_run, load_sweep
 
 EXTRA_HINT = "pip install -e '.[sweep]'"
 INT_COLUMNS = {"run", "chunk", "grid_point", "sample", "latency_steps", "jitter_steps", "loop_seed"}
-BOOL_COLUMNS = {"stable", "failed"}
+BOOL_COLUMNS = {"stable", "settled", "failed"}
 STR_COLUMNS = {"controller", "controller_kind", "path"}
 
 

@@ -26,9 +26,9 @@ Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 DIST_METRICS = (
     ("rmse_3d_m", "RMSE 3D [m]"),
     ("max_err_after_startup_m", "max error after start-up [m]"),
-    ("effort_U2U3_N2m2s", "commanded effort U2^2+U3^2 [N^2 m^2 s]"),
+    ("effort_cmd_U2U3_N2m2s", "commanded effort U2^2+U3^2 [N^2 m^2 s]"),
     ("effort_applied_U2U3_N2m2s", "applied effort [N^2 m^2 s]"),
-    ("rotor_saturated_fraction", "rotor saturation share"),
+    ("saturated_time_share", "share of ticks saturated"),
     ("max_tilt_deg", "max tilt [deg]"),
 )
 
@@ -84,7 +84,7 @@ def write_summary(sweep: Sweep, out: Path) -> Path:
         f"physics; {sweep.n_grid} grid point(s) x {sweep.spec.samples} sample(s) x "
         f"{len(sweep.controllers)} controller(s).",
         "",
-        "A run fails if it diverges (position error > 20 m, or |roll| > 1.5 rad)"
+        "A run fails if it diverges (position error > 20 m, or tilt > 80 deg)"
         + (
             f" or its max error after start-up exceeds {lim:g} m"
             if (lim := sweep.spec.failure.max_err_after_startup_m)
