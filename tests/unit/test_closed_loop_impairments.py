@@ -96,3 +96,42 @@ def test_noise_is_added_to_what_the_controller_reads_and_the_log_keeps_the_truth
     assert np.allclose(noise.std(axis=0), np.repeat(imp.noise_std, 3), rtol=0.15)
     assert np.array_equal(noise_draws(imp, 10), noise[:10])
     assert not np.array_equal(noise_draws(dataclasses.replace(imp, seed=12), 10), noise[:10])
+
+
+def test_latency_compensation_steps_the_controller_on_offboards_prediction():
+    """With compensation each tick's state is predicted from its sample time t_k to
+    t_k + d dt_phys by offboard's LatencyCompensator (nominal vehicle), replaying the
+    commands in flight (each acting from its own tick + d), as offboard/app.py does;
+    the controller steps on that prediction. Replayed here tick by tick from the
+    logged true states: the commanded U must be the same floats."""
+    from collections import deque
+
+    from offboard.controllers import make_controller
+    from offboard.reference import make_trajectory
+    from offboard.timing.latency import LatencyCompensator
+
+    vehicle = load_config("configs/vehicle/paper_plus.yaml", VehicleParams)
+    d, dt_phys, dt = 12, 1e-3, N_SUB * 1e-3
+    imp = LoopImpairments(latency_steps=d)
+    log = run_closed_loop(vehicle, PARAMS, SC, impairments=imp, latency_compensation=True)
+    plain = run_closed_loop(vehicle, PARAMS, SC, impairments=imp)
+    comp, ctrl = LatencyCompensator(vehicle), make_controller(vehicle, PARAMS)
+    traj = make_trajectory(SC.reference)
+    in_flight: deque = deque(maxlen=256)
+    for k in range(len(log.t)):
+        t = k * dt
+        s = VehicleState(tuple(log.pos_enu[k]), tuple(log.vel_enu[k]),
+                         tuple(log.euler_rad[k]), tuple(log.omega_flu[k]),
+                         Mixer(vehicle).signed_speed_sum(_speeds_at(log, k, vehicle)))  # fmt: skip
+        if in_flight:
+            s = comp.predict_piecewise(s, list(in_flight), t, t + d * dt_phys)
+        U = ctrl.step(s, traj.sample(t), dt).U
+        in_flight.append((t + d * dt_phys, U))
+        np.testing.assert_allclose(U, log.U_cmd[k], rtol=1e-9, atol=1e-9)
+    assert np.abs(log.U_cmd - plain.U_cmd).max() > 1e-3  # the prediction changed the commands
+
+
+def _speeds_at(log, k: int, vehicle) -> tuple[float, ...]:
+    """The rotor speeds at tick k, from the applied U (eq 4 inverted: w_i^2 = M^-1 U)."""
+    sq = np.array(Mixer(vehicle).inverse) @ log.U_applied[k]
+    return tuple(np.sqrt(np.maximum(sq, 0.0)))
