@@ -460,6 +460,146 @@ CATALOGUE: tuple[Mutant, ...] = (
         ),
         ("tests/unit/test_laws_ibs.py",),
     ),
+    # ================================================= the study's options (issue 11)
+    Mutant(
+        "ibs_filter_bandwidth_as_time_constant",
+        "IBS",
+        "derivative_filter: the bandwidth w read as a time constant (e^(-dt/w))",
+        (
+            E(
+                IBS,
+                "self._fx = (*(math.exp(-w * dt) for w in f.x1d_bandwidth_1_s), 0.0)",
+                "self._fx = (*(math.exp(-dt / w) for w in f.x1d_bandwidth_1_s), 0.0)",
+            ),
+            E(
+                IBS,
+                "self._fv = tuple(math.exp(-w * dt) for w in f.v1_bandwidth_1_s)",
+                "self._fv = tuple(math.exp(-dt / w) for w in f.v1_bandwidth_1_s)",
+            ),
+        ),
+        ("tests/unit/test_controller_options.py",),
+    ),
+    Mutant(
+        "ibs_filter_weights_swapped",
+        "IBS",
+        "derivative_filter: e^(-w dt) weighs the new difference, not the old estimate",
+        (
+            E(IBS, "raw[0] + f[0] * (prev[0] - raw[0]),", "prev[0] + f[0] * (raw[0] - prev[0]),"),
+            E(IBS, "raw[1] + f[1] * (prev[1] - raw[1]),", "prev[1] + f[1] * (raw[1] - prev[1]),"),
+            E(IBS, "raw[2] + f[2] * (prev[2] - raw[2]),", "prev[2] + f[2] * (raw[2] - prev[2]),"),
+        ),
+        ("tests/unit/test_controller_options.py",),
+    ),
+    Mutant(
+        "cf_measured_start_attitude_only",
+        "IBS-CF",
+        "filter_start measured: only alpha1 starts at x1 (alpha2 = 0, v1f = v1 as bumpless)",
+        (
+            E(
+                CF,
+                "alpha1=x.euler_rad, alpha2=g0_mul(t, x.omega_flu), v1f=x.omega_flu)",
+                "alpha1=x.euler_rad)",
+            ),
+        ),
+        ("tests/unit/test_controller_options.py",),
+    ),
+    Mutant(
+        "cf_eps_off_ignored",
+        "IBS-CF",
+        "eps_compensation false has no effect (eps still integrated)",
+        (E(CF, "self._eps_on = params.eps_compensation", "self._eps_on = True"),),
+        ("tests/unit/test_controller_options.py",),
+    ),
+    Mutant(
+        "mixer_clip_rule_ignored",
+        "mixer",
+        "saturation clip: the prioritised rule runs anyway",
+        (E(AIRFRAME, 'self._clip = saturation == "clip"', "self._clip = False"),),
+        ("tests/unit/test_controller_options.py",),
+    ),
+    Mutant(
+        "mixer_clip_not_flagged",
+        "mixer",
+        "saturation clip: a clamped request is not reported as saturated",
+        (
+            E(
+                AIRFRAME,
+                "            ), True\n        rp = [row[1] * U2 + row[2] * U3 for row in inv]",
+                "            ), False\n        rp = [row[1] * U2 + row[2] * U3 for row in inv]",
+            ),
+        ),
+        ("tests/unit/test_controller_options.py",),
+    ),
+    Mutant(
+        "loop_divergence_roll_only",
+        "study",
+        "divergence checks roll only (an 85 deg pitch is 'stable')",
+        (
+            E(
+                "tools/closed_loop.py",
+                "or not math.cos(s.euler_rad[0]) * math.cos(s.euler_rad[1]) >= COS_DIVERGED_TILT",
+                "or not math.cos(s.euler_rad[0]) >= COS_DIVERGED_TILT",
+            ),
+            E(
+                "tools/batched_loop.py",
+                "tilt_cos = np.cos(euler[0]) * np.cos(euler[1])",
+                "tilt_cos = np.cos(euler[0])",
+            ),
+        ),
+        ("tests/unit/test_study_metrics.py",),
+    ),
+    Mutant(
+        "metrics_rmse_of_diverged_runs",
+        "study",
+        "a diverged run reports an RMSE (over its truncated flight)",
+        (
+            E(
+                "tools/study_metrics.py",
+                "return float(value) if stable else None",
+                "return float(value)",
+            ),
+        ),
+        ("tests/unit/test_study_metrics.py",),
+    ),
+    Mutant(
+        "comp_horizon_zero",
+        "study",
+        "in-process latency compensation predicts over no time (the state as sampled)",
+        (
+            E(
+                "tools/closed_loop.py",
+                "horizon = impairments.latency_steps * dt_phys",
+                "horizon = 0.0 * dt_phys",
+            ),
+        ),
+        ("tests/unit/test_closed_loop_impairments.py",),
+    ),
+    Mutant(
+        "linearise_old_command_dropped",
+        "study",
+        "the map's delay: the first r physics steps' command (tick k - q - 1) dropped",
+        (
+            E(
+                "tools/linearise.py",
+                "    if r:\n        A[P, slot(q)] += pj.G_old",
+                "    if False:\n        A[P, slot(q)] += pj.G_old",
+            ),
+        ),
+        ("tests/unit/test_linearise.py",),
+    ),
+    Mutant(
+        "linearise_growth_per_tick",
+        "study",
+        "mode growth and frequency per control tick, not per second",
+        (
+            E(
+                "tools/linearise.py",
+                "s = complex(math.log(abs(z)), math.atan2(z.imag, z.real)) / dt",
+                "s = complex(math.log(abs(z)), math.atan2(z.imag, z.real))",
+            ),
+        ),
+        ("tests/unit/test_linearise.py",),
+    ),
     # ================================================= shared laws (common.py)
     Mutant(
         "tr_position_integral_removed",
