@@ -50,6 +50,7 @@ from tools.study_metrics import (  # re-exported: tools/sweep.py imports them fr
     metrics,
     peak_cmd_moment,
 )
+from tools.study_runs import cpu_seconds
 
 __all__ = ["STARTUP_S", "WINDOW_S", "disturbance_steps", "main", "metrics", "peak_cmd_moment"]
 
@@ -316,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stability", default="runs/stability",
                     help="the stability map's output folder, for --doc")  # fmt: skip
     args = ap.parse_args(argv)
-    wall0 = time.time()
+    wall0, cpu0 = time.time(), cpu_seconds()
     load0 = os.getloadavg()[0]
     try:
         vehicle = load_config(args.vehicle, VehicleParams)
@@ -362,8 +363,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"paper_study: {exc}", file=sys.stderr)
             return 2
     run_info = {
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
         "wall_s": time.time() - wall0,
+        "cpu_s": cpu_seconds() - cpu0,
         "load": f"{load0:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs",
         "studies": names,
         "workers": args.workers,

@@ -68,7 +68,7 @@ from tools.linearise import (
 )
 
 RATES_HZ = (50.0, 100.0, 125.0, 200.0, 250.0, 500.0)  # the rates that divide 1 kHz physics
-MAPPED = ("ibs", "ibs_filtered", "ibs_cf", "ibs_cf_robust")  # the controllers mapped by default
+MAPPED = ("ibs", "ibs_filtered", "ibs_cf", "ibs_cf_robust", "ibs_cf_fast_filters")  # by default
 K_SCAN = (2.0, 5.0, 8.0, 11.0, 14.0, 17.0, 20.0, 25.0, 30.0, 40.0, 60.0, 100.0, 200.0)
 HELIX_TIMES_S = (3.0, 8.0, 16.0)
 LATENCY_MAX_MS = 80  # the delay scan stops here (a margin beyond is reported as "> 80")
@@ -509,9 +509,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-confirm", action="store_true", help="skip the nonlinear runs")
     ap.add_argument("--no-design", action="store_true", help="skip the A1 x A2 design map")
     args = ap.parse_args(argv)
+    from tools.study_runs import cpu_seconds
     from tools.study_scenarios import load_study_controller
 
-    wall0, cpu0 = time.time(), time.process_time()
+    wall0, cpu0 = time.time(), cpu_seconds()
     load0 = _load()
     try:
         vehicle = load_config(VEHICLE, VehicleParams)
@@ -542,9 +543,9 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
         "wall_s": time.time() - wall0,
-        "cpu_s": time.process_time() - cpu0 + sum(r["cpu_s"] for r in rows),
+        "cpu_s": cpu_seconds() - cpu0,  # this process and its pools' workers
         "load": f"{load0} -> {_load()} on {_ncpu()} CPUs",
         "km_nominal": vehicle.esc_gain_1_s,
         "rates_hz": rates,

@@ -10,11 +10,19 @@ process boundary.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
 from tools.batched_loop import batch_plan, run_batched
 from tools.closed_loop import RunLog, RunSetup, loop_timing
+
+
+def cpu_seconds() -> float:
+    """CPU seconds of this process and of its finished (reaped) worker processes: what
+    a study cost, whatever the machine's load made of its wall time."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def _identity(log: RunLog, _setup: RunSetup) -> RunLog:
