@@ -1,23 +1,26 @@
 """docs/paper_claims.md, written from the study's results (no number typed by hand).
 
-    python -m tools.paper_study --out runs/paper --doc docs/paper_claims.md \
-        --stability runs/stability
+    python -m tools.paper_claims                # the map, the study and the page (one command)
+    python -m tools.paper_claims --page-only    # the page again from the results on disk
 
-:func:`write_page` reads what ``python -m tools.stability`` (``--stability``
-folder) and ``python -m tools.paper_study`` (``--out`` folder) wrote, decides
-each claim from those numbers (holds, fails, and under which conditions), and
-writes the page; it copies the stability figures to docs/figures/. A result a
-section needs that is missing is an error naming the file: the page is never
-written from part of the study.
+The first runs ``python -m tools.stability --out runs/stability`` and then
+``python -m tools.paper_study --out runs/paper --doc docs/paper_claims.md
+--stability runs/stability``. :func:`write_page` reads what the two wrote,
+decides each claim from those numbers (holds, fails, and under which
+conditions), and writes the page; it copies the stability figures to
+docs/figures/. A result a section needs that is missing is an error naming the
+file: the page is never written from part of the study.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import math
 import shutil
 import statistics
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -1095,4 +1098,36 @@ def write_page(doc: Path, out: Path, stab_dir: Path) -> Path:
     return doc
 
 
-__all__ = ["CONTROLLERS", "write_page"]
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--doc", default="docs/paper_claims.md", help="the page to write")
+    ap.add_argument("--out", default="runs/paper", help="the study's output folder")
+    ap.add_argument("--stability", default="runs/stability", help="the map's output folder")
+    ap.add_argument(
+        "--page-only", action="store_true", help="rewrite the page from the results on disk"
+    )
+    args = ap.parse_args(argv)
+    if not args.page_only:
+        from tools import paper_study, stability
+
+        rc = stability.main(["--out", args.stability])
+        if rc:
+            return rc
+        return paper_study.main(
+            ["--out", args.out, "--doc", args.doc, "--stability", args.stability]
+        )
+    try:
+        write_page(Path(args.doc), Path(args.out), Path(args.stability))
+    except (OSError, KeyError, ValueError) as exc:
+        print(f"paper_claims: cannot write {args.doc}: {exc}", file=sys.stderr)
+        return 1
+    print(f"claims page written: {args.doc}")
+    return 0
+
+
+__all__ = ["CONTROLLERS", "main", "write_page"]
+
+if __name__ == "__main__":
+    sys.exit(main())

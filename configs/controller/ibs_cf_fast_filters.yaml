@@ -1,7 +1,8 @@
 # IBS-CF with faster filters (Gamma 100 1/s, TD w_n 80 rad/s) than ibs_cf.yaml:
-# kept to show the trade-off (python -m tools.paper_study --robustness 12 and
-# --controller-dir; docs/paper_claims.md): larger moment spikes, and unstable
-# with a slow ESC (K_m 25) at 50 Hz, where the slower filters fly.
+# kept to show the trade-off (the study's `ibs_cf_fast_filters`, on the paper
+# scenario and on the stability map; docs/paper_claims.md, claim 7): less phase
+# lag, yet larger moment spikes and a higher critical ESC gain K_m than the
+# shipped filters, most at 50 Hz.
 kind: ibs_cf
 gains:
   Lambda1_1_s2: [2.0, 2.0, 2.0]
