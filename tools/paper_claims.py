@@ -1041,7 +1041,10 @@ fly their own runs; they do not read this page's numbers):
   MAVLink (real processes, lockstep).
 - tests/unit/test_robust_tuning.py (slow): the robust config's four claims, and
   IBS with A2 = 8 at K_m = 10.
-- tests/unit/test_paper_claims.py: the paper scenario's claims at 250 Hz.
+- tests/unit/test_paper_claims.py: the paper scenario's claims at 250 Hz;
+  tests/unit/test_paper_claims_page.py: the page's own rules (where a
+  controller "flies from", which one tolerates the slower ESC, no page from
+  part of the study).
 - tests/unit/test_controller_options.py, test_study_metrics.py: the options
   and the metrics against their definitions.
 """
