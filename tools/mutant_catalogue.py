@@ -600,6 +600,32 @@ CATALOGUE: tuple[Mutant, ...] = (
         ),
         ("tests/unit/test_linearise.py",),
     ),
+    Mutant(
+        "claims_flies_from_any_settled_gain",
+        "study",
+        "the claims page's 'flies from': the lowest settled K_m, even below one that fails",
+        (
+            E(
+                "tools/paper_claims.py",
+                "        else:\n            break\n    return best",
+                "        else:\n            continue\n    return best",
+            ),
+        ),
+        ("tests/unit/test_paper_claims_page.py",),
+    ),
+    Mutant(
+        "claims_esc_verdict_to_the_higher_gain",
+        "study",
+        "the claims page credits the controller with the higher critical K_m with the slower ESC",
+        (
+            E(
+                "tools/paper_claims.py",
+                'r: "IBS-CF" if R.kcrit("ibs_cf", r) < R.kcrit("ibs", r) else "IBS"',
+                'r: "IBS-CF" if R.kcrit("ibs_cf", r) > R.kcrit("ibs", r) else "IBS"',
+            ),
+        ),
+        ("tests/unit/test_paper_claims_page.py",),
+    ),
     # ================================================= shared laws (common.py)
     Mutant(
         "tr_position_integral_removed",

@@ -208,8 +208,9 @@ This run: the stability map {sm["date"]}, {f(sm["wall_s"], 3)} s wall, {f(sm["cp
 (load {sm["load"]}); the study {run["date"]}, {f(run["wall_s"], 3)} s wall,
 {f(run.get("cpu_s"), 3)} CPU s (load {run["load"]}, {run["workers"]} processes); together
 {f(total, 3)} s wall, {"within" if total <= 600 else "beyond"} the 10-minute budget of
-issue 11 on this shared machine ({f(cpu_total, 3)} CPU s: {f(cpu_total / 2, 3)} s on two
-idle cores).
+issue 11 on this shared machine (load average: the CPUs' run queue); the two used
+{f(cpu_total, 3)} CPU s, about {f(cpu_total / 2, 3)} s of wall time on two idle cores
+if both stay busy ({"within" if cpu_total / 2 <= 600 else "beyond"} the budget).
 
 **Setup.** The in-process closed loop (tools/closed_loop.py: the controller at
 a fixed rate with zero-order hold, the RK4 plant at 1 kHz, the true state
