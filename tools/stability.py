@@ -477,6 +477,7 @@ def plot(rows: list[dict], out: Path) -> list[Path]:
                       alpha=0.6, lw=3, label=f"{n} (helix points)")  # fmt: skip
         ax.set_xscale("log")
         ax.set_xticks(RATES_HZ)
+        ax.set_xticks([], minor=True)  # no log-scale minor labels over the rates
         ax.set_xticklabels([f"{r:g}" for r in RATES_HZ])
         ax.set_xlabel("controller rate [Hz]")
         ax.set_ylabel(ylabel)
