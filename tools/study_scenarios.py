@@ -197,17 +197,26 @@ def true_vehicle(nominal: VehicleParams, case: CaseSpec, esc_gain_1_s) -> Vehicl
     )
 
 
+# a random start's offsets: uniform in +-span on each axis (position, velocity, Euler angles, rates)
+RANDOM_START_SPAN = {"position_m": 1.0, "velocity_m_s": 0.5, "attitude_rad": 0.3, "rate_rad_s": 1.0}
+
+
 def random_start(vehicle: VehicleParams, flight: ScenarioSpec, seed: int) -> tuple[float, ...]:
-    """A seeded large-error start: 1 m, 0.5 m/s, 0.3 rad, 1 rad/s offsets (uniform)."""
+    """A seeded large-error start: the flight's start offset uniformly within
+    :data:`RANDOM_START_SPAN` on every axis."""
     from sim_bridge.dynamics.plant import QuadrotorPlant
 
     rng = random.Random(seed)
-    u = rng.uniform
+    sp = RANDOM_START_SPAN
+
+    def u(span: float) -> float:
+        return rng.uniform(-span, span)
+
     x0 = initial_state(QuadrotorPlant(vehicle), flight)
-    x0[0:3] = [x0[0] + u(-1, 1), x0[1] + u(-1, 1), x0[2] + u(-1, 1)]
-    x0[3:6] = [u(-0.5, 0.5) for _ in range(3)]
-    x0[6:10] = quat_from_euler(u(-0.3, 0.3), u(-0.3, 0.3), u(-0.3, 0.3))
-    x0[10:13] = [u(-1, 1) for _ in range(3)]
+    x0[0:3] = [x0[i] + u(sp["position_m"]) for i in range(3)]
+    x0[3:6] = [u(sp["velocity_m_s"]) for _ in range(3)]
+    x0[6:10] = quat_from_euler(*(u(sp["attitude_rad"]) for _ in range(3)))
+    x0[10:13] = [u(sp["rate_rad_s"]) for _ in range(3)]
     return tuple(x0)
 
 
