@@ -200,6 +200,7 @@ given with the conditions under which it holds and those under which it
 fails (controller rate, ESC gain K_m, sensor noise, latency, mixer rule).
 
 ```sh
+python -m tools.paper_claims        # the two below, one after the other
 python -m tools.stability --out runs/stability
 python -m tools.paper_study --out runs/paper --doc docs/paper_claims.md --stability runs/stability
 ```
@@ -400,8 +401,10 @@ def claim_effort(R: Results) -> str:
         "",
         "   The commanded whole-run ratio is the paper's kind of figure; it depends on the"
         " filter start (the bumpless start hides the start-up transient from the moments) and"
-        " on the mixer rule, and the applied effort, what the rotors spend, is nearer equal."
-        " After start-up the commanded ratio is what the disturbance steps cost.",
+        " on the mixer rule. What the rotors spend, the applied effort, is"
+        f" {f(ratio(e('ibs', keys[2][0]), e('ibs_cf', keys[2][0])))} of IBS's for the paper"
+        " configs over the whole run. After start-up the commanded ratio is what the"
+        " disturbance steps cost.",
         "",
     ]
     return "\n".join(lines)
@@ -432,8 +435,9 @@ def claim_esc(R: Results) -> str:
     ibs_better = [r for r, w in verdict.items() if w == "IBS"]
     rl = lambda rs: ", ".join(f"{r:g}" for r in rs) or "no rate"  # noqa: E731
     lines = [
-        '5. **"IBS-CF is robust to unmodelled actuator (ESC) dynamics": holds against IBS'
-        f" at {rl(cf_better)} Hz; at {rl(ibs_better)} Hz IBS tolerates the slower ESC.**"
+        '5. **"IBS-CF is robust to unmodelled actuator (ESC) dynamics": on the map it holds'
+        f" against IBS at {rl(cf_better)} Hz; at {rl(ibs_better)} Hz IBS tolerates the slower"
+        " ESC.**"
         " The stability map's critical K_m (hover; stable above it) and, on the paper"
         " scenario, the smallest K_m of the fine grid (`km_fine`, 10-20 1/s in steps of 1,"
         " and 25) above which every run flies ('<= 10' if it flies at 10, '> 25' if at none):",
@@ -770,7 +774,8 @@ def latency_section(R: Results) -> str:
     lines = [
         "## Latency",
         "",
-        "`latency`: a pure command delay at 250 Hz, K_m = 50; with compensation the state is"
+        f"`latency`: a pure command delay at {f(rows[0]['rate_hz'])} Hz,"
+        f" K_m = {f(rows[0]['esc_gain_1_s'])} 1/s; with compensation the state is"
         " predicted over the delay by offboard's LatencyCompensator (the nominal model, the"
         " commands in flight replayed). Cells: RMSE 3D [m], or 'diverged'; last column the"
         " map's latency margin (hover, no compensation):",
@@ -816,8 +821,9 @@ def mismatch_section(R: Results) -> str:
     lines = [
         "## Model error",
         "",
-        "`mismatch`: the true vehicle's mass or inertia 20 % off the nominal one the controllers"
-        " are built on (250 Hz). RMSE 3D [m] / largest error after start-up [m]:",
+        "`mismatch`: the true vehicle's mass or inertia off the nominal one the controllers"
+        f" are built on ({f(rows[0]['rate_hz'])} Hz). RMSE 3D [m] / largest error after"
+        " start-up [m]:",
         "",
         "| controller | " + " | ".join(cases) + " |",
         "|---|" + "---|" * len(cases),
@@ -849,13 +855,19 @@ def mismatch_section(R: Results) -> str:
 
 
 def saturation_section(R: Results) -> str:
+    from tools.study_scenarios import RANDOM_START_SPAN
+
     rows = R.rows("random_starts")
+    units = {"position_m": "m", "velocity_m_s": "m/s", "attitude_rad": "rad", "rate_rad_s": "rad/s"}
+    span = ", ".join(f"{f(v)} {units[k]}" for k, v in RANDOM_START_SPAN.items())
+    lost = {c: sum(not r["stable"] for r in rows if r["controller"] == c)
+            for c in ("ibs_clip", "ibs_cf_clip")}  # fmt: skip
     cs = list(dict.fromkeys(r["controller"] for r in rows))
     lines = [
         "## Saturation and the mixer rule (the paper does not discuss either)",
         "",
-        "`random_starts`: hover recovery from seeded large-error starts (1 m, 0.5 m/s, 0.3 rad,"
-        " 1 rad/s offsets, uniform), 250 Hz. The prioritised mixer (quadcore/airframe.py, roll"
+        "`random_starts`: hover recovery from seeded large-error starts (offsets uniform within"
+        f" +-{span}), {f(rows[0]['rate_hz'])} Hz. The prioritised mixer (quadcore/airframe.py, roll"
         " and pitch before thrust before yaw, as PX4 without airmode) against per-rotor"
         " clipping (each rotor clamped alone):",
         "",
@@ -872,7 +884,12 @@ def saturation_section(R: Results) -> str:
     lines += [
         "",
         "Clipping rotors one by one destroys the roll and pitch moments exactly when they are"
-        " needed; a filtered controller, which reacts later, suffers most.",
+        " needed"
+        + (
+            "; a filtered controller, which reacts later, suffers most."
+            if lost["ibs_cf_clip"] > lost["ibs_clip"]
+            else "."
+        ),
         "",
     ]
     return "\n".join(lines)
