@@ -239,6 +239,8 @@ def run_studies(names: list[str], out: Path, workers: int, mavlink: bool) -> dic
     from tools.study_scenarios import load_study, run_metrics, study_files, study_runs
 
     files = {p.stem: p for p in study_files()}
+    files.update({Path(n).stem: Path(n) for n in names if n.endswith(".yaml")})  # a file, by path
+    names = [Path(n).stem if n.endswith(".yaml") else n for n in names]
     unknown = [n for n in names if n not in files]
     if unknown:
         raise ConfigError(f"no study scenario {unknown[0]!r}; known: {', '.join(files)}")
@@ -306,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--study",
         default="all",
-        help="study scenarios (names in configs/scenario/study), 'all' or 'none'",
+        help="study scenarios (names in configs/scenario/study or paths to .yaml files),"
+        " 'all' or 'none'",
     )
     ap.add_argument("--workers", type=int, default=2, help="processes for the study's runs")
     ap.add_argument("--no-mavlink", action="store_true", help="skip the MAVLink cases")

@@ -77,9 +77,23 @@ def test_paper_study_command_writes_its_outputs(tmp_path):
     text = text.replace("duration_s: 20.0", "duration_s: 1.2")
     text = text.replace("start_s: 4.0", "start_s: 0.5").replace("start_s: 10.0", "start_s: 0.8")
     short.write_text(text)
+    study = tmp_path / "tiny.yaml"  # one study scenario on the short flight, in the same run
+    study.write_text(
+        f"title: tiny\nflight: {short}\ncontrollers: [ibs, ibs_cf]\nrates_hz: [250]\n"
+        "cases:\n  - {name: nominal}\n  - {name: 5 ms, latency_ms: 5.0}\n"
+    )
     out = tmp_path / "out"
-    assert main(["--out", str(out), "--scenario", str(short)]) == 0
+    argv = ["--out", str(out), "--scenario", str(short), "--study", str(study), "--no-mavlink"]
+    assert main(argv) == 0
     import json
+
+    rows = json.loads((out / "study" / "tiny.json").read_text())["rows"]
+    assert [(r["controller"], r["latency_steps"]) for r in rows] == [
+        ("ibs", 0), ("ibs", 5), ("ibs_cf", 0), ("ibs_cf", 5)
+    ]  # fmt: skip
+    assert all(r["stable"] and r["rmse_3d_m"] is not None for r in rows)
+    assert (out / "study" / "tiny.md").exists()
+    assert json.loads((out / "run.json").read_text())["studies"] == [str(study)]
 
     m = json.loads((out / "metrics.json").read_text())
     assert m["ibs"]["stable"] and "peak_cmd_U3_after_0.5s_Nm" in m["ibs"]
