@@ -195,7 +195,7 @@ def header(R: Results) -> str:
     return f"""# Which of the paper's claims hold here, and where they stop
 
 Every number on this page is written by `tools/paper_claims.py` from the
-results of the two commands below; nothing is typed by hand. A claim is
+results of the commands below; nothing is typed by hand. A claim is
 given with the conditions under which it holds and those under which it
 fails (controller rate, ESC gain K_m, sensor noise, latency, mixer rule).
 
