@@ -36,7 +36,7 @@ from pathlib import Path
 
 import yaml
 
-from quadcore.tlog import TlogWriter
+from quadcore.io.tlog import TlogWriter
 
 BASE_COLUMNS = (
     "k phase t_ctrl_s t_scenario_s vehicle_time_us lateness_ms state_age_ms e2e_ms compute_us "
@@ -48,18 +48,9 @@ BASE_COLUMNS = (
 ).split()
 
 
-def diag_columns(diag: dict) -> list[str]:
-    cols = []
-    for name, v in diag.items():
-        if isinstance(v, (tuple, list)):
-            cols += [f"diag_{name}_{i}" for i in range(len(v))]
-        elif isinstance(v, (int, float)):
-            cols.append(f"diag_{name}")
-    return cols
-
-
 def diag_values(diag: dict, cols: list[str]) -> list:
-    """The diag entries flattened in the order of :func:`diag_columns` (nan if missing)."""
+    """The diag entries flattened in the order of ``cols`` (the controller's
+    ``diag_columns()``; nan where a step lacks one, e.g. the fallback)."""
     out = []
     for v in diag.values():
         if isinstance(v, (tuple, list)):
@@ -104,7 +95,7 @@ class RunLog:
         self._events.write(f"{t_s:12.6f} {text}\n")
 
     def drain(self) -> None:
-        """Write the queued .tlog records (quadcore.tlog): call when idle."""
+        """Write the queued .tlog records (quadcore.io.tlog): call when idle."""
         if self.tlog:
             self.tlog.drain()
 

@@ -1,7 +1,7 @@
 """Logs: a .tlog of all MAVLink traffic, a truth CSV of the simulated vehicle, a CSV
 of every setpoint's fate and end-to-end latency, and the final statistics.
 
-.tlog (quadcore.tlog): both directions, readable by pymavlink's
+.tlog (quadcore.io.tlog): both directions, readable by pymavlink's
 ``mavutil.mavlink_connection('x.tlog')`` and mavlogdump. The timestamp is
 passed in by the shell (wall clock in real time; a fixed epoch + simulated
 time in lockstep, so lockstep logs are repeatable).
@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import IO
 
 from quadcore.airframe import Mixer
-from quadcore.tlog import TlogWriter
+from quadcore.io.tlog import TlogWriter
 from sim_bridge.setpoint_latency import SetpointRecord
 from sim_bridge.ulog_topics import VehicleULog
 

@@ -61,6 +61,8 @@ def low_pass(raw: Vec3, prev: Vec3, f: Vec3) -> Vec3:
 
 
 class IBSController(Cascade):
+    DIAG_ROTATIONAL = ("z1", "z2", "xi1", "v1", "dx1d", "dv1")
+
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
         super().__init__(vehicle, params)
         self._filter_dt: float | None = None

@@ -8,6 +8,7 @@ Setpoint -> actuator semantics (docs/sim_bridge.md):
 - MotorsSetpoint: w_cmd_i = w_min + u_i (w_max - w_min), no loops.
 - ThrustTorqueSetpoint: tau_frd = (c0 TQ_RP, c1 TQ_RP, c2 TQ_Y), U1 = c3 thrust_max_N,
   TQ_RP = b l_a w_max^2, TQ_Y = 2 d w_max^2; mixed.
+(The scales are quadcore.wire.scales, the definition offboard encodes with.)
 - RatesSetpoint: rate loop -> mixer; AttitudeSetpoint: attitude -> rate -> mixer;
   PositionSetpoint: position/velocity -> attitude -> rate -> mixer.
 - AttitudeClimbSetpoint (ArduCopter): attitude (or rates) -> rate -> mixer, the
@@ -21,6 +22,13 @@ Setpoint -> actuator semantics (docs/sim_bridge.md):
 from __future__ import annotations
 
 from quadcore.airframe import Mixer, VehicleParams
+from quadcore.wire.scales import (
+    WireScales,
+    motor_speed_from_u,
+    nominal_hover_thrust_norm,
+    thrust_N_from_norm,
+    torque_frd_from_controls,
+)
 from sim_bridge.config import FcSpec
 from sim_bridge.fc.commander import Commander
 from sim_bridge.fc.loops import (
@@ -68,12 +76,19 @@ class OnboardControl:
         self.vert_ctl = VerticalControl(fc.gains, params)
         r = fc.gains.max_rate_rad_s
         self.max_rate_rad_s = (r.x, r.y, r.z)
-        w_max = params.rotor_speed_max_rad_s
-        self.tq_rp_N_m = params.thrust_coeff_N_s2 * params.arm_length_m * w_max**2
-        self.tq_y_N_m = 2.0 * params.drag_coeff_N_m_s2 * w_max**2
+        # its own MPC_THR_HOVER is the physics value (offboard may fall back to it)
+        self.scales = WireScales.from_vehicle(params, nominal_hover_thrust_norm(params))
         self.thrust_max_N = params.thrust_max_N
-        self.hover_thrust_norm = params.mass_kg * params.gravity_m_s2 / params.thrust_max_N
+        self.hover_thrust_norm = self.scales.hover_thrust_norm  # MPC_THR_HOVER
         self.w_idle = (params.rotor_speed_min_rad_s,) * 4
+        self._offboard = {
+            MotorsSetpoint: self._sp_motors,
+            ThrustTorqueSetpoint: self._sp_thrust_torque,
+            RatesSetpoint: self._sp_rates,
+            AttitudeSetpoint: self._sp_attitude,
+            AttitudeClimbSetpoint: self._sp_attitude_climb,
+            PositionSetpoint: self._sp_position,
+        }
         self.reset()
 
     def reset(self) -> None:
@@ -116,91 +131,101 @@ class OnboardControl:
             return self.w_idle
         mode = cmd.mode
         if mode is _OFFBOARD and setpoint is not None:
-            if isinstance(setpoint, MotorsSetpoint):
-                self._chain("motors")
-                self.saturated = False  # no mixer at this level
-                if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
-                    lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
-                    self._motors = (setpoint, tuple(lo + u * (hi - lo) for u in setpoint.u_norm))
-                self.w_cmd = self._motors[1]
-                return self.w_cmd
-            if isinstance(setpoint, ThrustTorqueSetpoint):
-                self._chain("thrust_torque")
-                c = setpoint.torque_norm_frd
-                self.torque_frd = (
-                    c[0] * self.tq_rp_N_m,
-                    c[1] * self.tq_rp_N_m,
-                    c[2] * self.tq_y_N_m,
-                )
-                self.thrust_norm = setpoint.thrust_norm
-                return self._mix()
-            if isinstance(setpoint, RatesSetpoint):
-                self._chain("rates")
-                self.q_sp = None
-                self.rate_sp = setpoint.omega_frd_rad_s
-                self.thrust_norm = setpoint.thrust_norm
-                self.boost = setpoint.angle_boost
-            elif isinstance(setpoint, AttitudeSetpoint):
-                self._chain("attitude")
-                self.q_sp = setpoint.q_ned_frd
-                self.yaw_ff = setpoint.yaw_rate_ff_rad_s
-                self.thrust_norm = setpoint.thrust_norm
-                self.boost = setpoint.angle_boost
-            elif isinstance(setpoint, AttitudeClimbSetpoint):
-                self._chain("attitude_climb")
-                climb = setpoint.climb_rate_m_s
-                if landed and climb <= 0.0:  # ArduCopter make_safe_ground_handling
-                    self.reset()
-                    self._source = "attitude_climb"
-                    return self.w_idle
-                self.q_sp = setpoint.q_ned_frd
-                if self.q_sp is None:
-                    self.rate_sp = setpoint.omega_frd_rad_s
-                self.yaw_ff = 0.0
-                if k % self.div_pos == 0 or self.climb_rate is None:
-                    self.climb_rate = climb
-                    hover_z = self.vert_ctl.update(state, climb, self.dt * self.div_pos)
-                    q_t = self.q_sp if self.q_sp is not None else state.q_ned_frd
-                    self.thrust_norm = angle_boost(
-                        hover_z, cos_tilt_of(state.q_ned_frd), cos_tilt_of(q_t)
-                    )
-            elif isinstance(setpoint, PositionSetpoint):
-                self._chain("position")
-                if k % self.div_pos == 0:
-                    yaw = setpoint.yaw_rad
-                    if yaw is None:
-                        yaw = (
-                            yaw_of(state.q_ned_frd) if setpoint.yaw_rate_rad_s else cmd.hold_yaw_rad
-                        )
-                    self.yaw_ff = setpoint.yaw_rate_rad_s or 0.0
-                    self.q_sp, self.thrust_norm = self.pos_ctl.update(
-                        state,
-                        setpoint.pos_ned_m,
-                        setpoint.vel_ned_m_s,
-                        yaw,
-                        self.dt * self.div_pos,
-                        setpoint.acc_ned_m_s2,
-                    )
+            direct = self._offboard[type(setpoint)](k, state, cmd, setpoint, landed)
+            if direct is not None:
+                return direct  # motors, thrust_torque: no loops
         else:
             if landed and (mode is _HOLD or mode is _LAND):
                 self.reset()
                 return self.w_idle
             self._chain(mode.name)
             if k % self.div_pos == 0:
-                hx, hy, hz = cmd.hold_pos_ned_m
-                if mode is _LAND:
-                    pos_sp, vel_ff = (hx, hy, None), (None, None, cmd.params.land_speed_m_s)
-                elif mode is _TAKEOFF:
-                    if state.pos_ned_m[2] - cmd.takeoff_z_ned_m > 0.3:
-                        pos_sp, vel_ff = (hx, hy, None), (None, None, -cmd.params.takeoff_speed_m_s)
-                    else:
-                        pos_sp, vel_ff = (hx, hy, cmd.takeoff_z_ned_m), (None, None, None)
-                else:
-                    pos_sp, vel_ff = (hx, hy, hz), (None, None, None)
-                self.yaw_ff = 0.0
-                self.q_sp, self.thrust_norm = self.pos_ctl.update(
-                    state, pos_sp, vel_ff, cmd.hold_yaw_rad, self.dt * self.div_pos
-                )
+                self._auto_position(state, cmd, mode)
+        return self._loops(k, state, landed)
+
+    # OFFBOARD, one method per setpoint level (self._offboard); a direct level returns
+    # the rotor speeds, the others set the loops' setpoints and return None
+    def _sp_motors(self, _k, _state, _cmd, setpoint: MotorsSetpoint, _landed) -> tuple[float, ...]:
+        self._chain("motors")
+        self.saturated = False  # no mixer at this level
+        if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
+            self._motors = (setpoint, motor_speed_from_u(setpoint.u_norm, self.scales))
+        self.w_cmd = self._motors[1]
+        return self.w_cmd
+
+    def _sp_thrust_torque(self, _k, _state, _cmd, setpoint: ThrustTorqueSetpoint, _landed):
+        self._chain("thrust_torque")
+        self.torque_frd = torque_frd_from_controls(setpoint.torque_norm_frd, self.scales)
+        self.thrust_norm = setpoint.thrust_norm
+        return self._mix()
+
+    def _sp_rates(self, _k, _state, _cmd, setpoint: RatesSetpoint, _landed) -> None:
+        self._chain("rates")
+        self.q_sp = None
+        self.rate_sp = setpoint.omega_frd_rad_s
+        self.thrust_norm = setpoint.thrust_norm
+        self.boost = setpoint.angle_boost
+
+    def _sp_attitude(self, _k, _state, _cmd, setpoint: AttitudeSetpoint, _landed) -> None:
+        self._chain("attitude")
+        self.q_sp = setpoint.q_ned_frd
+        self.yaw_ff = setpoint.yaw_rate_ff_rad_s
+        self.thrust_norm = setpoint.thrust_norm
+        self.boost = setpoint.angle_boost
+
+    def _sp_attitude_climb(self, k: int, state: StateNed, _cmd, setpoint: AttitudeClimbSetpoint,
+                           landed: bool) -> tuple[float, ...] | None:  # fmt: skip
+        """ArduCopter: attitude (or rates), the collective from the climb rate."""
+        self._chain("attitude_climb")
+        climb = setpoint.climb_rate_m_s
+        if landed and climb <= 0.0:  # ArduCopter make_safe_ground_handling
+            self.reset()
+            self._source = "attitude_climb"
+            return self.w_idle
+        self.q_sp = setpoint.q_ned_frd
+        if self.q_sp is None:
+            self.rate_sp = setpoint.omega_frd_rad_s
+        self.yaw_ff = 0.0
+        if k % self.div_pos == 0 or self.climb_rate is None:
+            self.climb_rate = climb
+            hover_z = self.vert_ctl.update(state, climb, self.dt * self.div_pos)
+            q_t = self.q_sp if self.q_sp is not None else state.q_ned_frd
+            self.thrust_norm = angle_boost(hover_z, cos_tilt_of(state.q_ned_frd), cos_tilt_of(q_t))
+        return None
+
+    def _sp_position(
+        self, k: int, state: StateNed, cmd: Commander, setpoint: PositionSetpoint, _landed
+    ) -> None:
+        self._chain("position")
+        if k % self.div_pos == 0:
+            yaw = setpoint.yaw_rad
+            if yaw is None:
+                yaw = yaw_of(state.q_ned_frd) if setpoint.yaw_rate_rad_s else cmd.hold_yaw_rad
+            self.yaw_ff = setpoint.yaw_rate_rad_s or 0.0
+            self.q_sp, self.thrust_norm = self.pos_ctl.update(
+                state, setpoint.pos_ned_m, setpoint.vel_ned_m_s, yaw, self.dt * self.div_pos,
+                setpoint.acc_ned_m_s2,
+            )  # fmt: skip
+
+    def _auto_position(self, state: StateNed, cmd: Commander, mode: Mode) -> None:
+        """Hold, Land, Takeoff: the position loop's setpoint from the commander."""
+        hx, hy, hz = cmd.hold_pos_ned_m
+        if mode is _LAND:
+            pos_sp, vel_ff = (hx, hy, None), (None, None, cmd.params.land_speed_m_s)
+        elif mode is _TAKEOFF:
+            if state.pos_ned_m[2] - cmd.takeoff_z_ned_m > 0.3:
+                pos_sp, vel_ff = (hx, hy, None), (None, None, -cmd.params.takeoff_speed_m_s)
+            else:
+                pos_sp, vel_ff = (hx, hy, cmd.takeoff_z_ned_m), (None, None, None)
+        else:
+            pos_sp, vel_ff = (hx, hy, hz), (None, None, None)
+        self.yaw_ff = 0.0
+        self.q_sp, self.thrust_norm = self.pos_ctl.update(
+            state, pos_sp, vel_ff, cmd.hold_yaw_rad, self.dt * self.div_pos
+        )
+
+    def _loops(self, k: int, state: StateNed, landed: bool) -> tuple[float, ...]:
+        """The attitude and rate loops at their rates, then the mixer."""
         q_sp = self.q_sp
         if q_sp is not None and k % self.div_att == 0:
             self.rate_sp = self.att_ctl.update(state.q_ned_frd, q_sp, self.yaw_ff)
@@ -224,24 +249,23 @@ class OnboardControl:
         thrust_torque) commands in OFFBOARD, as :meth:`update` computes them (pure);
         None for the levels that go through the loops (rates, attitude, position)."""
         if isinstance(setpoint, MotorsSetpoint):
-            lo, hi = self.params.rotor_speed_min_rad_s, self.params.rotor_speed_max_rad_s
-            return tuple(lo + u * (hi - lo) for u in setpoint.u_norm)
+            return motor_speed_from_u(setpoint.u_norm, self.scales)
         if isinstance(setpoint, ThrustTorqueSetpoint):
-            c = setpoint.torque_norm_frd
-            U = (
-                setpoint.thrust_norm * self.thrust_max_N,
-                c[0] * self.tq_rp_N_m,
-                -(c[1] * self.tq_rp_N_m),
-                -(c[2] * self.tq_y_N_m),
-            )  # FRD -> FLU moments, as _mix
-            return self.mixer.rotor_speeds(U)[0]
+            tau_frd = torque_frd_from_controls(setpoint.torque_norm_frd, self.scales)
+            return self.mixer.rotor_speeds(self._U_flu(setpoint.thrust_norm, tau_frd))[0]
         return None
 
+    def _U_flu(self, thrust_norm: float, tau_frd: Vec3) -> tuple[float, float, float, float]:
+        """(U1 [N], U2..U4 [N m] FLU) of a thrust control and FRD torques."""
+        tx, ty, tz = tau_frd
+        return (thrust_N_from_norm(thrust_norm, self.scales), tx, -ty, -tz)  # FRD -> FLU
+
     def _mix(self) -> tuple[float, ...]:
-        """quadcore.airframe.Mixer: saturation gives up yaw first, then roll/pitch,
-        then shifts the collective (attitude over thrust), as PX4's mixer does."""
-        tx, ty, tz = self.torque_frd
-        U = (self.thrust_norm * self.thrust_max_N, tx, -ty, -tz)  # FRD -> FLU moments
-        w_cmd, self.saturated = self.mixer.rotor_speeds(U)
+        """The inverse mixer (quadcore.airframe.Mixer.rotor_speeds): when rotors
+        saturate, roll/pitch are kept, the collective is shifted to make room for them
+        and yaw gives way (roll/pitch > thrust > yaw, as PX4's mixer without airmode)."""
+        w_cmd, self.saturated = self.mixer.rotor_speeds(
+            self._U_flu(self.thrust_norm, self.torque_frd)
+        )
         self.w_cmd = w_cmd
         return w_cmd

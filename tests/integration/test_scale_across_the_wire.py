@@ -21,10 +21,10 @@ import pytest
 import yaml
 
 from offboard.controllers import ControlOutput
-from offboard.link.setpoints import Normalisation, SetpointEncoder
+from offboard.link.setpoints import SetpointEncoder
 from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import load_config
-from sim_bridge.lockstep_client import LockstepClient, M
+from quadcore.wire.scales import WireScales
 from tests.helpers import REPO, SimBridge, free_udp_port
 from tests.integration.offboard_run import run_offboard, short_scenario, sim_config_with
 from tests.integration.scale_check import (
@@ -35,6 +35,7 @@ from tests.integration.scale_check import (
     relative_errors,
     us,
 )
+from tools.lockstep_client import LockstepClient, M
 
 VEHICLE = load_config(REPO / "configs/vehicle/px4_quad_x.yaml", VehicleParams)
 LEVELS = ("motors", "thrust_torque", "rates", "attitude")
@@ -62,7 +63,7 @@ def test_every_level_applies_the_asked_force_and_moments(tmp_path):
         odom = client.wait_odometry()
         client.send(M.MAVLink_param_request_read_message(1, 1, b"MPC_THR_HOVER", -1))
         pv = client.recv_until(lambda m: m.get_type() == "PARAM_VALUE")
-        norm = Normalisation.from_vehicle(VEHICLE, pv.param_value)
+        norm = WireScales.from_vehicle(VEHICLE, pv.param_value)
         out = _output(U_ASK)
         for level in LEVELS:
             enc = SetpointEncoder(client.mav, level, norm, (1, 1))

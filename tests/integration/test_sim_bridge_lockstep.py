@@ -10,9 +10,9 @@ import time
 
 import pytest
 
-from quadcore.frames import frame_msgid, split_frames
-from sim_bridge.lockstep_client import LockstepClient, M
+from quadcore.wire.datagram import frame_msgid, split_frames
 from tests.helpers import SimBridge, free_udp_port
+from tools.lockstep_client import LockstepClient, M
 
 pytestmark = pytest.mark.slow  # real processes over UDP: seconds per test
 
