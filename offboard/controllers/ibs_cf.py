@@ -88,6 +88,19 @@ class IBSCFController(Cascade):
         )
         self._disc_dt = dt
 
+    def _eps_next(self, eps: Vec3, gdv: Vec3, xi1: Vec3) -> Vec3:
+        """eq 53 over one period, exact for inputs held (filters.py): eps-dot = -A1 eps + w,
+        w = -Lambda1 xi1~ + g0 (v1 - v1f), with gdv = g0 (v1 - v1f). With
+        eps_compensation off eps stays at its start, 0."""
+        if not self._eps_on:
+            return eps
+        ef, eg, L1 = self._eps_f, self._eps_g, self.gains.Lambda1_1_s2
+        return (
+            ef[0] * eps[0] + eg[0] * (gdv[0] - L1[0] * xi1[0]),
+            ef[1] * eps[1] + eg[1] * (gdv[1] - L1[1] * xi1[1]),
+            ef[2] * eps[2] + eg[2] * (gdv[2] - L1[2] * xi1[2]),
+        )
+
     def _rotational(self, x: VehicleState, t: Trig, x1d: Vec3, dpsi_d: float, dt: float):
         if dt != self._disc_dt:
             self._discretise(dt)
@@ -121,18 +134,8 @@ class IBSCFController(Cascade):
         # --- propagate the filters over [t_k, t_k+1) (exact ZOH, filters.py)
         cf = self._cf_f  # eq 41: v1f+ = v1 - e^(-Gamma dt) (v1 - v1f)
         v1f_next = (v1[0] - cf[0] * dv[0], v1[1] - cf[1] * dv[1], v1[2] - cf[2] * dv[2])
-        # eq 53: eps-dot = -A1 eps + w, w = -Lambda1 xi1~ + g0 (v1 - v1f)
-        gdv = g0_mul(t, dv)
-        ef, eg = self._eps_f, self._eps_g
-        eps_next = (
-            (
-                ef[0] * eps[0] + eg[0] * (gdv[0] - L1[0] * xi1[0]),
-                ef[1] * eps[1] + eg[1] * (gdv[1] - L1[1] * xi1[1]),
-                ef[2] * eps[2] + eg[2] * (gdv[2] - L1[2] * xi1[2]),
-            )
-            if self._eps_on
-            else eps
-        )  # eps_compensation off: eps stays 0
+        gdv = g0_mul(t, dv)  # eq 53's g0 (v1 - v1f)
+        eps_next = self._eps_next(eps, gdv, xi1)
         # eq 43 in error coordinates e = alpha1 - x1d (wrapped in yaw)
         (a11, a12, a21, a22), (b11, b12, b21, b22), (c11, c12, c21, c22) = self._td
         e0, e1 = alpha1[0] - x1d[0], alpha1[1] - x1d[1]
