@@ -106,7 +106,7 @@ def _libm(fn, *args: np.ndarray) -> np.ndarray:
     """fn (a ``math`` function) element by element: libm's floats, as the scalar path."""
     shape = args[0].shape
     flat = [a.ravel().tolist() for a in args]
-    return np.array(list(map(fn, *flat)), dtype=float).reshape(shape)
+    return np.fromiter(map(fn, *flat), float, args[0].size).reshape(shape)
 
 
 def _wrap_pi(a: np.ndarray) -> np.ndarray:
@@ -122,6 +122,13 @@ def _clamp(v: np.ndarray, lo, hi) -> np.ndarray:
 # ------------------------------------------------------------------ per-run constants
 def _col(values) -> np.ndarray:
     return np.array(values, dtype=float)
+
+
+def _rows(a) -> np.ndarray:
+    """A per-run array with the run axis last, C-contiguous: numpy's element-wise
+    loops over strided (transposed) operands, and over what they produce, are
+    several times slower than over contiguous rows (the same floats)."""
+    return np.ascontiguousarray(a, dtype=float)
 
 
 def _plant_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace:
@@ -143,13 +150,18 @@ def _plant_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace:
         w_lo=_col([v.rotor_speed_min_rad_s for v in vs]),
         w_hi=_col([v.rotor_speed_max_rad_s for v in vs]),
         ideal=np.array([k is None for k in km]),
-        # eq 5's exact decay over dt/2 and dt, as QuadrotorPlant.step caches them
-        esc_half=_col([0.0 if k is None else math.exp(-k * dt / 2) for k in km]),
-        esc_full=_col([0.0 if k is None else math.exp(-k * dt) for k in km]),
-        M=np.array([p.mixer.matrix for p in plants]).transpose(1, 2, 0),  # (row, rotor, B)
-        spin=np.array([p.mixer.spin for p in plants]).T,  # (rotor, B)
+        # eq 5's exact decay over dt/2 and dt, as QuadrotorPlant.step caches them, (2, 1, B)
+        esc_half_full=np.array(
+            [
+                [[0.0 if k is None else math.exp(-k * dt / 2) for k in km]],
+                [[0.0 if k is None else math.exp(-k * dt) for k in km]],
+            ]
+        ),
+        # the mixer's columns: M[k] is rotor k's (U1..U4 row, B) coefficients
+        M=_rows(np.array([p.mixer.matrix for p in plants]).transpose(2, 1, 0)),
+        spin=_rows(np.array([p.mixer.spin for p in plants]).T),  # (rotor, B)
         any_ideal=any(k is None for k in km),
-        scratch_z=np.empty((11, len(vs))),
+        scratch_y=np.empty((N_Y, len(vs))),
         scratch_k=[np.empty((13, len(vs))) for _ in range(4)],
     )
 
@@ -159,11 +171,11 @@ def _controller_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace
     noms = [s.nominal_vehicle or s.vehicle for s in setups]
     ps = [s.controller_params for s in setups]
     mixers = [_mixer(v) for v in noms]
-    I = np.array([[v.inertia_kg_m2.x, v.inertia_kg_m2.y, v.inertia_kg_m2.z] for v in noms]).T
+    I = _rows(np.array([[v.inertia_kg_m2.x, v.inertia_kg_m2.y, v.inertia_kg_m2.z] for v in noms]).T)
     Ipz = _col([v.rotor_inertia_kg_m2 for v in noms])
 
     def gain(name: str) -> np.ndarray:
-        return np.array([getattr(p.gains, name) for p in ps], dtype=float).T  # (3, B)
+        return _rows(np.array([getattr(p.gains, name) for p in ps], dtype=float).T)  # (3, B)
 
     def limit(name: str) -> np.ndarray:
         return _col([getattr(p.limits, name) for p in ps])
@@ -195,7 +207,10 @@ def _controller_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace
         cf3=(I[2] - I[0]) / I[1],
         cf4=Ipz / I[1],
         cf5=(I[0] - I[1]) / I[2],
-        inv=np.array([m.inverse for m in mixers]).transpose(1, 2, 0),  # (rotor, U row, B)
+        inv=_rows(np.array([m.inverse for m in mixers]).transpose(1, 2, 0)),  # (rotor, U row, B)
+        inv_cols=_rows(
+            np.array([m.inverse for m in mixers]).transpose(2, 1, 0)
+        ),  # (U row, rotor, B)
         share=_col([m.inverse[0][0] for m in mixers]),  # the collective's share per rotor
         sq_lo=sq_lo,
         sq_hi=sq_hi,
@@ -207,21 +222,23 @@ def _controller_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace
         filt = [p.derivative_filter for p in ps]
         c.dfilt = np.array([f is not None for f in filt])
         c.dfilt_any = bool(c.dfilt.any())
-        c.fx = np.array(
+        c.fx = _rows(np.array(
             [[0.0] * 3 if f is None else [*(math.exp(-w * dt) for w in f.x1d_bandwidth_1_s), 0.0]
              for f in filt]
-        ).T  # fmt: skip
-        c.fv = np.array(
+        ).T)  # fmt: skip
+        c.fv = _rows(np.array(
             [[0.0] * 3 if f is None else [math.exp(-w * dt) for w in f.v1_bandwidth_1_s]
              for f in filt]
-        ).T  # fmt: skip
+        ).T)  # fmt: skip
     if c.kind == "ibs_cf":  # IBSCFController._discretise and its options
         c.eps_on = np.array([p.eps_compensation for p in ps])
         c.measured = np.array([p.filter_start == "measured" for p in ps])
-        c.cf_f = np.array([[lag_factor(g, dt) for g in p.command_filter.Gamma_1_s] for p in ps]).T
-        c.Gamma = np.array([p.command_filter.Gamma_1_s for p in ps], dtype=float).T
-        c.eps_f = np.array([[lag_factor(a, dt) for a in p.gains.A1_1_s] for p in ps]).T
-        c.eps_g = np.array([[lag_input_gain(a, dt) for a in p.gains.A1_1_s] for p in ps]).T
+        c.cf_f = _rows(
+            np.array([[lag_factor(g, dt) for g in p.command_filter.Gamma_1_s] for p in ps]).T
+        )
+        c.Gamma = _rows(np.array([p.command_filter.Gamma_1_s for p in ps], dtype=float).T)
+        c.eps_f = _rows(np.array([[lag_factor(a, dt) for a in p.gains.A1_1_s] for p in ps]).T)
+        c.eps_g = _rows(np.array([[lag_input_gain(a, dt) for a in p.gains.A1_1_s] for p in ps]).T)
         td = np.array(
             [
                 [
@@ -235,45 +252,53 @@ def _controller_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace
                 for p in ps
             ]
         )  # (B, axis, 4)
-        c.td = td.transpose(2, 1, 0)  # (a11 a12 a21 a22, axis, B)
+        c.td = _rows(td.transpose(2, 1, 0))  # (a11 a12 a21 a22, axis, B)
     return c
 
 
 # ------------------------------------------------------------------------- the plant
 def _wrench(P: SimpleNamespace, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """QuadrotorPlant._wrench: U (4, B) = rows . w^2 (eq 4), Omega_T (B,) (eq 2)."""
-    prod = P.M * (w * w)[None]
-    U = prod[:, 0] + prod[:, 1] + prod[:, 2] + prod[:, 3]
+    """QuadrotorPlant._wrench: U (..., 4, B) = rows . w^2 (eq 4), Omega_T (..., B) (eq 2)
+    of rotor speeds w (..., 4, B): one set of speeds, or several stacked."""
+    s, M = w * w, P.M
+    # a1 s1 + a2 s2 + a3 s3 + a4 s4 per row (M[k]: rotor k's column)
+    U = (
+        M[0] * s[..., 0:1, :]
+        + M[1] * s[..., 1:2, :]
+        + M[2] * s[..., 2:3, :]
+        + M[3] * s[..., 3:4, :]
+    )
     o = P.spin * w
-    return U, o[0] + o[1] + o[2] + o[3]
+    return U, o[..., 0, :] + o[..., 1, :] + o[..., 2, :] + o[..., 3, :]
 
 
-# The products of eq 1 and of the quaternion kinematics (q_dot = 1/2 q (x) [0, omega])
-# as two gathers from z = [q, -q, omega] (11 rows) and one multiplication:
+# The state y is kept as 17 rows: the 13 rigid-body states and -q (rows 13-16), so
+# that the products of eq 1, of the quaternion kinematics (q_dot = 1/2 q (x) [0,
+# omega]) and the rates of eq 2 come from two gathers from y and one multiplication:
 # rows 0-5 give eq 1's 2 (qx qz + qw qy), 2 (qy qz - qw qx), 2 (qx^2 + qy^2) as
 # a + b; rows 6-17 give q_dot = 1/2 ((A1 B1 + A2 B2) + A3 B3) per component, the
-# signs carried by the -q rows (exact: (-a) b = -(a b), x + (-y) = x - y).
-_Z_A = np.array([1, 2, 1, 0, 4, 2, 5, 0, 0, 0, 6, 2, 5, 1, 7, 7, 3, 6])
-_Z_B = np.array([3, 3, 1, 2, 1, 2, 8, 8, 9, 10, 9, 10, 10, 9, 10, 9, 8, 8])
-_OM_A = np.array([1, 0, 0])  # eq 2: (I_diff q r - Ipz q OT), (... p r + Ipz p OT), (... p q)
-_OM_B = np.array([2, 2, 1])
+# signs carried by the -q rows (exact: (-a) b = -(a b), x + (-y) = x - y); rows
+# 18-20 are eq 2's rate pairs (q, r), (p, r), (p, q), gathered, not multiplied.
+N_Y = 17
+_Y_A = np.array([7, 8, 7, 6, 13, 8, 14, 6, 6, 6, 15, 8, 14, 7, 16, 16, 9, 15, 11, 10, 10])
+_Y_B = np.array([9, 9, 7, 8, 7, 8, 10, 10, 11, 12, 11, 12, 12, 11, 12, 11, 10, 10, 12, 12, 11])
+
+
+def _with_neg_q(y13: np.ndarray) -> np.ndarray:
+    """(13, B) rigid-body states -> the (17, B) state of this module (rows 13-16: -q)."""
+    y = np.empty((N_Y, y13.shape[1]))
+    y[0:13] = y13
+    np.negative(y[6:10], out=y[13:17])
+    return y
 
 
 def _derivative(
-    P: SimpleNamespace,
-    y: np.ndarray,
-    U: np.ndarray,
-    OT: np.ndarray,
-    d: np.ndarray,
-    z: np.ndarray,
-    k: np.ndarray,
+    P: SimpleNamespace, y: np.ndarray, U: np.ndarray, OT: np.ndarray, d: np.ndarray, k: np.ndarray
 ) -> np.ndarray:
-    """QuadrotorPlant._rigid: the (13, B) derivative of the rigid-body states at y,
-    written into k (z: an (11, B) scratch buffer)."""
-    z[0:4] = y[6:10]
-    np.negative(y[6:10], out=z[4:8])
-    z[8:11] = y[10:13]
-    prod = z.take(_Z_A, axis=0) * z.take(_Z_B, axis=0)
+    """QuadrotorPlant._rigid: the (13, B) derivative of the rigid-body states at the
+    (17, B) state y (its rows 0-2 are not read), written into k."""
+    ga, gb = y.take(_Y_A, axis=0), y.take(_Y_B, axis=0)
+    prod = ga[0:18] * gb[0:18]
     f = U[0] * P.m_inv
     acc = 2.0 * (prod[0:3] + prod[3:6])
     acc[2] = 1.0 - acc[2]
@@ -281,15 +306,23 @@ def _derivative(
     acc[2] -= P.g
     np.add(acc, d[0:3], out=k[3:6])  # eq 1
     np.multiply(0.5, prod[6:10] + prod[10:14] + prod[14:18], out=k[6:10])
-    om = y[10:13]
-    om_a = om.take(_OM_A, axis=0)
+    om_a = ga[18:21]
     # eq 2: ((I_diff q r - Ipz q OT) + U2 + tau_x) / Ix, and the p, r rows alike
-    dom = P.I_diff * om_a * om.take(_OM_B, axis=0) + P.Ipz_signed * om_a * OT
+    dom = P.I_diff * om_a * gb[18:21] + P.Ipz_signed * om_a * OT
     dom += U[1:4]
     dom += d[3:6]
     np.divide(dom, P.I, out=k[10:13])
     k[0:3] = y[3:6]
     return k
+
+
+def _stage(y: np.ndarray, a: float, k: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The RK4 stage state y + a k into out (17, B); positions are not needed (the
+    derivative does not depend on them) and are left out."""
+    np.multiply(k[3:13], a, out=out[0:10])  # scratch: rows 0-2 are never read
+    np.add(y[3:13], out[0:10], out=out[3:13])
+    np.negative(out[6:10], out=out[13:17])
+    return out
 
 
 def _plant_step(
@@ -301,32 +334,38 @@ def _plant_step(
     d: np.ndarray,
     wrench_w: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
-    """QuadrotorPlant.step for each run: (13, B) rigid-body states and (4, B) rotor
-    speeds -> the same after dt, command (4, B) and disturbance (6, B) held.
+    """QuadrotorPlant.step for each run: (17, B) states (``_with_neg_q``) and (4, B)
+    rotor speeds -> the same after dt, command (4, B) and disturbance (6, B) held.
     ``wrench_w`` is ``_wrench(P, w)`` if known (the last step's third return)."""
     c = np.minimum(np.maximum(cmd, P.w_lo), P.w_hi)  # clipped to the rotor limits (NaN passes)
-    dw = w - c
+    # eq 5, exact: w(t + dt/2), w(t + dt) stacked as (2, 4, B)
+    w_bc = c + (w - c) * P.esc_half_full
     w_a = w
-    w_b = c + dw * P.esc_half  # eq 5, exact: w(t + dt/2)
-    w_c = c + dw * P.esc_full  # eq 5, exact: w(t + dt)
     if P.any_ideal:  # ideal ESC: the rotor speeds are the command over the whole step
-        ideal = P.ideal
-        w_a, w_b, w_c = np.where(ideal, c, w_a), np.where(ideal, c, w_b), np.where(ideal, c, w_c)
+        w_a, w_bc = np.where(P.ideal, c, w_a), np.where(P.ideal, c, w_bc)
     Ua, OTa = wrench_w if wrench_w is not None and not P.any_ideal else _wrench(P, w_a)
-    Ub, OTb = _wrench(P, w_b)
-    Uc, OTc = _wrench(P, w_c)
+    U_bc, OT_bc = _wrench(P, w_bc)
+    Ub, Uc, OTb, OTc = U_bc[0], U_bc[1], OT_bc[0], OT_bc[1]
     h = 0.5 * dt
-    z, (b1, b2, b3, b4) = P.scratch_z, P.scratch_k
-    k1 = _derivative(P, y, Ua, OTa, d, z, b1)
-    k2 = _derivative(P, y + h * k1, Ub, OTb, d, z, b2)
-    k3 = _derivative(P, y + h * k2, Ub, OTb, d, z, b3)
-    k4 = _derivative(P, y + dt * k3, Uc, OTc, d, z, b4)
-    out = y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    ys, (b1, b2, b3, b4) = P.scratch_y, P.scratch_k
+    k1 = _derivative(P, y, Ua, OTa, d, b1)
+    k2 = _derivative(P, _stage(y, h, k1, ys), Ub, OTb, d, b2)
+    k3 = _derivative(P, _stage(y, h, k2, ys), Ub, OTb, d, b3)
+    k4 = _derivative(P, _stage(y, dt, k3, ys), Uc, OTc, d, b4)
+    # y + dt/6 (k1 + 2 k2 + 2 k3 + k4)
+    acc = np.multiply(2.0, k2)
+    np.add(k1, acc, out=acc)
+    acc += np.multiply(2.0, k3, out=ys[0:13])
+    acc += k4
+    acc *= dt / 6.0
+    out = np.empty_like(y)
+    np.add(y[0:13], acc, out=out[0:13])
     q = out[6:10]
-    qq = q * q
+    qq = np.multiply(q, q, out=out[13:17])
     n = 1.0 / np.sqrt(qq[0] + qq[1] + qq[2] + qq[3])  # renormalise
     q *= n
-    return out, w_c, (Uc, OTc)
+    np.negative(q, out=out[13:17])
+    return out, w_bc[1], (Uc, OTc)
 
 
 # ------------------------------------------------------------------- disturbances
@@ -345,7 +384,7 @@ def _disturbance_params(setups: Sequence[RunSetup]) -> list[tuple]:
         ends = [sp.end_s for sp in specs]
         if any(e is None for e in ends) and not all(e is None for e in ends):
             raise ValueError("the runs of a batch must all have, or all lack, end_s")
-        vec = np.array([(*sp.accel_m_s2, *sp.torque_N_m) for sp in specs], dtype=float).T
+        vec = _rows(np.array([(*sp.accel_m_s2, *sp.torque_N_m) for sp in specs], dtype=float).T)
         if kind in ("constant", "step"):
             vec = 1.0 * vec
         profiles.append(
@@ -557,9 +596,8 @@ def _ibs_cf(C, S, euler, omega, Omega_T, t, x1d, dpsi_d, dt):
 
 def _rotor_speeds(C, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mixer.rotor_speeds: (4, B) U -> (4, B) rotor speeds, (B,) saturated."""
-    lo, hi, inv = C.sq_lo, C.sq_hi, C.inv
-    prod = inv * U[None]
-    s = prod[:, 0] + prod[:, 1] + prod[:, 2] + prod[:, 3]
+    lo, hi, inv, cols = C.sq_lo, C.sq_hi, C.inv, C.inv_cols
+    s = cols[0] * U[0] + cols[1] * U[1] + cols[2] * U[2] + cols[3] * U[3]  # a1 U1 + ... + a4 U4
     fits = np.all((C.sq_lo_tol <= s) & (s <= C.sq_hi_tol), axis=0)
     w_fit = np.sqrt(_clamp(s, lo, hi))
     if fits.all():
@@ -704,19 +742,24 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
         ],
         dtype=float,
     ).T  # (17, B)
-    y, w = x0[:13].copy(), x0[13:17].copy()
+    y, w = _with_neg_q(x0[:13]), x0[13:17].copy()
     imps = [s.impairments for s in setups]
     noisy = [i for i, imp in enumerate(imps) if any(imp.noise_std)]
     noise_rngs = {i: impairment_rng(imps[i].seed, 0) for i in noisy}
-    noise_std = np.array([np.repeat(np.asarray(imp.noise_std, float), 3) for imp in imps]).T
+    noise_std = _rows(np.array([np.repeat(np.asarray(imp.noise_std, float), 3) for imp in imps]).T)
     delayed = any(imp.latency_steps or imp.jitter_steps for imp in imps)
     if delayed:  # the tick whose command acts at each physics step, and the commands
-        # (steps, B): the row of `history` (tick + 1, flattened with the run) acting
-        acting = (np.stack([command_schedule(imp, n_ticks, n_sub) for imp in imps], axis=1) + 1) * B
+        # history[tick + 1] (4, B): the rotor speeds commanded at tick; acting (steps, B):
+        # the flat index in history of rotor 0's command acting on each run at each step
+        # (rotor r's: + r B)
+        acting = (np.stack([command_schedule(imp, n_ticks, n_sub) for imp in imps], axis=1) + 1) * (
+            4 * B
+        )
         acting += np.arange(B)
-        history = np.empty((n_ticks + 1, B, 4))
-        history[0] = w.T  # row 0: tick -1, the start state's rotor speeds
-        history_rows = history.reshape(-1, 4)
+        rotor_offset = (np.arange(4) * B)[:, None]
+        history = np.empty((n_ticks + 1, 4, B))
+        history[0] = w  # row 0: tick -1, the start state's rotor speeds
+        history_flat = history.reshape(-1)
     S = _initial_controller_state(C.kind, B)
     xi2 = np.zeros((3, B))
 
@@ -780,11 +823,11 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
                 if not alive.any():
                     break
             if delayed:
-                history[k + 1] = w_cmd.T
+                history[k + 1] = w_cmd
             for j in range(n_sub):
                 d = dist.sample(t + j * dt_phys)
                 if delayed:
-                    cmd = history_rows.take(acting[k * n_sub + j], axis=0).T
+                    cmd = history_flat.take(acting[k * n_sub + j] + rotor_offset)
                 else:
                     cmd = w_cmd
                 y, w, wrench_w = _plant_step(P, y, w, cmd, dt_phys, d, wrench_w)

@@ -105,7 +105,7 @@ def _small_spec(tmp: Path, duration_s: float, samples: int, chunk: int) -> Path:
     """The Monte Carlo spec, shortened (same parameters)."""
     text = Path(MC_SPEC).read_text()
     text = text.replace("samples: 500", f"samples: {samples}")
-    text = text.replace("chunk_runs: 250 ", f"chunk_runs: {chunk} ")
+    text = text.replace("chunk_runs: 500 ", f"chunk_runs: {chunk} ")
     text += f"duration_s: {duration_s}\n"
     p = tmp / "bench_mc_small.yaml"
     p.write_text(text)
@@ -207,7 +207,7 @@ def bench_sweep(quick: bool = True, mc: bool = False, out: Path = Path("runs/ben
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     dur = 2.0 if quick else 20.0
-    sizes = [128, 256, 512] if quick else [32, 128, 256, 512]
+    sizes = [128, 256, 512, 1024] if quick else [32, 128, 256, 512, 1024]
     res["throughput"] = throughput(dur, sizes, 3 if quick else 3)
     res["throughput"]["duration_s"] = dur
     try:
@@ -243,10 +243,17 @@ def render(res: dict) -> str:
             f"    {k:<13} {v['veh_s_per_wall_s']:8.1f} ({v['veh_s_per_wall_s_min']:.1f}.."
             f"{v['veh_s_per_wall_s_max']:.1f})   {v['veh_s_per_cpu_s']:9.1f}     {ratio}"
         )
-    best = max((v["veh_s_per_wall_s"] for k, v in t.items() if k.startswith("batched")))
+    batched = {k: v for k, v in t.items() if k.startswith("batched")}
+    best = max(v["veh_s_per_wall_s"] for v in batched.values())
+    # per CPU-second: what one core gives when the others' load does not take it away
+    cpu = {k: v["veh_s_per_cpu_s"] for k, v in batched.items()}
     lines.append(
-        f"    target >= {TARGET_VEH_S_PER_S:g} veh-s/s per core: "
-        f"{'met' if best >= TARGET_VEH_S_PER_S else 'MISSED'} (best {best:.0f})"
+        f"    target >= {TARGET_VEH_S_PER_S:g} veh-s/s per core: wall "
+        f"{'met' if best >= TARGET_VEH_S_PER_S else 'MISSED'} (best {best:.0f}); per CPU-s "
+        + ", ".join(
+            f"{k.removeprefix('batched_')} {'met' if c >= TARGET_VEH_S_PER_S else 'MISSED'}"
+            for k, c in cpu.items()
+        )
     )
     d = res["dask"]
     if "skipped" in d:

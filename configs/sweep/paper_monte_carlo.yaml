@@ -7,7 +7,7 @@ vehicle: configs/vehicle/paper_plus.yaml
 controllers: [configs/controller/ibs.yaml, configs/controller/ibs_cf.yaml]
 seed: 2026
 samples: 500
-chunk_runs: 250            # 4 chunks of one controller each (batches of 250 runs)
+chunk_runs: 500            # 2 chunks of one controller each: one batch of 500 runs per worker
 failure:
   # losing the helix counts too: more than 1 m off after the 2 s start-up
   max_err_after_startup_m: 1.0
