@@ -36,7 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from offboard.config import OffboardConfig, controller_config_path, resolve_path
-from offboard.controllers import load_controller_params, make_controller
+from offboard.controllers import find_controller, load_params
+from offboard.controllers.protocol import hover_output
 from offboard.link.codec import MavCodec
 from offboard.link.phases import EndReason, ExitCode, Phase
 from offboard.link.pump import LinkPump
@@ -95,7 +96,7 @@ class OffboardApp:
         self.cfg, self.clock, self.transport = cfg, clock, transport
         self.unix_time, self.print, self.run_dir = unix_time, printer, run_dir
         self._load_configs()
-        self.ctrl = make_controller(self.vehicle, self.controller_params)
+        self.ctrl = self.controller_cls(self.vehicle, self.controller_params)
         self.ctrl.prepare(self.period_s)
         link = cfg.link
         self.codec = MavCodec(link.sysid, link.compid, signing_key, unix_time(),
@@ -113,6 +114,7 @@ class OffboardApp:
         self.ticks = TickRunner(
             cfg, self.session, self.ctrl, encoder, self.compensator, clock, self.pump.send,
             self._event, controller_period_s=self.period_s,
+            hover=lambda yaw: hover_output(self.vehicle, Mixer(self.vehicle), yaw),
         )  # fmt: skip
         self.recorder = Recorder(self.period_s)
         self.vehicle_proc: VehicleProcess | None = None
@@ -130,11 +132,19 @@ class OffboardApp:
         self.scenario_path = resolve_path(cfg.scenario_config)
         self.scenario = load_scenario(str(self.scenario_path))
         self.vehicle: VehicleParams = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
-        self.controller_params = load_controller_params(str(controller_config_path(cfg)))
-        if self.controller_params.kind != cfg.controller:
+        cls = self.controller_cls = find_controller(cfg.controller)
+        self.controller_params_path = controller_config_path(cfg)
+        self.controller_params = load_params(cls, self.controller_params_path)
+        kind = getattr(self.controller_params, "kind", cls.name)
+        if kind != cls.name:
             raise ConfigError(
-                f"{controller_config_path(cfg)}: kind '{self.controller_params.kind}' "
-                f"does not match --controller {cfg.controller}"
+                f"{self.controller_params_path}: kind '{kind}' does not match --controller "
+                f"{cfg.controller} ({cls.name})"
+            )
+        if cfg.output not in cls.output_levels:
+            raise ConfigError(
+                f"controller '{cfg.controller}' does not produce the output level "
+                f"'{cfg.output}' (it produces: {', '.join(cls.output_levels)})"
             )
         self.rate_hz = cfg.scheduler.rate_hz or self.scenario.control_rate_hz
         rate_key = "scheduler.rate_hz" if cfg.scheduler.rate_hz else "control_rate_hz"
@@ -168,7 +178,7 @@ class OffboardApp:
                     "rate_hz": self.rate_hz,
                     "period_s": self.period_s,
                     "scenario_path": str(self.scenario_path),
-                    "controller_config_path": str(controller_config_path(self.cfg)),
+                    "controller_config_path": str(self.controller_params_path),
                 },
                 "scenario": to_dict(self.scenario),
                 "controller": to_dict(self.controller_params),
@@ -545,7 +555,8 @@ def format_summary(s: dict) -> str:
 def new_run_dir(cfg: OffboardConfig, unix_time: float) -> Path:
     base = Path(cfg.log.directory)  # relative to the working directory
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(unix_time))
-    name = f"{stamp}-{cfg.controller}-{cfg.output}{'-lockstep' if cfg.lockstep else ''}"
+    ctrl = cfg.controller.replace(":", "-").replace("/", "-")  # pkg.module:Class
+    name = f"{stamp}-{ctrl}-{cfg.output}{'-lockstep' if cfg.lockstep else ''}"
     d = base / name
     i = 1
     while d.exists():

@@ -1,4 +1,4 @@
-"""``offboard``: fly IBS / IBS-CF over MAVLink (see docs/offboard.md).
+"""``offboard``: fly a controller over MAVLink (see docs/offboard.md, docs/controllers.md).
 
 Parses arguments, applies them as overrides to the config file (validated by
 the same strict loader), and hands over to :func:`offboard.app.run`.
@@ -49,14 +49,22 @@ def _in_range(schema: type, name: str, kind: type, what: str, unit: str = ""):
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(
         prog="offboard",
-        description="Fly the paper's IBS / IBS-CF controllers over MAVLink 2 / UDP at a fixed "
+        description="Fly a controller (the paper's IBS / IBS-CF, SE(3), a PX4-style cascade or "
+        "your own, docs/controllers.md) over MAVLink 2 / UDP at a fixed "
         "rate, as a companion computer would. By default it starts the bundled software "
         "vehicle (sim_bridge) on the port and flies the paper's helix.",
         epilog="Exit codes: "
         + ", ".join(f"{c.value} {c.name.lower()}" for c in ExitCode)
         + ". See docs/offboard.md.",
     )
-    ap.add_argument("--controller", choices=("ibs", "ibs_cf"), help="default: from --config")
+    ap.add_argument("--controller", metavar="NAME",
+                    help="ibs, ibs_cf, se3, px4_cascade, an installed plug-in's name, or "
+                    "pkg.module:Class (default: from --config)")  # fmt: skip
+    ap.add_argument("--list-controllers", action="store_true",
+                    help="list the controllers found (built-in, installed) and exit")  # fmt: skip
+    ap.add_argument("--vehicle-config", metavar="FILE",
+                    help="airframe YAML (configs/vehicle/): the controller's nominal vehicle "
+                    "and the bundled vehicle's physics")  # fmt: skip
     ap.add_argument("--udp", type=_in_range(LinkSpec, "port", int, "port number"),
                     metavar="PORT", help="UDP port to bind (14540)")  # fmt: skip
     ap.add_argument("--vehicle", choices=("bundled", "external"), help="default bundled")
@@ -96,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
 OVERRIDES = (
     ("controller", "controller"),
     ("controller_config", "controller_config"),
+    ("vehicle_config", "vehicle_config"),
     ("udp", "link.port"),
     ("vehicle", "vehicle"),
     ("output", "output"),
@@ -134,6 +143,11 @@ def load(args: argparse.Namespace):
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.list_controllers:
+        from offboard.controllers.registry import available_controllers, format_controller_list
+
+        print(format_controller_list(available_controllers()))
+        return int(ExitCode.OK)
     try:
         cfg = load(args)
         key = None

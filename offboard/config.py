@@ -26,7 +26,7 @@ from quadcore.config import (
 )
 
 DEFAULT_CONFIG = shipped_config("offboard/default.yaml")
-OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")
+OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")  # = controllers.protocol's
 
 
 @dataclass(frozen=True)
@@ -185,8 +185,11 @@ class FaultInjectionSpec:
 class OffboardConfig:
     """Top-level offboard config (configs/offboard/default.yaml)."""
 
-    controller: str = spec(choices=("ibs", "ibs_cf"))
-    controller_config: str | None = spec(doc="null: configs/controller/<controller>.yaml")
+    controller: str = spec(
+        doc="a built-in (ibs, ibs_cf, se3, px4_cascade), an entry point of the group "
+        "ibs_offboard.controllers, or pkg.module:Class (docs/controllers.md)"
+    )
+    controller_config: str | None = spec(doc="null: the controller's default_config")
     vehicle_config: str = spec(doc="the controller's nominal vehicle (motor order!)")
     scenario_config: str = spec()
     output: str = spec(choices=OUTPUT_LEVELS)
@@ -240,10 +243,13 @@ def replace_nested(cfg, dotted: str, value: object):
     return from_mapping(data, type(cfg), source="<command line>")
 
 
-def controller_config_path(cfg: OffboardConfig) -> Path:
-    if cfg.controller_config is not None:
-        return resolve_path(cfg.controller_config)
-    return shipped_config(f"controller/{cfg.controller}.yaml")
+def controller_config_path(cfg: OffboardConfig) -> Path | None:
+    """The controller YAML the run reads: controller_config, else the controller's
+    default_config (None: the controller's schema defaults). ControllerError (exit 2)
+    if the controller cannot be found."""
+    from offboard.controllers.registry import find_controller, params_path
+
+    return params_path(find_controller(cfg.controller), cfg.controller_config)
 
 
 __all__ = [

@@ -19,8 +19,8 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from offboard.config import OffboardConfig
-from offboard.controllers import ControlOutput
-from offboard.controllers.common import Cascade
+from offboard.controllers import Controller, ControlOutput
+from offboard.controllers.protocol import output_problem
 from offboard.link.phases import CONTROLLED_PHASES, EndReason
 from offboard.link.session import Session, TickPlan
 from offboard.link.setpoints import SetpointEncoder
@@ -55,20 +55,24 @@ class TickRunner:
         self,
         cfg: OffboardConfig,
         session: Session,
-        ctrl: Cascade,
+        ctrl: Controller,
         encoder: SetpointEncoder,
         compensator: LatencyCompensator,
         clock: Clock,
         send: Callable[[object], None],
         event: Callable[[str], None],
         controller_period_s: float,
+        hover: Callable[[float], ControlOutput] | None = None,
     ) -> None:
         """``controller_period_s``: the control period, the dt the controller integrates
-        with (its prepare() was called with it)."""
+        with (its prepare() was called with it). ``hover(yaw)``: the output sent after
+        a controller fault (None: the last good output)."""
         self.cfg, self.session, self.ctrl = cfg, session, ctrl
         self.encoder, self.compensator = encoder, compensator
         self.clock, self.send, self.event = clock, send, event
         self.period_s = controller_period_s
+        self.hover = hover
+        self.faulted = False  # the controller raised or returned a bad output
         self.lockstep = cfg.lockstep
         self.last_out: ControlOutput | None = None
         self.last_fresh_tick_s: float | None = None
@@ -146,13 +150,38 @@ class TickRunner:
             state = self.compensator.predict_piecewise(
                 state, list(self._in_flight), t_tick - age, t_tick + uplink
             )
-        out = self.ctrl.step(state, plan.reference, self.period_s)
+        out = self._step_checked(state, plan, wake_s)
+        if out is None:
+            return
         self.last_out = out
         if self._stall_pending and plan.t_scenario_s is not None:
             if plan.t_scenario_s >= self.cfg.faults.stall_at_s:
                 self._stall_once(plan.t_scenario_s)
         self._in_flight.append((t_tick + uplink, out.U))
         self.last_fresh_tick_s = wake_s
+
+    def _step_checked(self, state, plan: TickPlan, wake_s: float) -> ControlOutput | None:
+        """The controller's step, checked on the level flown (controllers/protocol.py);
+        on an exception or a bad output: the hover output from now on and a stop to the
+        safe state (exit 11, CONTROLLER_FAULT). None then, or once faulted."""
+        if self.faulted:
+            return None
+        try:
+            out = self.ctrl.step(state, plan.reference, self.period_s)
+            problem = output_problem(out, self.encoder.level)
+        except Exception as exc:  # the controller is the user's code
+            problem = f"step() raised {type(exc).__name__}: {exc}"
+        if problem is None:
+            return out
+        self.faulted = True
+        t = plan.t_scenario_s
+        when = f"at t = {t:.3f} s" if t is not None else f"in {plan.phase.value}"
+        if self.hover is not None:
+            self.last_out = self.hover(plan.reference.yaw_rad)
+        self.session.request_stop(
+            EndReason.CONTROLLER_FAULT, f"controller fault {when}: {problem}", wake_s
+        )
+        return None
 
     def _check_stale_abort(self, wake_s: float) -> None:
         fresh = self.last_fresh_tick_s

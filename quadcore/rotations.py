@@ -114,3 +114,44 @@ def q_ned_frd_to_enu_flu(q_ned_frd: Quat) -> Quat:
 def wrap_pi(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+Mat3 = tuple[Vec3, Vec3, Vec3]  # row-major: R[i][j]
+
+
+def rot_from_euler(phi: float, theta: float, psi: float) -> Mat3:
+    """R = Rz(psi) Ry(theta) Rx(phi) (eq 1), the rotation body -> world."""
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(psi), math.cos(psi)
+    return (
+        (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf),
+        (sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf),
+        (-st, ct * sf, ct * cf),
+    )
+
+
+def euler_from_rot(R: Mat3) -> Vec3:
+    """Z-Y-X Euler angles (phi, theta, psi) of R (the inverse of :func:`rot_from_euler`)."""
+    s = -R[2][0]
+    theta = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+    return (math.atan2(R[2][1], R[2][2]), theta, math.atan2(R[1][0], R[0][0]))
+
+
+def quat_from_rot(R: Mat3) -> Quat:
+    """The unit quaternion (w >= 0) of the rotation matrix R (Shepperd's method)."""
+    tr = R[0][0] + R[1][1] + R[2][2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (0.25 * s, (R[2][1] - R[1][2]) / s, (R[0][2] - R[2][0]) / s, (R[1][0] - R[0][1]) / s)
+    elif R[0][0] > R[1][1] and R[0][0] > R[2][2]:
+        s = 2.0 * math.sqrt(1.0 + R[0][0] - R[1][1] - R[2][2])
+        q = ((R[2][1] - R[1][2]) / s, 0.25 * s, (R[0][1] + R[1][0]) / s, (R[0][2] + R[2][0]) / s)
+    elif R[1][1] > R[2][2]:
+        s = 2.0 * math.sqrt(1.0 + R[1][1] - R[0][0] - R[2][2])
+        q = ((R[0][2] - R[2][0]) / s, (R[0][1] + R[1][0]) / s, 0.25 * s, (R[1][2] + R[2][1]) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2][2] - R[0][0] - R[1][1])
+        q = ((R[1][0] - R[0][1]) / s, (R[0][2] + R[2][0]) / s, (R[1][2] + R[2][1]) / s, 0.25 * s)
+    q = quat_normalize(q)
+    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])

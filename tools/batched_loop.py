@@ -758,6 +758,7 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
 
 
 MIN_BATCH = 8  # smaller groups fly on the scalar path: numpy's per-call cost would dominate
+BATCHED_KINDS = ("ibs", "ibs_cf")  # the laws written here; any other controller flies scalar
 
 
 def batch_plan(
@@ -765,7 +766,8 @@ def batch_plan(
 ) -> list[tuple[str, list[int]]]:
     """How :func:`run_many` flies the setups: ("batched" or "scalar", indices) groups.
     Setups share a batch if they share the controller kind, rates, duration,
-    reference and disturbance kinds; Gauss-Markov disturbances, groups smaller than
+    reference and disturbance kinds; Gauss-Markov disturbances, controllers other than
+    :data:`BATCHED_KINDS` (through the controller protocol), groups smaller than
     ``min_batch`` and ``batch=False`` go to the scalar path (the same floats)."""
     if not batch:
         return [("scalar", list(range(len(setups))))]
@@ -773,7 +775,10 @@ def batch_plan(
     scalar: list[int] = []
     for i, s in enumerate(setups):
         sc = s.scenario
-        if any(d.kind == "gauss_markov" for d in sc.disturbances):
+        if (
+            any(d.kind == "gauss_markov" for d in sc.disturbances)
+            or getattr(s.controller_params, "kind", None) not in BATCHED_KINDS
+        ):
             scalar.append(i)
             continue
         key = (

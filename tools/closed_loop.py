@@ -39,8 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from offboard.controllers import ControlOutput, VehicleState, make_controller
-from offboard.controllers.common import ControllerParams
+from offboard.controllers import ControlOutput, VehicleState, controller_class_for
 from offboard.reference import make_trajectory
 from quadcore.airframe import VehicleParams
 from quadcore.rotations import euler_from_quat
@@ -133,7 +132,7 @@ class RunSetup:
     tools/batched_loop.py reads the same objects, so both paths fly the same run."""
 
     vehicle: VehicleParams  # the true vehicle (the plant)
-    controller_params: ControllerParams
+    controller_params: object  # a controller's Params (its class: controller_class_for)
     scenario: ScenarioSpec
     nominal_vehicle: VehicleParams | None = None  # the controller's model (default: true)
     control_rate_hz: float | None = None  # default: the scenario's
@@ -187,7 +186,7 @@ def loop_timing(
 
 def run_closed_loop(
     vehicle: VehicleParams,
-    controller_params: ControllerParams,
+    controller_params: object,
     scenario: ScenarioSpec,
     *,
     nominal_vehicle: VehicleParams | None = None,
@@ -198,7 +197,9 @@ def run_closed_loop(
     impairments: LoopImpairments = NO_IMPAIRMENTS,
 ) -> RunLog:
     """Fly ``scenario`` with the true ``vehicle``; the controller is built on
-    ``nominal_vehicle`` (default: the true one, as in the paper). ``x0``
+    ``nominal_vehicle`` (default: the true one, as in the paper), through the
+    controller protocol (offboard/controllers/protocol.py: any controller with a
+    motors output, its class found from the parameters). ``x0``
     overrides the scenario's start state (plant state layout).
 
     ``observe_fn(x, plant, time_usec)`` and ``actuate_fn(out, plant, time_usec)``
@@ -208,10 +209,14 @@ def run_closed_loop(
     edges through MAVLink's float32 encoding. ``impairments``: latency, jitter and
     sensor noise (module docstring); none by default."""
     plant = QuadrotorPlant(vehicle)
-    ctrl = make_controller(nominal_vehicle or vehicle, controller_params)
+    cls = controller_class_for(controller_params)
+    if "motors" not in cls.output_levels:  # the loop commands rotor speeds
+        raise ValueError(f"controller {cls.name} has no motors output: not flyable in process")
+    ctrl = cls(nominal_vehicle or vehicle, controller_params)
     traj = make_trajectory(scenario.reference)
     dist = Disturbances(scenario.disturbances, random.Random(scenario.seed))
     n_sub, dt_phys, dt_ctrl, n_ticks = loop_timing(scenario, control_rate_hz)
+    ctrl.prepare(dt_ctrl)
     x = list(x0) if x0 is not None else initial_state(plant, scenario)
     if impairments.active:
         noise = noise_draws(impairments, n_ticks).tolist() if any(impairments.noise_std) else None

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import yaml
 
+from offboard.controllers import controller_class_for
 from quadcore.config import load_yaml, resolve_path, to_dict
 from tools.sweep import replay
 from tools.sweep_spec import Sweep, build_run
@@ -100,7 +101,7 @@ def write_configs(sweep: Sweep, run: int, folder: Path, persona: str = "px4") ->
     off = load_yaml(resolve_path(OFFBOARD_DEFAULT))
     off["vehicle_config"] = str(files["nominal"])
     off["scenario_config"] = str(files["scenario"])
-    off["controller"] = setup.controller_params.kind
+    off["controller"] = controller_class_for(setup.controller_params).name
     off["controller_config"] = str(files["controller"])
     files["offboard"] = _dump(folder / "offboard.yaml", off)
     return files

@@ -34,8 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from offboard.controllers import load_controller_params
-from offboard.controllers.common import ControllerParams
+from offboard.controllers import controller_class_for, load_controller_params
 from quadcore.airframe import Inertia, VehicleParams
 from quadcore.config import ConfigError, load_config, resolve_path, spec
 from quadcore.rotations import euler_from_quat, quat_from_euler
@@ -163,7 +162,7 @@ class Sweep:
     spec_sha256: str  # of the spec file's bytes and the configs it names
     scenario: ScenarioSpec
     vehicle: VehicleParams
-    controllers: tuple[tuple[str, ControllerParams], ...]  # (name, params)
+    controllers: tuple[tuple[str, object], ...]  # (name, a controller's Params)
 
     @property
     def grid_names(self) -> list[str]:
@@ -296,7 +295,7 @@ def build_run(sweep: Sweep, run: int) -> tuple[RunSetup, dict[str, object]]:
         seed=loop_seed(sweep, s),
     )  # fmt: skip
     row: dict[str, object] = {
-        "run": run, "controller": name, "controller_kind": params.kind,
+        "run": run, "controller": name, "controller_kind": controller_class_for(params).name,
         "grid_point": g, "sample": s, **v,
         "latency_steps": imp.latency_steps, "jitter_steps": imp.jitter_steps,
         "loop_seed": imp.seed,

@@ -1,30 +1,34 @@
-"""The paper's controllers: IBS (eqs 9-40) and IBS-CF (eqs 41-54)."""
+"""The controllers: the paper's IBS (eqs 9-40) and IBS-CF (eqs 41-54), the SE(3)
+geometric controller and the PX4-style cascade, all behind one protocol
+(offboard/controllers/protocol.py), found by name (offboard/controllers/registry.py)."""
 
 from offboard.controllers.common import ControllerParams, ControlOutput, VehicleState
 from offboard.controllers.ibs import IBSController
 from offboard.controllers.ibs_cf import IBSCFController
-from quadcore.airframe import VehicleParams
-from quadcore.config import load_config
-
-CONTROLLERS = {"ibs": IBSController, "ibs_cf": IBSCFController}
-
-
-def make_controller(vehicle: VehicleParams, params: ControllerParams):
-    """The controller named by ``params.kind``, built on the nominal ``vehicle``."""
-    return CONTROLLERS[params.kind](vehicle, params)
-
-
-def load_controller_params(path: str) -> ControllerParams:
-    return load_config(path, ControllerParams)
-
+from offboard.controllers.protocol import OUTPUT_LEVELS, Controller
+from offboard.controllers.registry import (
+    BUILTINS,
+    ControllerError,
+    controller_class_for,
+    find_controller,
+    load_controller_params,
+    load_params,
+    make_controller,
+)
 
 __all__ = [
-    "CONTROLLERS",
+    "BUILTINS",
+    "OUTPUT_LEVELS",
     "ControlOutput",
+    "Controller",
+    "ControllerError",
     "ControllerParams",
     "IBSCFController",
     "IBSController",
     "VehicleState",
+    "controller_class_for",
+    "find_controller",
     "load_controller_params",
+    "load_params",
     "make_controller",
 ]

@@ -322,6 +322,10 @@ class Cascade:
 
     DIAG_ROTATIONAL: tuple[str, ...] = ()  # declared by the subclass
     DIAG_TRANSLATIONAL: tuple[str, ...] = ("z3", "z4", "xi2", "a_cmd")
+    # the controller protocol (offboard/controllers/protocol.py); name and
+    # default_config are the subclass's
+    output_levels = ("motors", "thrust_torque", "rates", "attitude")
+    Params = ControllerParams
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
         self.vehicle = vehicle

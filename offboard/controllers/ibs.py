@@ -40,6 +40,8 @@ class IBSState(NamedTuple):
 
 
 class IBSController(Cascade):
+    name = "ibs"
+    default_config = "configs/controller/ibs.yaml"
     DIAG_ROTATIONAL = ("z1", "z2", "xi1", "v1", "dx1d", "dv1")
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:

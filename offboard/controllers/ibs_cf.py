@@ -51,6 +51,8 @@ class IBSCFState(NamedTuple):
 
 
 class IBSCFController(Cascade):
+    name = "ibs_cf"
+    default_config = "configs/controller/ibs_cf.yaml"
     DIAG_ROTATIONAL = ("z1", "z2", "zbar1", "xi1", "v1", "v1f", "eps", "alpha1", "alpha2", "dv1f")
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:

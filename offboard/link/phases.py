@@ -28,6 +28,7 @@ class ExitCode(enum.IntEnum):
     NOT_SETTLED = 8  # did not settle at the reference start in time
     VEHICLE_START_FAILED = 9  # the bundled vehicle did not start
     VEHICLE_RESTARTED = 10  # the vehicle's clock went back: it restarted mid-session
+    CONTROLLER_FAULT = 11  # the controller raised or returned a non-finite output
     INTERRUPTED = 130  # SIGINT (Ctrl-C); safe state reached
     TERMINATED = 143  # SIGTERM; safe state reached
 
@@ -113,6 +114,7 @@ class EndReason(enum.Enum):
     INTERNAL_ERROR = "internal_error"
     OUTPUT_LEVEL_UNSUPPORTED = "output_level_unsupported"  # the autopilot has no such input
     GUID_OPTIONS_NOT_SET = "guid_options_not_set"  # ArduCopter: thrust not as thrust
+    CONTROLLER_FAULT = "controller_fault"  # the controller raised or returned NaN
 
 
 R = EndReason
@@ -138,6 +140,7 @@ EXIT_CODES: dict[EndReason, ExitCode] = {
     R.INTERNAL_ERROR: ExitCode.INTERNAL_ERROR,
     R.OUTPUT_LEVEL_UNSUPPORTED: ExitCode.USAGE,
     R.GUID_OPTIONS_NOT_SET: ExitCode.COMMAND_FAILED,
+    R.CONTROLLER_FAULT: ExitCode.CONTROLLER_FAULT,
 }
 # the vehicle took over (it left OFFBOARD, disarmed, went silent): offboard stops at
 # once without fighting it (no safe-mode sequence), and reports it even after a

@@ -12,7 +12,7 @@ from quadcore.config import ConfigError, load_config
 ROOT = Path(__file__).resolve().parents[2]
 SCHEMAS = {
     "vehicle": "quadcore.airframe:VehicleParams",
-    "controller": "offboard.controllers.common:ControllerParams",
+    "controller": None,  # the schema of the controller its 'kind' names
     "scenario": "quadcore.scenario:ScenarioSpec",
     "sim_bridge": "sim_bridge.config:SimBridgeConfig",
     "offboard": "offboard.config:OffboardConfig",
@@ -21,7 +21,13 @@ SCHEMAS = {
 FILES = sorted((ROOT / "configs").glob("*/*.yaml"))
 
 
-def schema_for(folder: str):
+def schema_for(path: Path):
+    folder = path.parent.name
+    if folder == "controller":
+        from offboard.controllers import find_controller
+        from quadcore.config import load_yaml
+
+        return find_controller(load_yaml(path)["kind"]).Params
     mod, name = SCHEMAS[folder].split(":")
     return getattr(importlib.import_module(mod), name)
 
@@ -34,7 +40,7 @@ def test_every_config_folder_has_a_schema():
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_config_file_loads(path):
-    cfg = load_config(path, schema_for(path.parent.name))
+    cfg = load_config(path, schema_for(path))
     assert cfg is not None
 
 
