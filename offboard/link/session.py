@@ -729,15 +729,18 @@ class _Takeoff(_Handler):
 
 class _Settle(_Handler):
     """Within the position and speed tolerances for settle_time_s; else after
-    settle_timeout_s exit 8."""
+    settle_timeout_s exit 8. The reference is a hold at the start position and yaw
+    (no velocity or acceleration feed-forward: the vehicle is asked to be at rest there;
+    the start's velocity would hold a controller without an integrator off the point)."""
 
     def __init__(self, s: Session, now_s: float) -> None:
         super().__init__(s, now_s)
         self.settled_since: float | None = None
+        self.ref = _hold(s.ref_start.pos_enu, s.ref_start.yaw_rad)
 
     def tick(self, k: int, t: float, st, now_s: float) -> TickPlan:
         s, sp = self.s, self.s.spec
-        ref = s.ref_start
+        ref = self.ref
         plan = TickPlan(True, ref, False, Phase.SETTLE, None)
         if t - self.first_tick_t > sp.settle_timeout_s:
             detail = f"not settled within {sp.settle_timeout_s} s at the start"
