@@ -243,13 +243,27 @@ def replace_nested(cfg, dotted: str, value: object):
     return from_mapping(data, type(cfg), source="<command line>")
 
 
+def airframe_controller_config(vehicle_config: str, controller: str) -> Path | None:
+    """The shipped gains of ``controller`` for the airframe ``vehicle_config`` names,
+    configs/controller_airframe/<airframe>_<controller>.yaml, if there is one (the
+    scaling rule of docs/controllers.md made a file: IBS's absolute thrust limits)."""
+    p = shipped_config(f"controller_airframe/{Path(vehicle_config).stem}_{controller}.yaml")
+    return p if p.is_file() else None
+
+
 def controller_config_path(cfg: OffboardConfig) -> Path | None:
-    """The controller YAML the run reads: controller_config, else the controller's
-    default_config (None: the controller's schema defaults). ControllerError (exit 2)
-    if the controller cannot be found."""
+    """The controller YAML the run reads: controller_config; else the shipped one for
+    this airframe (:func:`airframe_controller_config`); else the controller's
+    default_config (None: its schema's defaults). ControllerError (exit 2) if the
+    controller cannot be found."""
     from offboard.controllers.registry import find_controller, params_path
 
-    return params_path(find_controller(cfg.controller), cfg.controller_config)
+    cls = find_controller(cfg.controller)
+    if cfg.controller_config is None:
+        per_airframe = airframe_controller_config(cfg.vehicle_config, cfg.controller)
+        if per_airframe is not None:
+            return per_airframe
+    return params_path(cls, cfg.controller_config)
 
 
 __all__ = [

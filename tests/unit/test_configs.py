@@ -13,6 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SCHEMAS = {
     "vehicle": "quadcore.airframe:VehicleParams",
     "controller": None,  # the schema of the controller its 'kind' names
+    "controller_airframe": None,  # the same, per airframe
     "scenario": "quadcore.scenario:ScenarioSpec",
     "sim_bridge": "sim_bridge.config:SimBridgeConfig",
     "offboard": "offboard.config:OffboardConfig",
@@ -23,7 +24,7 @@ FILES = sorted((ROOT / "configs").glob("*/*.yaml"))
 
 def schema_for(path: Path):
     folder = path.parent.name
-    if folder == "controller":
+    if folder in ("controller", "controller_airframe"):
         from offboard.controllers import find_controller
         from quadcore.config import load_yaml
 

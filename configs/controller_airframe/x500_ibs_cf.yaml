@@ -1,0 +1,30 @@
+# configs/controller/ibs_cf.yaml on configs/vehicle/x500.yaml, by the scaling rule of
+# docs/controllers.md ("Airframes and gains"): the gains are per unit mass and inertia
+# (1/s, 1/s^2) and stay; the absolute thrust limits follow the airframe:
+# thrust_min_N = 10 % of its weight, thrust_max_N = 4 b w_max^2.
+# offboard picks this file for --vehicle-config configs/vehicle/x500.yaml.
+kind: ibs_cf
+gains:
+  Lambda1_1_s2: [2.0, 2.0, 2.0]
+  A1_1_s: [8.0, 8.0, 4.0]
+  A2_1_s: [20.0, 20.0, 10.0]
+  Lambda2_1_s2: [1.0, 1.0, 1.0]
+  A3_1_s: [2.0, 2.0, 2.0]
+  A4_1_s: [3.0, 3.0, 3.0]
+limits:
+  tilt_max_rad: 0.6            # 34 deg: eq 39's arcsin arguments are clamped to sin(0.6)
+  g0_pitch_max_rad: 1.4        # 80 deg: g0 (tan, 1/cos) is evaluated no closer to 90 deg
+  thrust_min_N: 1.962            # 10 % of the weight 19.62 N
+  thrust_max_N: 34.1943            # 4 b w_max^2 of configs/vehicle/x500.yaml
+  attitude_integral_max_rad_s: 1.0
+  position_integral_max_m_s: 5.0
+command_filter:
+  # Gamma of eq 41 is a bandwidth (ERRATA 6): 40 rad/s, twice the rate loop's
+  # A2 = 20, so v1f follows v1, and below the 50 rad/s ESC bandwidth.
+  Gamma_1_s: [40.0, 40.0, 40.0]
+tracking_differentiator:
+  # eq 43 as a critically damped second-order filter, w_n = 30 rad/s:
+  # F1 = w_n^2, F2 = 2 w_n. Faster filters (ibs_cf_fast_filters.yaml) give
+  # larger moment spikes and fail with a slow ESC at 50 Hz (docs/paper_claims.md).
+  F1_1_s2: [900.0, 900.0, 900.0]
+  F2_1_s: [60.0, 60.0, 60.0]

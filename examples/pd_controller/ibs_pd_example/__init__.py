@@ -1,0 +1,1 @@
+"""An example ibs-offboard controller plug-in: :class:`controller.PDController`."""

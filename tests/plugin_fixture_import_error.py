@@ -1,0 +1,3 @@
+"""A plug-in module whose import fails (tests/unit/test_controller_protocol.py)."""
+
+raise RuntimeError("this plug-in cannot be imported")
