@@ -1,5 +1,6 @@
 """Timing study: the paper scenario over MAVLink in lockstep across injected
-latency x controller rate, IBS and IBS-CF, with and without latency
+latency x controller rate, IBS and IBS-CF (``--controllers``: any, e.g. se3,px4_cascade),
+with and without latency
 compensation. Writes docs/timing_study.md (table + findings) and a JSON of
 all runs.
 
@@ -132,7 +133,7 @@ def table(results: list[dict], fmt) -> list[str]:
         "| --- | --- | --- | " + " | ".join("---" for _ in LATENCIES_MS) + " |",
     ]
     idx = {(r["controller"], r["compensation"], r["rate_hz"], r["latency_ms"]): r for r in results}
-    for c in CONTROLLERS:
+    for c in dict.fromkeys(r["controller"] for r in results):  # in the order flown
         for comp in COMPENSATION:
             for rate in RATES_HZ:
                 cells = [
@@ -151,6 +152,12 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "timing_study.md")
     ap.add_argument("--json", type=Path, default=REPO / "docs" / "timing_study.json")
     ap.add_argument("--quick", action="store_true", help="250 Hz only")
+    ap.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLERS),
+        help="comma-separated controller names (any offboard --controller value: the "
+        "built-ins se3, px4_cascade, a plug-in; docs/controllers.md)",
+    )
     ap.add_argument("--render", action="store_true", help="no runs: re-write --out from --json")
     ap.add_argument(
         "--persona",
@@ -179,7 +186,7 @@ def main() -> int:
     rates = (250,) if args.quick else RATES_HZ
     jobs = [
         (c, rate, L, comp)
-        for c in CONTROLLERS
+        for c in args.controllers.split(",")
         for comp in COMPENSATION
         for rate in rates
         for L in LATENCIES_MS
