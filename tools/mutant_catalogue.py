@@ -40,6 +40,9 @@ COMMANDS = "offboard/link/commands.py"  # the session's DO_SET_MODE params
 PX4_PERSONA = "sim_bridge/personas/px4.py"
 MODES = "sim_bridge/fc/modes.py"
 SCALES = "quadcore/wire/scales.py"  # the actuator setpoint scales of both ends
+SE3 = "offboard/controllers/se3.py"  # Lee, Leok, McClamroch 2010
+PX4C = "offboard/controllers/px4_cascade.py"  # the PX4-style cascade
+TICK = "offboard/tick.py"
 
 # tests that check one copy of a law against another (not against physics or a
 # spec): deselected while mutants run, so that they never count as the kill
@@ -1315,5 +1318,161 @@ CATALOGUE: tuple[Mutant, ...] = (
             ),
         ),
         ("tests/unit/test_protocol_units.py",),
+    ),
+    # ================================================= SE(3) (Lee 2010) and PX4 cascade
+    Mutant(
+        "se3_attitude_error_transposed",
+        "baselines",
+        "eq 10: e_R from R^T R_d - R_d^T R (the sign of the attitude error flipped)",
+        (E(SE3, "E = [[sum(Rd[k][i] * R[k][j]", "E = [[sum(R[k][i] * Rd[k][j]"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "se3_gravity_dropped",
+        "baselines",
+        "eq 12: F_d without + m g e3",
+        (E(SE3, "F = (F[0], F[1], F[2] + m * g)", "F = (F[0], F[1], F[2])"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "se3_velocity_feedback_sign",
+        "baselines",
+        "eq 12: + kv e_v (velocity error fed back with the wrong sign)",
+        (E(SE3, "- kv[i] * ev[i] + ref.acc_enu[i]", "+ kv[i] * ev[i] + ref.acc_enu[i]"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "se3_thrust_not_projected",
+        "baselines",
+        "eq 12: f = |F_d| instead of F_d . R e3",
+        (
+            E(
+                SE3,
+                "f = F[0] * b3[0] + F[1] * b3[1] + F[2] * b3[2]",
+                "f = math.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])",
+            ),
+        ),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "se3_gyroscopic_term_dropped",
+        "baselines",
+        "eq 13: Omega x J Omega dropped",
+        (
+            E(
+                SE3,
+                "- WxRtRdWd[i]) + WxJW[i] for i in range(3))",
+                "- WxRtRdWd[i]) for i in range(3))",
+            ),
+        ),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "se3_b2d_cross_order",
+        "baselines",
+        "b2d = b1d x b3d: a left-handed R_d",
+        (E(SE3, "_unit(_cross(b3d, b1c))", "_unit(_cross(b1c, b3d))"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_position_error_sign",
+        "baselines",
+        "PositionControl: vel_sp from pos - pos_sp",
+        (
+            E(
+                PX4C,
+                "Pp[i] * (ref.pos_enu[i] - x.pos_enu[i])",
+                "Pp[i] * (x.pos_enu[i] - ref.pos_enu[i])",
+            ),
+        ),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_velocity_derivative_sign",
+        "baselines",
+        "PositionControl: + D vel_dot (the damping term pushes)",
+        (E(PX4C, "- V.D[i] * vel_dot[i]", "+ V.D[i] * vel_dot[i]"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_velocity_integral_dropped",
+        "baselines",
+        "PositionControl: the velocity integral never grows",
+        (E(PX4C, "s.vel_int[i] + V.I_1_s2[i] * vel_err[i] * dt", "s.vel_int[i]"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_thrust_not_projected",
+        "baselines",
+        "_accelerationControl: U1 not divided by e3 . body_z",
+        (
+            E(
+                PX4C,
+                "U1 = self.m * (acc_sp[2] + self.g) / body_z[2]",
+                "U1 = self.m * (acc_sp[2] + self.g)",
+            ),
+        ),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_attitude_error_reversed",
+        "baselines",
+        "AttitudeControl: qe = qd^-1 q (rotation from qd to q)",
+        (E(PX4C, "qe = quat_mul(quat_conj(q), qd)", "qe = quat_mul(quat_conj(qd), q)"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_yaw_gain_not_compensated",
+        "baselines",
+        "setProportionalGain: the yaw gain not divided by MC_YAW_WEIGHT",
+        (E(PX4C, "Pz = P[2] / yaw_w if yaw_w > 1e-4 else P[2]", "Pz = P[2]"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_yaw_feedforward_in_world_axes",
+        "baselines",
+        "AttitudeControl: the yaw rate fed forward about body z, not world z",
+        (
+            E(
+                PX4C,
+                "ff = quat_rotate(quat_conj(q), (0.0, 0.0, yawspeed))",
+                "ff = (0.0, 0.0, yawspeed)",
+            ),
+        ),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_rate_derivative_sign",
+        "baselines",
+        "RateControl: + D angular_accel",
+        (E(PX4C, "- Rg.D_s2[i] * rate_dot[i]", "+ Rg.D_s2[i] * rate_dot[i]"),),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "px4_torque_not_scaled",
+        "baselines",
+        "normalised torque sent as N m (no TQ_RP / TQ_Y)",
+        (
+            E(
+                PX4C,
+                "U = (U1, tq[0] * ts[0], tq[1] * ts[1], tq[2] * ts[2])",
+                "U = (U1, tq[0], tq[1], tq[2])",
+            ),
+        ),
+        ("tests/unit/test_baselines.py",),
+    ),
+    Mutant(
+        "tick_controller_fault_ignored",
+        "protocol",
+        "a NaN output flown (the tick runner does not check the controller's output)",
+        (E(TICK, "problem = output_problem(out, self.encoder.level)", "problem = None"),),
+        ("tests/unit/test_offboard_app_parts.py", "tests/unit/test_controller_protocol.py"),
+    ),
+    Mutant(
+        "tick_controller_fault_no_hover",
+        "protocol",
+        "after a controller fault the last good output is re-sent, not the hover output",
+        (E(TICK, "self.last_out = self.hover(plan.reference.yaw_rad)", "pass"),),
+        ("tests/unit/test_offboard_app_parts.py",),
     ),
 )

@@ -49,7 +49,7 @@ def test_baseline_flies_the_paper_scenario_over_mavlink(tmp_path, controller, rm
 @pytest.mark.parametrize("controller", ["se3", "px4_cascade"])
 def test_baseline_flies_at_the_rates_level(tmp_path, controller):
     """SET_ATTITUDE_TARGET body rates + thrust: the vehicle's own rate loop closes it."""
-    sc = short_scenario(tmp_path, 8.0)
+    sc = short_scenario(tmp_path, 5.0)  # the 4 s disturbance step included
     r = run_offboard("--controller", controller, "--output", "rates", "--scenario", str(sc),
                      *HOVER_START, "--no-figures", log_dir=tmp_path / "runs")  # fmt: skip
     assert r.rc == 0, r
@@ -61,7 +61,7 @@ def test_vehicle_config_flies_each_airframe(tmp_path, airframe):
     """--vehicle-config: the controller's nominal model and the bundled vehicle's
     physics; IBS-CF picks configs/controller_airframe/<airframe>_ibs_cf.yaml where the
     airframe needs its own thrust limits."""
-    sc = short_scenario(tmp_path, 5.0)
+    sc = short_scenario(tmp_path, 3.0)
     r = run_offboard("--controller", "ibs_cf", "--vehicle-config",
                      f"configs/vehicle/{airframe}.yaml", "--scenario", str(sc), *HOVER_START,
                      "--no-figures", log_dir=tmp_path / "runs")  # fmt: skip

@@ -129,9 +129,26 @@ def test_px4_position_p_then_velocity_p_then_thrust_vector():
     out = px4().step(state(pos=(0.1, 0.0, 1.0)), REF, DT)
     ax = p.velocity.P_1_s[0] * (-p.position.P_1_s[0] * 0.1)  # vel_sp = -P e; acc = P_v e_v
     assert out.x1d_rad[1] == pytest.approx(math.atan2(ax, G), abs=1e-12)
+    # U1 = m (a_z + g) / b3d_z, the thrust projected on the tilted body axis
+    assert out.U[0] == pytest.approx(M * math.hypot(ax, G), rel=1e-12)
     out = px4().step(state(pos=(0.0, 0.0, 0.9)), REF, DT)
     az = p.velocity.P_1_s[2] * p.position.P_1_s[2] * 0.1
-    assert out.U[0] == pytest.approx(M * (az + G), rel=1e-12)  # U1 = m (a_z + g) / b3d_z
+    assert out.U[0] == pytest.approx(M * (az + G), rel=1e-12)
+
+
+def test_px4_velocity_pid_integrates_the_error_and_damps_the_acceleration():
+    V = px4().params.velocity
+    c = px4()  # the same velocity error twice: the integral adds I e dt
+    c.step(state(vel=(-0.1, 0.0, 0.0)), REF, DT)
+    out = c.step(state(vel=(-0.1, 0.0, 0.0)), REF, DT)
+    ax = V.P_1_s[0] * 0.1 + V.I_1_s2[0] * 0.1 * DT
+    assert out.x1d_rad[1] == pytest.approx(math.atan2(ax, G), abs=1e-12)
+    c = px4()  # the velocity rises by 0.1 in one tick: -D vel_dot (low-passed)
+    c.step(state(), REF, DT)
+    out = c.step(state(vel=(0.1, 0.0, 0.0)), REF, DT)
+    a = math.exp(-2.0 * math.pi * V.derivative_cutoff_hz * DT)
+    ax = -V.P_1_s[0] * 0.1 - V.D[0] * (1.0 - a) * 0.1 / DT
+    assert out.x1d_rad[1] == pytest.approx(math.atan2(ax, G), abs=1e-12)
 
 
 def test_px4_attitude_p_on_quaternions_and_rate_p_to_torque():
@@ -148,6 +165,12 @@ def test_px4_yaw_is_weighted_and_its_gain_compensated():
     yw, P = p.attitude.yaw_weight, p.attitude.P_1_s[2]
     out = px4().step(state(eul=(0.0, 0.0, 0.2)), REF, DT)  # yaw error -0.2, no tilt error
     assert out.rates_cmd_flu[2] == pytest.approx(2.0 * math.sin(-0.2 * yw / 2.0) * P / yw, rel=1e-9)
+    # the reference yaw rate is fed forward about the world z axis (in body axes)
+    turning = RefSample((0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3, 0.0, 0.5)
+    out = px4().step(state(eul=(0.1, 0.0, 0.0)), turning, DT)
+    ff = (0.0, 0.5 * math.sin(0.1), 0.5 * math.cos(0.1))  # R^T e3 psi_d-dot
+    assert out.rates_cmd_flu[2] == pytest.approx(ff[2], rel=1e-9)
+    assert out.rates_cmd_flu[1] == pytest.approx(ff[1], rel=1e-9)
 
 
 def test_px4_rate_pid_integrates_the_error_and_damps_the_angular_acceleration():

@@ -53,9 +53,9 @@ def step(app, veh_end, vehicle: PerfectVehicle, clock: FakeClock, k: int, teleme
     return rec
 
 
-def fly(n_ticks: int = 0):
+def fly(n_ticks: int = 0, cfg=CFG):
     clock = FakeClock(0.0)
-    app, _app_end, veh_end, vehicle = _new_app(CFG, clock, signing=False)
+    app, _app_end, veh_end, vehicle = _new_app(cfg, clock, signing=False)
     k = 0
     while app.session.phase is not Phase.FLY:
         step(app, veh_end, vehicle, clock, k)
@@ -167,7 +167,7 @@ def test_the_recorder_row_holds_the_record_in_the_documented_columns():
     assert s["flight_ticks"] == app.recorder.flight.ticks == 11
 
 
-@pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
+@pytest.mark.parametrize("kind", ["ibs", "ibs_cf", "se3", "px4_cascade"])
 def test_each_controller_declares_the_diag_columns_its_step_fills(kind):
     from offboard.controllers import load_controller_params
     from offboard.reference import RefSample
@@ -224,3 +224,32 @@ def test_a_signal_before_the_vehicle_answers_ends_with_its_exit_code():
     app.pump.poll_session()
     assert app.session.done and app.session.exit_code is ExitCode.TERMINATED
     assert app.session.outcome.reason is EndReason.SIGTERM
+
+
+@pytest.mark.parametrize("how", ["nan", "raise"])
+def test_a_controller_fault_sends_hover_and_stops_to_the_safe_state(tmp_path, how):
+    """The tick runner checks each output on the level flown (controllers/protocol.py):
+    a NaN or an exception ends the flight (exit 11) with the level hover output sent."""
+    p = tmp_path / "fault.yaml"
+    p.write_text(f"after_steps: 5\nhow: {how}\n")
+    cfg = replace_nested(CFG, "controller", "tests.plugin_fixtures:FaultAfter")
+    cfg = replace_nested(cfg, "controller_config", str(p))
+    app, veh_end, vehicle, clock, k = fly(0, cfg)
+    recs = []
+    for _ in range(12):
+        recs.append(step(app, veh_end, vehicle, clock, k))
+        k += 1
+    recs = [r for r in recs if r is not None]
+    n_good = next(i for i, r in enumerate(recs) if r.out.fault)
+    good, faulted = recs[:n_good], recs[n_good:]
+    assert len(good) >= 4 and all(r.controlled and not r.out.fault for r in good)
+    hover = VEHICLE.mass_kg * VEHICLE.gravity_m_s2
+    assert faulted and all(r.out.fault and r.out.U == (hover, 0.0, 0.0, 0.0) for r in faulted)
+    assert all(math.isfinite(sum(r.setpoint.controls[:4])) for r in faulted)
+    sess = app.session
+    assert sess.outcome.reason is EndReason.CONTROLLER_FAULT
+    assert sess.exit_code is ExitCode.CONTROLLER_FAULT and sess.phase is not Phase.FLY
+    detail = "non-finite motors output" if how == "nan" else "RuntimeError: deliberate"
+    text = sess.outcome.detail
+    t_fault = faulted[0].plan.t_scenario_s
+    assert detail in text and f"controller fault at t = {t_fault:.3f} s" in text
