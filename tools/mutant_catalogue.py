@@ -1429,7 +1429,7 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_baselines.py",),
     ),
     Mutant(
-        "px4_yaw_feedforward_in_world_axes",
+        "px4_yaw_feedforward_about_body_z",
         "baselines",
         "AttitudeControl: the yaw rate fed forward about body z, not world z",
         (
