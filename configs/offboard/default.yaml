@@ -1,8 +1,8 @@
 # offboard defaults: fly the paper helix against the bundled software vehicle.
 # Every key is documented in offboard/config.py and docs/offboard.md.
-controller: ibs_cf
-controller_config: null            # null: configs/controller/<controller>.yaml
-vehicle_config: configs/vehicle/px4_quad_x.yaml   # nominal vehicle; PX4 motor order (motors level)
+controller: ibs_cf                 # ibs | ibs_cf | se3 | px4_cascade | a plug-in's name | pkg.module:Class
+controller_config: null            # null: configs/controller_airframe/<airframe>_<controller>.yaml if shipped, else the controller's default (configs/controller/<controller>.yaml)
+vehicle_config: configs/vehicle/px4_quad_x.yaml   # nominal vehicle (and the bundled vehicle's physics); PX4 motor order (motors level)
 scenario_config: configs/scenario/paper_helix.yaml
 output: motors                     # motors | thrust_torque | rates | attitude
 vehicle: bundled                   # bundled: start sim_bridge as a child; external: use what talks

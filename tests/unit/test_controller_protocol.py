@@ -130,3 +130,21 @@ def test_each_airframe_gets_its_shipped_gains_and_a_given_file_wins(tmp_path):
     mine = tmp_path / "mine.yaml"
     c = replace_nested(replace_nested(cfg, "controller_config", str(mine)), "controller", "ibs")
     assert controller_config_path(c) == mine
+
+
+def test_the_sweep_flies_controllers_without_a_batched_law_on_the_scalar_path():
+    from offboard.controllers import load_controller_params
+    from quadcore.airframe import VehicleParams
+    from quadcore.config import load_config
+    from quadcore.scenario import load_scenario
+    from tools.batched_loop import batch_plan
+    from tools.closed_loop import RunSetup
+
+    veh = load_config("configs/vehicle/px4_quad_x.yaml", VehicleParams)
+    sc = load_scenario("configs/scenario/paper_helix.yaml")
+    setups = [
+        RunSetup(veh, load_controller_params(f"configs/controller/{k}.yaml"), sc)
+        for k in ["ibs"] * 8 + ["se3"] * 8 + ["px4_cascade"] * 8
+    ]
+    plan = dict((path, idx) for path, idx in batch_plan(setups))
+    assert plan == {"batched": list(range(8)), "scalar": list(range(8, 24))}
