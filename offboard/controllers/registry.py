@@ -28,7 +28,7 @@ from offboard.controllers.protocol import protocol_problem
 from offboard.controllers.px4_cascade import PX4CascadeController
 from offboard.controllers.se3 import SE3Controller
 from quadcore.airframe import VehicleParams
-from quadcore.config import ConfigError, from_mapping, load_config, resolve_path
+from quadcore.config import ConfigError, from_mapping, load_config, load_yaml, resolve_path
 
 ENTRY_POINT_GROUP = "ibs_offboard.controllers"
 BUILTINS: dict[str, type] = {
@@ -156,12 +156,16 @@ def make_controller(vehicle: VehicleParams, params: object, cls: type | None = N
     return (cls or controller_class_for(params))(vehicle, params)
 
 
-def load_controller_params(path: str) -> object:
-    """A controller YAML whose ``kind`` names its controller (the built-ins' files)."""
-    from quadcore.config import load_yaml
-
-    data = load_yaml(resolve_path(path))
+def load_controller_params(path: str | Path) -> object:
+    """A controller YAML whose ``kind`` names its controller (the built-ins' files),
+    loaded with that controller's schema."""
+    path = resolve_path(path)
+    data = load_yaml(path)
     kind = data.get("kind") if isinstance(data, dict) else None
     if not isinstance(kind, str):
         raise ConfigError(f"{path}: missing key 'kind' (the controller the file is for)")
-    return load_config(resolve_path(path), find_controller(kind).Params)
+    try:
+        cls = find_controller(kind)
+    except ControllerError as exc:
+        raise ControllerError(f"{path}: key 'kind': {exc}") from None
+    return load_config(path, cls.Params)
