@@ -44,7 +44,7 @@ from offboard.link.pump import LinkPump
 from offboard.link.session import Session
 from offboard.link.setpoints import SetpointEncoder
 from offboard.link.transport import Transport, UdpTransport
-from offboard.recorder import Recorder
+from offboard.recorder import Recorder, vehicle_measured_latency
 from offboard.runlog import RunLog, read_ticks
 from offboard.tick import NO_STATE, TickRecord, TickRunner
 from offboard.timing.clock import Clock, WallClock
@@ -55,6 +55,7 @@ from quadcore.airframe import Mixer, VehicleParams
 from quadcore.config import ConfigError, load_config, to_dict
 from quadcore.io.realtime import set_timer_slack
 from quadcore.scenario import ScenarioSpec, control_period, load_scenario
+from quadcore.stats import percentile
 from quadcore.wire.scales import WireScales
 
 ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often
@@ -114,10 +115,13 @@ class OffboardApp:
         self.ticks = TickRunner(
             cfg, self.session, self.ctrl, encoder, self.compensator, clock, self.pump.send,
             self._event, controller_period_s=self.period_s,
+            apply_step_s=self._vehicle_apply_step_s(),
             hover=lambda yaw: hover_output(self.vehicle, Mixer(self.vehicle), yaw),
         )  # fmt: skip
         self.recorder = Recorder(self.period_s)
         self.vehicle_proc: VehicleProcess | None = None
+        # the bundled vehicle's (wall time, CPU time) as the FLY phase begins / ends
+        self._fly_vehicle_cpu: list[tuple[float, float] | None] = [None, None]
         self.cpu_pair: CpuPair | None = None
         self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
         self.scheduler: TickScheduler | None = None
@@ -152,6 +156,14 @@ class OffboardApp:
             self.rate_hz, self.scenario, cfg.lockstep, rate_key, str(self.scenario_path)
         )
 
+    def _vehicle_apply_step_s(self) -> float | None:
+        """The bundled vehicle applies a rates / attitude setpoint at its next physics
+        step (its physics rate is the scenario's); None: on arrival, or unknown."""
+        cfg = self.cfg
+        if cfg.vehicle == "bundled" and cfg.output in ("rates", "attitude"):
+            return 1.0 / self.scenario.physics_rate_hz
+        return None
+
     def _build_session(self) -> Session:
         cfg = self.cfg
         spec = cfg.session
@@ -161,10 +173,19 @@ class OffboardApp:
                 heartbeat_timeout_s=max(spec.heartbeat_timeout_s, cfg.bundled.startup_timeout_s),
             )
         return Session(
-            spec, self.codec.mav, self.scenario.reference, self.scenario.duration_s,
-            self.period_s, self.rate_hz, (cfg.link.target_sysid, cfg.link.target_compid),
+            spec,
+            self.codec.mav,
+            self.scenario.reference,
+            self.scenario.duration_s,
+            self.period_s,
+            self.rate_hz,
+            (cfg.link.target_sysid, cfg.link.target_compid),
             lockstep=cfg.lockstep,
-        )  # fmt: skip
+            # the nominal m g / thrust_max is the vehicle's only if it is built from the
+            # same vehicle file, or the level does not use the hover thrust
+            hover_thrust_fallback=cfg.vehicle == "bundled"
+            or cfg.output in ("motors", "thrust_torque"),
+        )
 
     # ------------------------------------------------------------ lifecycle
     def open_logs(self) -> None:
@@ -301,6 +322,7 @@ class OffboardApp:
                         sched.align(ref, self.cfg.scheduler.align_margin_s, wake)
                         aligned_at = wake
                 self.tick(k, deadline, wake)
+                self._note_vehicle_cpu()
                 self._report_session_events()
             self.recorder.maybe_flush(clock.now_s())
 
@@ -356,6 +378,7 @@ class OffboardApp:
             ):
                 now = self.clock.now_s()
                 self.tick(k, now, now)
+                self._note_vehicle_cpu()
                 last_answered_usec = s.time_usec
                 k += 1
                 self._report_session_events()
@@ -402,6 +425,7 @@ class OffboardApp:
 
     def _close(self, code: ExitCode, reason: str) -> dict:
         """Stop the vehicle, write the summary and the figures, close the logs."""
+        self._note_vehicle_cpu(end=True)
         if self.vehicle_proc is not None:
             rc = self.vehicle_proc.stop()
             self._event(f"bundled vehicle stopped (exit code {rc})")
@@ -415,6 +439,7 @@ class OffboardApp:
         summary["wall_s"] = self.clock.now_s() - self._t_start
         summary["flight_wall_s"] = self.recorder.flight_wall_s()
         summary["flight_cpu_offboard_s"] = self.recorder.fly_cpu[1] - self.recorder.fly_cpu[0]
+        summary.update(self._vehicle_flight_cpu())
         ru_self = resource.getrusage(resource.RUSAGE_SELF)
         ru_child = resource.getrusage(resource.RUSAGE_CHILDREN)
         summary["cpu_offboard_s"] = ru_self.ru_utime + ru_self.ru_stime
@@ -426,6 +451,32 @@ class OffboardApp:
             if self.cfg.log.figures and self.run_dir is not None:
                 self._figures()
         return summary
+
+    def _note_vehicle_cpu(self, end: bool = False) -> None:
+        """The bundled vehicle's CPU time after the first FLY tick and after the
+        first tick past the FLY phase (or at the end of the loop, ``end``): its CPU
+        share while flying, measured from outside it (summary.json
+        ``flight_cpu_vehicle_s`` over ``flight_cpu_vehicle_window_s``). One read of
+        /proc/PID/stat at each end of the flight, after the tick's send."""
+        v, fly = self.vehicle_proc, self._fly_vehicle_cpu
+        if v is None or self.recorder.fly_wall[0] is None or fly[1] is not None:
+            return
+        if fly[0] is None:
+            if end:
+                return
+            cpu = v.cpu_s()
+            if cpu is not None:
+                fly[0] = (self.clock.now_s(), cpu)
+        elif end or self.session.phase is not Phase.FLY:
+            cpu = v.cpu_s()
+            if cpu is not None:
+                fly[1] = (self.clock.now_s(), cpu)
+
+    def _vehicle_flight_cpu(self) -> dict:
+        a, b = self._fly_vehicle_cpu
+        if a is None or b is None:
+            return {"flight_cpu_vehicle_s": None, "flight_cpu_vehicle_window_s": None}
+        return {"flight_cpu_vehicle_s": b[1] - a[1], "flight_cpu_vehicle_window_s": b[0] - a[0]}
 
     def _figures(self) -> None:
         try:
@@ -468,6 +519,7 @@ class OffboardApp:
     def summary(self, code: ExitCode, reason: str) -> dict:
         flight = self.recorder.flight.summary()
         sess = self.session
+        timing_flight = self.recorder.timing_flight.statistics(self._flight_overruns)
         out = {
             "exit_code": int(code),
             "exit_name": code.name,
@@ -489,7 +541,8 @@ class OffboardApp:
                 )
             },  # fmt: skip
             "timing": self.recorder.timing.statistics(self.overruns),
-            "timing_flight": self.recorder.timing_flight.statistics(self._flight_overruns),
+            "timing_flight": timing_flight,
+            "e2e_latency": self._e2e_summary(timing_flight),
             "session": dict(sess.stats),
             "compensation_failures": self.compensator.failures,
             "link": self._link_statistics(),
@@ -506,6 +559,47 @@ class OffboardApp:
             "received_messages": p["received_messages"],
             "invalid_states": p["invalid_states"],
         }
+
+    def _e2e_summary(self, flight: dict) -> dict:
+        """offboard's end-to-end latency estimate over the flight next to the
+        vehicle's own measurement of the same setpoints (docs/offboard.md), and the
+        TIMESYNC round trips that bound the estimate's uncertainty."""
+        rtts = self.session.timesync.rtts
+        out = {
+            "estimate_p50_ms": flight["e2e_latency_p50_ms"],
+            "estimate_p99_ms": flight["e2e_latency_p99_ms"],
+            "timesync_rtt_min_ms": min(rtts) * 1e3 if rtts else math.nan,
+            "timesync_rtt_p50_ms": percentile(rtts, 50) * 1e3,
+            "timesync_rtt_p99_ms": percentile(rtts, 99) * 1e3,
+            # the measurement that has the estimate's origin: in real time the
+            # vehicle clock (the state's time), in lockstep the wall clock
+            "measured_clock": "wall" if self.cfg.lockstep else "vehicle",
+            "measured_p50_ms": math.nan,
+            "measured_p99_ms": math.nan,
+            "vehicle": None,
+            "vehicle_unavailable": None,
+        }
+        path = self.run_dir / "vehicle" / "setpoints.csv" if self.run_dir else None
+        if self.cfg.vehicle != "bundled":
+            out["vehicle_unavailable"] = (
+                "external vehicle: MAVLink carries no measurement of when a setpoint took effect"
+            )
+        elif path is None or not path.exists():
+            out["vehicle_unavailable"] = "the bundled vehicle wrote no setpoints.csv"
+        else:
+            ms = self.cfg.output in ("rates", "attitude")  # time_boot_ms stamps
+            try:
+                v = vehicle_measured_latency(
+                    path, self.recorder.flight_stamps_us, 1000 if ms else 1
+                )
+            except (OSError, ValueError, KeyError) as exc:
+                out["vehicle_unavailable"] = f"{path}: {exc}"
+            else:
+                out["vehicle"] = v
+                clock = out["measured_clock"]
+                out["measured_p50_ms"] = v[f"{clock}_p50_ms"]
+                out["measured_p99_ms"] = v[f"{clock}_p99_ms"]
+        return out
 
 
 def format_summary(s: dict) -> str:
@@ -549,7 +643,32 @@ def format_summary(s: dict) -> str:
             t["stale_ticks"],
         )
     )
+    e = s.get("e2e_latency")
+    if e is not None and s["flight_ticks"]:
+        lines.append(_e2e_line(e))
     return "\n".join(lines)
+
+
+def _e2e_line(e: dict) -> str:
+    """The summary line of summary.json ``e2e_latency``: the estimate next to the
+    vehicle's measurement (or why there is none) and the TIMESYNC round trips."""
+    if e["vehicle"] is None:
+        measured = f"vehicle-measured unavailable ({e['vehicle_unavailable']})"
+    else:
+        v = e["vehicle"]
+        lockstep = e["measured_clock"] == "wall"  # the other clock, shown after
+        other, name = ("vehicle", "simulated time") if lockstep else ("wall", "wall clock")
+        measured = (
+            f"vehicle-measured {e['measured_p50_ms']:.3f}/{e['measured_p99_ms']:.3f} ms "
+            f"({e['measured_clock']} clock; {name} {v[other + '_p50_ms']:.3f}/"
+            f"{v[other + '_p99_ms']:.3f} ms; {v['setpoints']} setpoints, "
+            f"{v['unmatched']} unmatched)"
+        )
+    return (
+        f"  e2e latency (flight) p50/p99: estimate {e['estimate_p50_ms']:.3f}/"
+        f"{e['estimate_p99_ms']:.3f} ms, {measured}; TIMESYNC rtt min/p50 "
+        f"{e['timesync_rtt_min_ms']:.3f}/{e['timesync_rtt_p50_ms']:.3f} ms"
+    )
 
 
 def new_run_dir(cfg: OffboardConfig, unix_time: float) -> Path:

@@ -2,19 +2,25 @@
 ticks.csv row through :class:`offboard.runlog.RunLog`) and keeps the statistics the
 summary reports: timing over every streamed tick and over the flight, and the
 flight's tracking error and control effort. Memory stays bounded over any flight
-(running sums; :class:`~offboard.timing.latency.TimingStats` windows).
+(running sums; :class:`~offboard.timing.latency.TimingStats` windows). It also reads
+the bundled vehicle's own measurement of the same setpoints' end-to-end latency
+(:func:`vehicle_measured_latency`, from the vehicle's setpoints.csv).
 """
 
 from __future__ import annotations
 
+import csv
 import math
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterable
+from pathlib import Path
 
 from offboard.link.phases import Phase
 from offboard.runlog import RunLog, diag_values
 from offboard.tick import TickRecord
-from offboard.timing.latency import TimingStats
+from offboard.timing.latency import TIMING_WINDOW, TimingStats
+from quadcore.stats import percentile
 
 FLUSH_EVERY_S = 0.5  # logs are flushed at least this often (at most this much lost on SIGKILL)
 NAN = math.nan
@@ -104,6 +110,39 @@ def tick_row(r: TickRecord, period_s: float, diag_cols: list[str]) -> tuple:
     )  # fmt: skip
 
 
+def vehicle_measured_latency(
+    setpoints_csv: Path, stamps_us: Iterable[int], resolution_us: int = 1
+) -> dict:
+    """The bundled vehicle's own measurement of the end-to-end latency of the
+    setpoints answering the states stamped ``stamps_us`` (the flight ticks), read
+    from its ``setpoints.csv`` (docs/sim_bridge.md): state sample -> setpoint in
+    effect, on the wall clock and on the vehicle clock (simulated time in
+    lockstep), p50/p99 [ms], over those that took effect in OFFBOARD.
+    ``resolution_us``: 1000 when the setpoints carry time_boot_ms."""
+    want = {u - u % resolution_us for u in stamps_us}
+    wall: list[float] = []
+    veh: list[float] = []
+    unmatched = 0
+    with open(setpoints_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            if row["in_offboard"] != "1" or round(float(row["stamp_s"]) * 1e6) not in want:
+                continue
+            w, v = float(row["e2e_wall_ms"]), float(row["e2e_vehicle_ms"])
+            if math.isnan(w):
+                unmatched += 1
+                continue
+            wall.append(w)
+            veh.append(v)
+    return {
+        "setpoints": len(wall),
+        "unmatched": unmatched,
+        "wall_p50_ms": percentile(wall, 50),
+        "wall_p99_ms": percentile(wall, 99),
+        "vehicle_p50_ms": percentile(veh, 50),
+        "vehicle_p99_ms": percentile(veh, 99),
+    }
+
+
 class Recorder:
     """``log`` is None until :meth:`open` (no run folder: statistics only)."""
 
@@ -115,6 +154,9 @@ class Recorder:
         self.flight = FlightStats(period_s)
         self.fly_wall: list[float | None] = [None, None]  # first / last flight tick sent
         self.fly_cpu = [0.0, 0.0]  # process CPU time at the first / last flight tick
+        # the state times the recent flight ticks answered (the timing window's): the
+        # vehicle's measurement of the same setpoints (vehicle_measured_latency)
+        self.flight_stamps_us: deque[int] = deque(maxlen=TIMING_WINDOW)
         self.log: RunLog | None = None
         self._last_flush_s = -math.inf
 
@@ -145,6 +187,7 @@ class Recorder:
         self.fly_cpu[1] = cpu
         err = math.dist(r.sample.state.pos_enu, r.plan.reference.pos_enu)
         self.flight.add(r.plan.t_scenario_s, err, r.out.U)
+        self.flight_stamps_us.append(r.sample.time_usec)
 
     def flight_wall_s(self) -> float:
         """Wall time between the first and the last FLY tick."""

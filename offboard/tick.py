@@ -26,7 +26,11 @@ from offboard.link.session import Session, TickPlan
 from offboard.link.setpoints import SetpointEncoder
 from offboard.link.telemetry import StateSample
 from offboard.timing.clock import Clock
-from offboard.timing.latency import LatencyCompensator
+from offboard.timing.latency import (
+    LatencyCompensator,
+    e2e_estimate_s,
+    e2e_lockstep_estimate_s,
+)
 
 IN_FLIGHT_KEPT = 256  # commands remembered for the compensation's replay
 NO_STATE = object()  # TickRunner.run: no state yet (nothing sent)
@@ -43,7 +47,7 @@ class TickRecord(NamedTuple):
     wake_s: float
     lateness_s: float  # wake-up minus deadline
     state_age_s: float  # wake-up minus the state's sample time (TIMESYNC-mapped)
-    e2e_s: float  # estimated state sample -> setpoint at the vehicle
+    e2e_s: float  # estimated state sample -> setpoint in effect at the vehicle (latency.py)
     compute_s: float  # plan, controller, encode and send
     sent_s: float
     stale: bool
@@ -62,11 +66,15 @@ class TickRunner:
         send: Callable[[object], None],
         event: Callable[[str], None],
         controller_period_s: float,
+        apply_step_s: float | None = None,
         hover: Callable[[float], ControlOutput] | None = None,
     ) -> None:
         """``controller_period_s``: the control period, the dt the controller integrates
-        with (its prepare() was called with it). ``hover(yaw)``: the output sent after
-        a controller fault (None: the last good output)."""
+        with (its prepare() was called with it). ``apply_step_s``: the vehicle applies
+        a setpoint at its next physics step of this length (the bundled vehicle at the
+        rates / attitude levels; None: on arrival, or unknown), for the e2e estimate.
+        ``hover(yaw)``: the output sent after a controller fault (None: the last good
+        output)."""
         self.cfg, self.session, self.ctrl = cfg, session, ctrl
         self.encoder, self.compensator = encoder, compensator
         self.clock, self.send, self.event = clock, send, event
@@ -74,6 +82,7 @@ class TickRunner:
         self.hover = hover
         self.faulted = False  # the controller raised or returned a bad output
         self.lockstep = cfg.lockstep
+        self.apply_step_s = apply_step_s
         self.last_out: ControlOutput | None = None
         self.last_fresh_tick_s: float | None = None
         # (time the command starts to act, U) of the recent commands, control timeline
@@ -114,7 +123,10 @@ class TickRunner:
         self.send(msg)
         t_sent = self.clock.now_s()
         rtt = sess.timesync.rtt_s or 0.0
-        e2e = age + (t_sent - wake_s) + rtt / 2.0
+        if self.lockstep:
+            e2e = e2e_lockstep_estimate_s(latest_rx_s, t_sent, rtt)
+        else:
+            e2e = e2e_estimate_s(age, wake_s, t_sent, rtt, self.apply_step_s)
         return TickRecord(k, plan, sample, out, msg, wake_s, wake_s - deadline_s, age, e2e,
                           t_sent - t_start, t_sent, stale, controlled)  # fmt: skip
 

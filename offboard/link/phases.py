@@ -114,6 +114,7 @@ class EndReason(enum.Enum):
     INTERNAL_ERROR = "internal_error"
     OUTPUT_LEVEL_UNSUPPORTED = "output_level_unsupported"  # the autopilot has no such input
     GUID_OPTIONS_NOT_SET = "guid_options_not_set"  # ArduCopter: thrust not as thrust
+    HOVER_THRUST_UNKNOWN = "hover_thrust_unknown"  # no hover thrust and no fallback
     CONTROLLER_FAULT = "controller_fault"  # the controller raised or returned NaN
 
 
@@ -140,6 +141,7 @@ EXIT_CODES: dict[EndReason, ExitCode] = {
     R.INTERNAL_ERROR: ExitCode.INTERNAL_ERROR,
     R.OUTPUT_LEVEL_UNSUPPORTED: ExitCode.USAGE,
     R.GUID_OPTIONS_NOT_SET: ExitCode.COMMAND_FAILED,
+    R.HOVER_THRUST_UNKNOWN: ExitCode.COMMAND_FAILED,
     R.CONTROLLER_FAULT: ExitCode.CONTROLLER_FAULT,
 }
 # the vehicle took over (it left OFFBOARD, disarmed, went silent): offboard stops at

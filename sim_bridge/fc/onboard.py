@@ -102,7 +102,7 @@ class OnboardControl:
         self.yaw_ff = 0.0
         self.rate_sp: Vec3 = (0.0, 0.0, 0.0)
         self.torque_frd: Vec3 = (0.0, 0.0, 0.0)
-        self.saturated = False
+        self.saturated = False  # the mixer could not give the last request exactly
         self.w_cmd: tuple[float, ...] = self.w_idle
         self._motors: tuple[MotorsSetpoint | None, tuple[float, ...]] = (None, self.w_idle)
         self._source: str | None = None
@@ -147,6 +147,7 @@ class OnboardControl:
     # the rotor speeds, the others set the loops' setpoints and return None
     def _sp_motors(self, _k, _state, _cmd, setpoint: MotorsSetpoint, _landed) -> tuple[float, ...]:
         self._chain("motors")
+        self.saturated = False  # no mixer at this level
         if self._motors[0] is not setpoint:  # the same setpoint: the same speeds
             self._motors = (setpoint, motor_speed_from_u(setpoint.u_norm, self.scales))
         self.w_cmd = self._motors[1]
