@@ -5,7 +5,7 @@
     python -m tools.compare_controllers --controllers ibs_cf,se3 --vehicle configs/vehicle/x500.yaml
 
 In process, each controller flies tools/closed_loop.py through the controller protocol
-and is scored with tools/paper_study.metrics (the study's figures of merit). With
+and is scored with tools/study_metrics.metrics (the study's figures of merit). With
 ``--mavlink`` each also flies ``offboard --lockstep --start hover --start-mode offboard``
 against the bundled vehicle, and its summary.json gives the MAVLink columns. Writes
 compare.md and compare.json (with the date and the command) under --out.
@@ -30,7 +30,7 @@ from quadcore.airframe import VehicleParams
 from quadcore.config import load_config, resolve_path
 from quadcore.scenario import load_scenario
 from tools.closed_loop import run_closed_loop
-from tools.paper_study import metrics
+from tools.study_metrics import metrics
 
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_CONTROLLERS = ("ibs", "ibs_cf", "se3", "px4_cascade")
@@ -76,6 +76,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _f(v: float | None, fmt: str = ".4f") -> str:
+    """A number for the table; n/a where the study metrics give none (a diverged run,
+    a run shorter than the start-up window)."""
+    return "n/a" if v is None else format(v, fmt)
+
+
 def table(rows: dict[str, dict], mav: dict[str, dict] | None) -> str:
     head = ("| controller | RMSE 3D [m] | max error [m] | max error after 2 s [m] | U1 rms [N] "
             "| effort int(U2^2+U3^2) [N^2 m^2 s] | peak abs U2 / U3 [N m] |")  # fmt: skip
@@ -86,9 +92,10 @@ def table(rows: dict[str, dict], mav: dict[str, dict] | None) -> str:
     lines = [head, sep]
     for name, m in rows.items():
         line = (
-            f"| {name} | {m['rmse_3d_m']:.4f} | {m['max_err_m']:.4f} | "
-            f"{m['max_err_after_startup_m']:.4f} | {m['U1_rms_N']:.2f} | "
-            f"{m['effort_U2U3_N2m2s']:.3f} | {m['peak_U2_Nm']:.3f} / {m['peak_U3_Nm']:.3f} |"
+            f"| {name} | {_f(m['rmse_3d_m'])} | {_f(m['max_err_m'])} | "
+            f"{_f(m['max_err_after_startup_m'])} | {_f(m['U1_rms_N'], '.2f')} | "
+            f"{_f(m['effort_cmd_U2U3_N2m2s'], '.3f')} | {_f(m['peak_U2_Nm'], '.3f')} / "
+            f"{_f(m['peak_U3_Nm'], '.3f')} |"
         )
         if mav is not None:
             s = mav[name]

@@ -227,3 +227,24 @@ def test_every_airframe_flies_every_controller_in_process():
     for name in BUILTINS:
         errs = [worst[(af, name)] for af in AIRFRAMES]
         assert max(errs) < 1.5 * min(errs), (name, errs)
+
+
+def test_the_comparison_tool_scores_each_controller_with_the_study_metrics(tmp_path):
+    import json
+
+    import yaml
+
+    from tools.compare_controllers import main
+
+    sc = yaml.safe_load(open("configs/scenario/paper_helix.yaml"))
+    sc["duration_s"] = 1.0
+    (tmp_path / "sc.yaml").write_text(yaml.safe_dump(sc))
+    args = ["--controllers", "ibs_cf,se3", "--scenario", str(tmp_path / "sc.yaml")]
+    assert main([*args, "--out", str(tmp_path / "out")]) == 0
+    data = json.loads((tmp_path / "out" / "compare.json").read_text())
+    md = (tmp_path / "out" / "compare.md").read_text()
+    for name in ("ibs_cf", "se3"):
+        m = data["in_process"][name]
+        assert m["stable"] and 0.0 < m["rmse_3d_m"] < 0.3 and m["U1_rms_N"] > 20.0
+        assert f"| {name} | {m['rmse_3d_m']:.4f} |" in md
+    assert data["mavlink"] is None and "--controllers ibs_cf,se3" in data["command"]
