@@ -5,7 +5,9 @@ message object into bytes (sequence numbers, CRC, MAVLink 2 framing, and the
 signature when signing is on) and :meth:`MavCodec.decode` turns received
 bytes into message objects (:class:`quadcore.wire.datagram.DatagramDecoder`,
 the pipeline the vehicle uses too). Messages are built with :attr:`MavCodec.mav`
-(``codec.mav.heartbeat_encode(...)``), never hand-packed.
+(``codec.mav.heartbeat_encode(...)``), never hand-packed; the few hot messages
+(the state, the setpoints) are framed by :mod:`quadcore.wire.fastpath`, which
+produces pymavlink's very bytes (property-tested) in a third of the time.
 
 With a signing key (:mod:`quadcore.wire.signing`) every frame sent is signed
 and every frame received must carry a good signature on an increasing stream
@@ -25,6 +27,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from quadcore.wire.datagram import DatagramDecoder
+from quadcore.wire.fastpath import FastEncoder
 from quadcore.wire.signing import MSG_ID_RADIO_STATUS, SigningVerifier
 
 mavlink = mavlink2  # constants and message classes (MAV_CMD_*, MAVLink_*_message)
@@ -50,6 +53,7 @@ class MavCodec:
         rx = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)  # keyless
         self.decoder = DatagramDecoder(mavlink2, rx, self.verifier)
         self.encoded = 0
+        self._fast = FastEncoder(mavlink2)  # the hot messages, byte-equal to pymavlink's
 
     @property
     def decoded(self) -> int:
@@ -58,7 +62,7 @@ class MavCodec:
 
     def encode(self, msg: mavlink2.MAVLink_message) -> bytes:
         self.encoded += 1
-        frame = msg.pack(self.mav)
+        frame = self._fast.pack(msg, self.mav) or msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256  # as MAVLink.send does
         return frame
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from quadcore.wire.fastpath import FastDecoder
 from quadcore.wire.signing import ACCEPTED as _ACCEPTED
 
 MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
@@ -83,8 +84,11 @@ class DatagramDecoder:
 
     1. A datagram that tiles exactly into whole frames (:func:`split_frames`) goes to
        pymavlink's ``decode`` frame by frame (about 7 us cheaper per message than the
-       byte-wise ``parse_buffer``); anything else goes to ``parse_buffer``, whose
-       resynchronisation is the reference behaviour for bad input.
+       byte-wise ``parse_buffer``), or for an unsigned frame of one of the few hot
+       messages to :class:`quadcore.wire.fastpath.FastDecoder` (the same message
+       object, proven equal to pymavlink's by property tests, in a third of the time);
+       anything else goes to ``parse_buffer``, whose resynchronisation is the reference
+       behaviour for bad input.
     2. A MAVLink 2 frame of a known id that the caller's ``drop(msgid, sysid, compid)``
        rule would ignore, or any such frame when signing is on, is judged from its
        header *before* pymavlink parses it: CRC (with the id's CRC extra), then the
@@ -110,6 +114,7 @@ class DatagramDecoder:
         self.stats = DecodeStats()
         self.dropped: list[tuple[bytes, int, int, int]] = []  # (frame, msgid, sysid, compid)
         self._crc_extra = [bytes([i]) for i in range(256)]
+        self.fast = FastDecoder(dialect)
 
     def decode(self, data: bytes, drop: Callable[[int, int, int], bool] | None = None) -> list:
         """The accepted messages of one datagram (see the class docstring)."""
@@ -135,6 +140,10 @@ class DatagramDecoder:
             if verdict is not True:
                 return
             judged = self.verifier is not None
+        m = self.fast.decode(frame)
+        if m is not None:
+            self._accept(m, judged, out)
+            return
         try:
             m = self.mav.decode(bytearray(frame))
         except Exception:  # MAVError: bad CRC, length or payload (never trusted)

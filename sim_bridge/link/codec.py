@@ -23,6 +23,7 @@ from dataclasses import dataclass  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from quadcore.wire.datagram import DatagramDecoder  # noqa: E402
+from quadcore.wire.fastpath import FastEncoder  # noqa: E402
 from quadcore.wire.signing import MSG_ID_HEARTBEAT, MSG_ID_RADIO_STATUS, SigningVerifier  # noqa: E402
 
 SYSID, COMPID = 1, 1
@@ -77,6 +78,7 @@ class Codec:
         self.tx_messages = 0
         self.tx_encode_errors = 0
         self._tx_seq: dict[object, int] = {}  # link -> sequence number of its next frame
+        self._fast = FastEncoder(mavlink)  # the hot messages, byte-equal to pymavlink's
 
     @property
     def stats(self) -> CodecStats:
@@ -108,13 +110,15 @@ class Codec:
         """One MAVLink 2 frame of ``msg`` for ``link`` (any hashable naming the peer
         link, e.g. its address; None: one default link). The link's sequence number is
         written into the frame and then advanced modulo 256: pymavlink's ``pack()``
-        uses ``mav.seq`` but never advances it (only ``MAVLink.send`` does). None
+        uses ``mav.seq`` but never advances it (only ``MAVLink.send`` does). The hot
+        messages of a lockstep period are packed by :class:`quadcore.wire.fastpath.FastEncoder`
+        (the same bytes, a third of the time; anything it does not take, pymavlink). None
         (counted, no sequence number used) if the message cannot be packed, so that
         one bad field never stops the vehicle."""
         seq = self._tx_seq.get(link, 0)
         self.mav.seq = seq
         try:
-            frame = msg.pack(self.mav)
+            frame = self._fast.pack(msg, self.mav) or msg.pack(self.mav)
         except Exception:  # struct.error / OverflowError on an out-of-range field
             self.tx_encode_errors += 1
             return None
