@@ -48,6 +48,7 @@ from offboard.runlog import RunLog, read_ticks
 from offboard.tick import NO_STATE, TickRecord, TickRunner
 from offboard.timing.clock import Clock, WallClock
 from offboard.timing.latency import LatencyCompensator
+from offboard.timing.phase_lock import PhaseLock
 from offboard.timing.scheduler import TickScheduler
 from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, vehicle_command
 from quadcore.airframe import Mixer, VehicleParams
@@ -56,7 +57,6 @@ from quadcore.io.realtime import set_timer_slack
 from quadcore.scenario import ScenarioSpec, control_period, load_scenario
 from quadcore.wire.scales import WireScales
 
-ALIGN_EVERY_S = 1.0  # real time: re-phase the tick grid to the state arrivals this often
 GOLDEN = 0.6180339887  # the mid-wait poll's phase sequence (fractions of a period)
 
 
@@ -119,11 +119,21 @@ class OffboardApp:
         self.cpu_pair: CpuPair | None = None
         self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
         self.scheduler: TickScheduler | None = None
+        sc = cfg.scheduler
+        self.phase_lock: PhaseLock | None = None  # real time, align_to_state
+        if sc.align_to_state and not cfg.lockstep:
+            self.phase_lock = PhaseLock(
+                self.period_s, sc.align_margin_s, sc.phase_slew_max_s_per_s,
+                sc.phase_min_gap_fraction,
+            )  # fmt: skip
+        self._reported_lock_changes = 0
         self.overruns = 0
         self._flight_overruns = 0
         self._signal: int | None = None
         self._reported_events = 0
         self._t_start = 0.0
+        self.spin_total_s = 0.0  # real time: time spent polling before deadlines
+        self._loop_wall_cpu = (0.0, 0.0)  # real time: the loop's wall and CPU seconds
 
     def _load_configs(self) -> None:
         cfg = self.cfg
@@ -245,7 +255,8 @@ class OffboardApp:
             self.recorder.no_state()
             return None
         if rec is not None:
-            self.recorder.record(rec)
+            lock = self.phase_lock
+            self.recorder.record(rec, (lock.phase_error_s, lock.slew_s) if lock else None)
         return rec
 
     # ------------------------------------------------------------ loops
@@ -257,15 +268,16 @@ class OffboardApp:
         gc.collect()
         gc.freeze()
         gc.disable()
+        wall0, cpu0 = self.clock.now_s(), time.process_time()
         try:
             self._realtime_loop(sched)
         finally:
+            self._loop_wall_cpu = (self.clock.now_s() - wall0, time.process_time() - cpu0)
             gc.enable()
             gc.unfreeze()
 
     def _realtime_loop(self, sched: TickScheduler) -> None:
         sess, clock = self.session, self.clock
-        aligned_at = -math.inf
         poll_phase = 0.5
         while not sess.done:
             before = sched.overruns
@@ -285,41 +297,50 @@ class OffboardApp:
             if sess.done:
                 break
             if sess.streaming:
-                if self.cfg.scheduler.align_to_state and wake - aligned_at > ALIGN_EVERY_S:
-                    ref = self._arrival_phase_ref()
-                    if ref is not None:
-                        sched.align(ref, self.cfg.scheduler.align_margin_s, wake)
-                        aligned_at = wake
-                self.tick(k, deadline, wake)
-                self._report_session_events()
+                self.realtime_tick(sched, k, deadline, wake)
             self.recorder.maybe_flush(clock.now_s())
 
+    def realtime_tick(self, sched: TickScheduler, k: int, deadline: float, wake: float) -> None:
+        """A streaming real-time tick: run it, then phase-lock the grid to the state
+        arrivals (``scheduler.align_to_state``; offboard/timing/phase_lock.py): the
+        next deadlines move by the lock's bounded slew."""
+        self.tick(k, deadline, wake)
+        self._report_session_events()
+        lock = self.phase_lock
+        if lock is not None:
+            sched.shift(lock.update(self.pump.arrivals, sched.deadline_s(k + 1), wake))
+            while self._reported_lock_changes < len(lock.changes):
+                self._event(lock.changes[self._reported_lock_changes])
+                self._reported_lock_changes += 1
+
     def _wait_for(self, deadline: float, mid_poll: float | None) -> None:
-        """Until ``deadline``, decode what arrives; poll the session once at ``mid_poll``."""
+        """Until ``deadline``, decode what arrives; poll the session once at ``mid_poll``.
+        The last ``scheduler.spin_s`` before the deadline polls the socket without
+        sleeping (a sleep's wake-up is tens of us late, its tail hundreds): the time
+        spent so is summed in :attr:`spin_total_s` (its CPU cost)."""
         clock = self.clock
+        spin_from = deadline - self.cfg.scheduler.spin_s
+        spun_since: float | None = None
         while True:
             now = clock.now_s()
             left = deadline - now
             if left <= 0.0:
+                if spun_since is not None:
+                    self.spin_total_s += now - spun_since
                 return
             if mid_poll is not None and now >= mid_poll:
                 self.pump.poll_session()
                 mid_poll = None
                 continue
-            wait = left if mid_poll is None else min(left, mid_poll - now)
+            if now >= spin_from:  # the last stretch: poll, never sleep
+                if spun_since is None:
+                    spun_since = now
+                if self.transport.wait_readable(0.0):
+                    self.pump.receive()
+                continue
+            wait = spin_from - now if mid_poll is None else min(spin_from, mid_poll) - now
             if self.transport.wait_readable(wait):
                 self.pump.receive()
-
-    def _arrival_phase_ref(self) -> float | None:
-        """A local instant in phase with the recent state arrivals (median phase)."""
-        arr = self.pump.arrivals
-        if len(arr) < 5:
-            return None
-        T = self.period_s
-        base = arr[-1][0]
-        # phase of each arrival relative to the newest, wrapped to [-T/2, T/2)
-        d = sorted(((a - base + T / 2.0) % T) - T / 2.0 for a, _ in arr)
-        return base + d[len(d) // 2]
 
     def run_lockstep(self) -> None:
         sess, pump = self.session, self.pump
@@ -404,7 +425,7 @@ class OffboardApp:
                        "summary_error": traceback.format_exc()}  # fmt: skip
         summary["wall_s"] = self.clock.now_s() - self._t_start
         summary["flight_wall_s"] = self.recorder.flight_wall_s()
-        summary["flight_cpu_offboard_s"] = self.recorder.fly_cpu[1] - self.recorder.fly_cpu[0]
+        summary["flight_cpu_offboard_s"] = self.recorder.flight_cpu_s()
         ru_self = resource.getrusage(resource.RUSAGE_SELF)
         ru_child = resource.getrusage(resource.RUSAGE_CHILDREN)
         summary["cpu_offboard_s"] = ru_self.ru_utime + ru_self.ru_stime
@@ -483,9 +504,22 @@ class OffboardApp:
             "session": dict(sess.stats),
             "compensation_failures": self.compensator.failures,
             "link": self._link_statistics(),
+            "realtime_cpu": self._realtime_cpu(),
         }
         out.update({k: v for k, v in flight.items() if k.startswith("effort_")})
         return out
+
+    def _realtime_cpu(self) -> dict | None:
+        """Real time: offboard's CPU share over its loop, and the part of it spent
+        polling before deadlines (``scheduler.spin_s``), as shares of one core."""
+        wall, cpu = self._loop_wall_cpu
+        if self.cfg.lockstep or wall <= 0.0:
+            return None
+        return {
+            "spin_s": self.cfg.scheduler.spin_s,
+            "cpu_share_of_core": cpu / wall,
+            "spin_share_of_core": self.spin_total_s / wall,
+        }
 
     def _link_statistics(self) -> dict:
         p = self.pump.statistics()
@@ -493,6 +527,7 @@ class OffboardApp:
             "codec": p["codec"],
             "transport": p["transport"],
             "scheduler": self.scheduler.statistics() if self.scheduler else None,
+            "phase_lock": self.phase_lock.statistics() if self.phase_lock else None,
             "received_messages": p["received_messages"],
             "invalid_states": p["invalid_states"],
         }
@@ -539,6 +574,14 @@ def format_summary(s: dict) -> str:
             t["stale_ticks"],
         )
     )
+    rt = s.get("realtime_cpu")
+    if rt:
+        lines.append(
+            "  cpu: {:.1f} % of a core, of which {:.1f} % polling the last {:.0f} us before "
+            "each deadline".format(
+                100 * rt["cpu_share_of_core"], 100 * rt["spin_share_of_core"], rt["spin_s"] * 1e6
+            )
+        )
     return "\n".join(lines)
 
 

@@ -123,9 +123,14 @@ class SessionSpec:
 class SchedulerSpec:
     rate_hz: float | None = spec(min=1.0, max=2000.0, doc="null: scenario control_rate_hz")
     stale_state_s: float = spec(min=0.0, min_exclusive=True, doc="older state is stale")
-    align_to_state: bool = spec(doc="real time: put deadlines just after the state arrivals")
-    align_margin_s: float = spec(min=0.0, max=0.1)
+    align_to_state: bool = spec(doc="real time: phase-lock the ticks to the state arrivals")
+    align_margin_s: float = spec(min=0.0, max=0.1, doc="phase lock: least margin after a state")
+    phase_slew_max_s_per_s: float = spec(min=0.0, max=0.1, doc="phase lock: grid slew bound")
+    phase_min_gap_fraction: float = spec(min=0.5, max=1.0, doc="phase lock: ticks never closer "
+                                         "than this x the period")  # fmt: skip
     timer_slack_ns: int = spec(min=1, max=1000000, doc="prctl(PR_SET_TIMERSLACK) value")
+    spin_s: float = spec(min=0.0, max=0.002, doc="real time: poll (no sleep) this last bit "
+                         "before each deadline")  # fmt: skip
 
 
 @dataclass(frozen=True)

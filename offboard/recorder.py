@@ -84,8 +84,12 @@ def setpoint_columns(msg) -> tuple[float, ...]:  # noqa: ANN001 (a pymavlink mes
 _NO_OUTPUT = ((NAN,) * 4, (NAN,) * 3, (NAN,) * 3, (NAN,) * 4, 0, 0, {})
 
 
-def tick_row(r: TickRecord, period_s: float, diag_cols: list[str]) -> tuple:
-    """One ticks.csv row (offboard/runlog.py names the columns)."""
+def tick_row(
+    r: TickRecord, period_s: float, diag_cols: list[str], phase: tuple[float, float] | None = None
+) -> tuple:
+    """One ticks.csv row (offboard/runlog.py names the columns); ``phase``: the phase
+    lock's (phase error, slew) [s] of the tick (nan without a phase lock)."""
+    err_s, slew_s = (NAN, NAN) if phase is None else phase
     s, ref, out = r.sample.state, r.plan.reference, r.out
     if out is None:
         U, x1d, rc, w, sat, fault, diag = _NO_OUTPUT
@@ -100,7 +104,7 @@ def tick_row(r: TickRecord, period_s: float, diag_cols: list[str]) -> tuple:
         *s.pos_enu, *s.vel_enu, *s.euler_rad, *s.omega_flu, s.rotor_speed_sum_rad_s,
         *ref.pos_enu, *ref.vel_enu, ref.yaw_rad,
         *U, *x1d, *rc, *w, sat, fault, *setpoint_columns(r.setpoint),
-        *diag_values(diag, diag_cols),
+        err_s * 1e6, slew_s * 1e6, *diag_values(diag, diag_cols),
     )  # fmt: skip
 
 
@@ -114,7 +118,9 @@ class Recorder:
         self.timing_flight = TimingStats(period_s)  # the FLY phase only
         self.flight = FlightStats(period_s)
         self.fly_wall: list[float | None] = [None, None]  # first / last flight tick sent
-        self.fly_cpu = [0.0, 0.0]  # process CPU time at the first / last flight tick
+        # process CPU time at the first flight tick and at the first tick after the
+        # flight (a system call, ~8 us on a VM: not read on every tick)
+        self.fly_cpu: list[float | None] = [None, None]
         self.log: RunLog | None = None
         self._last_flush_s = -math.inf
 
@@ -125,26 +131,34 @@ class Recorder:
         """A tick before any state arrived (nothing sent)."""
         self.timing.no_state += 1
 
-    def record(self, r: TickRecord) -> None:
+    def record(self, r: TickRecord, phase: tuple[float, float] | None = None) -> None:
+        """``phase``: the phase lock's (phase error, slew) in seconds, None without it."""
         fly = r.plan.phase is Phase.FLY
+        if not fly and self.fly_cpu[0] is not None and self.fly_cpu[1] is None:
+            self.fly_cpu[1] = self.process_time()  # the flight has ended
         for st in (self.timing, self.timing_flight) if fly else (self.timing,):
             st.add(r.wake_s, r.lateness_s, r.state_age_s, r.e2e_s, r.compute_s)
             st.stale += r.stale
         if fly and r.plan.t_scenario_s is not None and r.out is not None:
             self._flight_tick(r)
         if self.log:  # after the send: off the control path
-            self.log.row(tick_row(r, self.period_s, self.log.diag_cols))
+            self.log.row(tick_row(r, self.period_s, self.log.diag_cols, phase))
             self.log.drain()
 
     def _flight_tick(self, r: TickRecord) -> None:
-        cpu = self.process_time()
         if self.fly_wall[0] is None:
             self.fly_wall[0] = r.sent_s
-            self.fly_cpu[0] = cpu
+            self.fly_cpu[0] = self.process_time()
         self.fly_wall[1] = r.sent_s
-        self.fly_cpu[1] = cpu
         err = math.dist(r.sample.state.pos_enu, r.plan.reference.pos_enu)
         self.flight.add(r.plan.t_scenario_s, err, r.out.U)
+
+    def flight_cpu_s(self) -> float:
+        """This process's CPU time over the flight (until now if it has not ended)."""
+        start, end = self.fly_cpu
+        if start is None:
+            return 0.0
+        return (self.process_time() if end is None else end) - start
 
     def flight_wall_s(self) -> float:
         """Wall time between the first and the last FLY tick."""

@@ -44,7 +44,7 @@ BASE_COLUMNS = (
     "r_rad_s Omega_T_rad_s ref_x_m ref_y_m ref_z_m ref_vx_m_s ref_vy_m_s ref_vz_m_s ref_yaw_rad "
     "U1_N U2_N_m U3_N_m U4_N_m phi_d_rad theta_d_rad psi_d_rad rate_cmd_p_rad_s rate_cmd_q_rad_s "
     "rate_cmd_r_rad_s w1_rad_s w2_rad_s w3_rad_s w4_rad_s rotor_saturated fault sp0 sp1 sp2 sp3 "
-    "sp_thrust"
+    "sp_thrust phase_error_us slew_us"
 ).split()
 
 

@@ -338,8 +338,8 @@ CATALOGUE: tuple[Mutant, ...] = (
         (
             E(
                 "offboard/controllers/filters.py",
-                "Phi = expm(np.array([[0.0, 1.0], [-F1, -F2]]) * dt)",
-                "Phi = np.eye(2) + np.array([[0.0, 1.0], [-F1, -F2]]) * dt",
+                "return (g * diag, g * h, -F1 * g * h, g * (diag - F2 * h))",
+                "return (1.0, dt, -F1 * dt, 1.0 - F2 * dt)",
             ),
         ),
         ("tests/unit/test_laws_ibs_cf.py", "tests/unit/test_controllers.py"),

@@ -55,9 +55,12 @@ session:
 scheduler:
   rate_hz: null                    # null: the scenario's control_rate_hz
   stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
-  align_to_state: true             # deadlines 'align_margin_s' after the state arrivals
-  align_margin_s: 0.0001
+  align_to_state: true             # real time: phase-lock the tick grid to the state arrivals
+  align_margin_s: 0.0001           # least margin after the expected arrival (+ measured jitter)
+  phase_slew_max_s_per_s: 0.002    # the grid moves at most 2 ms per second (8 us per 250 Hz tick)
+  phase_min_gap_fraction: 0.95     # never two ticks closer than 0.95 of a period
   timer_slack_ns: 1                # PERFORMANCE_NOTES: 50 us default slack -> ~13 us lateness
+  spin_s: 0.0002                   # sleep to 0.2 ms before a deadline, then poll: lateness tail
 compensation:
   enabled: false
   latency_s: null                  # null: half the best TIMESYNC rtt; lockstep: bundled.latency_s

@@ -9,14 +9,18 @@ error at any rate):
 - the linear tracking differentiator of eqs 42-43, per axis, in error
   coordinates e = alpha1 - x1d (x1d held): [e, alpha2]' = [[0, 1], [-F1, -F2]] [e, alpha2],
   so [e, alpha2]+ = expm(M dt) [e, alpha2] and alpha1+ = x1d + e+.
+
+expm of that 2x2 matrix is written in closed form (Cayley-Hamilton / Putzer:
+expm(M t) = e^(s t) [(c - s h) I + h M] with s = trace / 2 = -F2 / 2, d = s^2 - F1,
+c = cosh, cos or 1 and h = sinh(q t) / q, sin(q t) / q or t for d > 0, < 0, = 0,
+q = sqrt(|d|)): no numpy or scipy in the controller (scipy's import alone took
+about a third of offboard's start-up), and equal to scipy's expm to about 1e-15
+(tests/unit/test_controllers.py).
 """
 
 from __future__ import annotations
 
 import math
-
-import numpy as np
-from scipy.linalg import expm
 
 
 def lag_factor(k: float, dt: float) -> float:
@@ -30,6 +34,18 @@ def lag_input_gain(k: float, dt: float) -> float:
 
 
 def td_transition(F1: float, F2: float, dt: float) -> tuple[float, float, float, float]:
-    """expm([[0, 1], [-F1, -F2]] dt) as (a11, a12, a21, a22)."""
-    Phi = expm(np.array([[0.0, 1.0], [-F1, -F2]]) * dt)
-    return (float(Phi[0, 0]), float(Phi[0, 1]), float(Phi[1, 0]), float(Phi[1, 1]))
+    """expm([[0, 1], [-F1, -F2]] dt) as (a11, a12, a21, a22), in closed form (module
+    docstring)."""
+    s = -0.5 * F2
+    d = s * s - F1
+    if d > 0.0:
+        q = math.sqrt(d)
+        c, h = math.cosh(q * dt), math.sinh(q * dt) / q
+    elif d < 0.0:
+        q = math.sqrt(-d)
+        c, h = math.cos(q * dt), math.sin(q * dt) / q
+    else:  # critically damped: a double eigenvalue
+        c, h = 1.0, dt
+    g = math.exp(s * dt)
+    diag = c - s * h  # the coefficient of I
+    return (g * diag, g * h, -F1 * g * h, g * (diag - F2 * h))

@@ -7,10 +7,8 @@ and the loop resumes at the latest passed deadline - it never runs a burst of
 catch-up ticks. The scheduler does not sleep: the caller waits until
 :meth:`TickScheduler.deadline_s` on its (injected) clock.
 
-:meth:`align` shifts the grid so that deadlines fall ``margin`` after a
-reference instant (e.g. the arrival phase of the vehicle's state stream), at
-most once per call and only forwards in time, never closer than half a
-period to the previous tick.
+:meth:`shift` moves the grid by a small amount (the phase lock's bounded slew,
+offboard/timing/phase_lock.py); the rate stays the period's.
 """
 
 from __future__ import annotations
@@ -43,17 +41,10 @@ class TickScheduler:
         self.k = k
         return k, self.deadline_s(k)
 
-    def align(self, ref_s: float, margin_s: float, now_s: float) -> None:
-        """Re-phase the grid: deadlines at ref_s + margin_s + n * period, the next
-        one after ``now_s``; tick indices keep counting from the current one."""
-        phase = ref_s + margin_s
-        T = self.period_s
-        # first grid point at least half a period ahead: a re-phase never makes
-        # two ticks closer than T / 2 (no burst)
-        n = math.ceil((now_s + T / 2.0 - phase) / T)
-        next_deadline = phase + n * T
-        # keep k + 1 as the index of that deadline
-        self.t0_s = next_deadline - (self.k + 1) * self.period_s
+    def shift(self, dt_s: float) -> None:
+        """Move every later deadline by ``dt_s`` (the phase lock's slew; the caller
+        bounds it so that no two ticks come closer than it allows)."""
+        self.t0_s += dt_s
 
     def statistics(self) -> dict[str, float]:
         return {

@@ -300,6 +300,22 @@ def test_tracking_differentiator_step_is_the_exact_solution(F1, zeta, dt, a1, a2
     assert got == pytest.approx(s, rel=1e-7, abs=1e-9)
 
 
+@given(
+    F1=st.floats(1.0, 1e5),
+    zeta=st.floats(0.05, 5.0),
+    dt=st.floats(1e-4, 0.05),
+)
+@settings(max_examples=100, deadline=None)
+def test_tracking_differentiator_transition_is_scipys_expm(F1, zeta, dt):
+    """The closed form equals scipy's expm (under-, over- and critically damped)."""
+    from scipy.linalg import expm
+
+    for F2 in (2 * zeta * math.sqrt(F1), 2 * math.sqrt(F1)):
+        ref = expm(np.array([[0.0, 1.0], [-F1, -F2]]) * dt)
+        got = td_transition(F1, F2, dt)
+        assert got == pytest.approx(ref.ravel().tolist(), rel=1e-12, abs=1e-13)
+
+
 def test_tracking_differentiator_recovers_a_ramp_slope():
     """For x1d = c t (sampled at the control rate), alpha2 -> c."""
     F1, F2, dt, c = 6400.0, 160.0, DT, 0.3

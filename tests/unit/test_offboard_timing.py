@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from offboard.controllers import VehicleState
 from offboard.timing.clock import FakeClock
@@ -64,18 +62,13 @@ def test_a_tick_slightly_late_is_not_an_overrun():
     assert sched.overruns == 0
 
 
-@settings(max_examples=100, deadline=None)
-@given(ref=st.floats(0.0, 10.0), margin=st.floats(0.0, 0.002), now=st.floats(10.0, 20.0))
-def test_align_puts_the_next_deadline_after_now_in_phase(ref, margin, now):
+def test_shift_moves_every_later_deadline_and_keeps_the_count():
     sched = TickScheduler(0.004, 0.0)
-    sched.next_tick(now)
-    k_before = sched.k
-    sched.align(ref, margin, now)
-    k, d = sched.next_tick(now)
-    assert k == k_before + 1
-    assert now + 0.002 - 1e-9 <= d < now + 0.006 + 1e-9  # >= T/2 ahead: no burst
-    phase = (d - ref - margin) / 0.004
-    assert abs(phase - round(phase)) < 1e-6
+    sched.next_tick(0.0)
+    sched.shift(-0.0003)
+    k, d = sched.next_tick(0.001)
+    assert k == 1 and d == pytest.approx(0.0037)
+    assert sched.deadline_s(10) == pytest.approx(0.0397)
 
 
 def test_timesync_offset_and_rtt_with_symmetric_delay():

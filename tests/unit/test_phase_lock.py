@@ -1,0 +1,138 @@
+"""Phase-locked ticks (offboard/timing/phase_lock.py) on the fake clock: the grid slews
+to just after the state arrivals (state age falls, the rate stays the period's, no two
+ticks closer than the set fraction of a period) and falls back to free-running, saying
+so, when the stream jitters, stalls or has another rate. Then the same through the app
+on the in-memory transport with the scripted PX4 of tools/fuzz_offboard.py."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from offboard.link.phases import ExitCode, Phase
+from offboard.timing.phase_lock import PhaseLock
+from offboard.timing.scheduler import TickScheduler
+from tests.unit.test_offboard_app_parts import fly
+
+T = 0.004
+MARGIN = 1e-4
+SLEW = 0.002  # s per s: 8 us per tick at 250 Hz
+GAP = 0.95
+
+
+def simulate(state_period_s=T, phase_s=0.6 * T, jitter_s=0.0, stall=None, n=1500, seed=1):  # noqa: ANN001
+    """Ticks on a scheduler driven by the lock, states arriving at phase_s + i x period
+    (+ uniform jitter; none during ``stall`` = (from, to)): per tick (deadline, age of
+    the newest state at the deadline, slew, locked)."""
+    rng = random.Random(seed)
+    lock = PhaseLock(T, MARGIN, SLEW, GAP)
+    sched = TickScheduler(T, 0.0)
+    arrivals: list[tuple[float, int]] = []
+    i, out, now = 0, [], 0.0
+    for _ in range(n):
+        k, d = sched.next_tick(now)
+        now = d  # the loop wakes at its deadline
+        while True:  # the states that arrived before this deadline
+            t_state = i * state_period_s
+            a = t_state + phase_s + (rng.uniform(0.0, jitter_s) if jitter_s else 0.0)
+            if a > d:
+                break
+            if stall is None or not (stall[0] <= a < stall[1]):
+                arrivals.append((a, round(t_state * 1e6)))
+            i += 1
+        arrivals = arrivals[-50:]
+        age = d - arrivals[-1][0] if arrivals else float("nan")
+        slew = lock.update(arrivals, sched.deadline_s(k + 1), d)
+        sched.shift(slew)
+        out.append((d, age, slew, lock.locked))
+    return lock, out
+
+
+def test_the_lock_converges_state_age_falls_rate_unchanged():
+    lock, ticks = simulate()
+    ages = [a for _, a, _, _ in ticks]
+    assert ages[10] == pytest.approx(0.4 * T, abs=1e-6)  # before the lock: 0.4 T late
+    assert lock.locked and lock.changes == [lock.changes[0]]
+    assert lock.changes[0].startswith("phase lock: locked")
+    settled = ages[-200:]
+    assert max(settled) <= MARGIN + 1e-6  # just after the arrival, within the margin
+    assert min(settled) >= 0.0  # and never before it (the state is there)
+    gaps = [b[0] - a[0] for a, b in zip(ticks, ticks[1:], strict=False)]
+    assert min(gaps) >= GAP * T - 1e-12  # never two ticks closer than 0.95 T
+    assert max(abs(s) for _, _, s, _ in ticks) <= SLEW * T + 1e-15  # bounded slew
+    # converged: the rate is the period's again (no residual slew)
+    assert sum(gaps[-200:]) / 200 == pytest.approx(T, rel=1e-6)
+
+
+def test_a_late_side_jitter_widens_the_margin():
+    lock, ticks = simulate(jitter_s=0.2 * T)  # spread 0.16 T: still locked
+    assert lock.locked
+    assert lock.margin_s > MARGIN + 0.05 * T
+    # most ticks find the state of their period (age below the jitter band)
+    settled = [a for _, a, _, _ in ticks[-300:]]
+    assert sum(a <= 0.25 * T for a in settled) / len(settled) > 0.8
+
+
+def test_jitter_falls_back_to_free_running_and_says_so():
+    lock, ticks = simulate(jitter_s=0.9 * T)
+    assert not lock.locked and "jitter" in lock.reason
+    assert all(s == 0.0 for _, _, s, _ in ticks)  # the grid never moved
+    assert len(lock.changes) == 1 and "free-running: state arrivals jitter" in lock.changes[0]
+
+
+def test_another_state_rate_falls_back_to_free_running():
+    lock, ticks = simulate(state_period_s=0.01)  # 100 Hz states, 250 Hz ticks
+    assert not lock.locked and "differs from the control period" in lock.reason
+    assert all(s == 0.0 for _, _, s, _ in ticks)
+
+
+def test_a_stall_unlocks_then_relocks():
+    lock, ticks = simulate(stall=(2.0, 2.5), n=1200)
+    assert any("stalled" in c for c in lock.changes)
+    i_stall = next(i for i, (d, *_r) in enumerate(ticks) if d > 2.0 + 5.5 * T)
+    assert not ticks[i_stall][3] and ticks[i_stall][2] == 0.0
+    assert ticks[-1][3]  # locked again after the stall
+    assert lock.changes[-1].startswith("phase lock: locked")
+
+
+def test_the_app_phase_locks_its_ticks_on_the_memory_transport():
+    """offboard's real-time tick routine with the scripted vehicle streaming states at
+    its own phase: the tick grid locks on, the state age falls, the rate is kept."""
+    app, veh_end, vehicle, clock, k = fly(5)
+    assert app.session.phase is Phase.FLY
+    sched = TickScheduler(app.period_s, clock.now_s())
+    period = app.period_s
+    t_state = clock.now_s() + 0.55 * period  # the vehicle's stream: 0.45 T after a deadline
+    deadlines, ages, rx_ages = [], [], []
+    for _ in range(1200):
+        kk, d = sched.next_tick(clock.now_s())
+        while t_state <= d:
+            clock.t = t_state
+            for data in vehicle.telemetry(t_state, k):
+                veh_end.send(data)
+            app.pump.receive()
+            t_state += period
+        clock.t = d
+        for data, _addr in veh_end.recv_all():
+            for reply in vehicle.handle(data, d):
+                veh_end.send(reply)
+        app.pump.receive()
+        app.pump.poll_session()
+        app.realtime_tick(sched, kk, d, d)
+        deadlines.append(d)
+        ages.append(app.recorder.timing.state_age_s[-1])  # through TIMESYNC
+        rx_ages.append(d - app.pump.latest_rx_s)  # since the state's arrival
+        k += 1
+    assert app.session.phase is Phase.FLY and app.phase_lock.locked
+    assert rx_ages[10] == pytest.approx(0.45 * period)  # free-running: the state waited
+    assert max(rx_ages[-200:]) <= MARGIN + 1e-9  # locked: just after its arrival
+    # the state age (the scripted vehicle's TIMESYNC answers add a constant) fell as much
+    assert ages[10] - max(ages[-200:]) == pytest.approx(0.45 * period - MARGIN, abs=1e-5)
+    assert "jitter" in app.phase_lock.changes[0]  # the old phase in the window, at first
+    assert app.phase_lock.changes[-1].startswith("phase lock: locked")
+    gaps = [b - a for a, b in zip(deadlines, deadlines[1:], strict=False)]
+    assert min(gaps) >= 0.95 * period - 1e-12
+    assert sum(gaps[-200:]) / 200 == pytest.approx(period, rel=1e-6)
+    st = app.summary(ExitCode.OK, "")["link"]["phase_lock"]
+    assert st["locked"] and st["slew_max_per_tick_us"] == pytest.approx(8.0)
