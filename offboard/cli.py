@@ -87,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-dir", metavar="DIR", help="parent of the run folder (runs/)")
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
     ap.add_argument("--heartbeat-timeout-s", type=float, help="wait this long for a vehicle")
+    ap.add_argument("--phase-lock", action=argparse.BooleanOptionalAction, default=None,
+                    help="real time: phase-lock the ticks to the state arrivals (default on)")
+    ap.add_argument("--spin-us", type=float,
+                    help="real time: poll this long before each deadline instead of sleeping")
     ap.add_argument("--signing-key-file", metavar="FILE",
                     help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256), mode 600; "
                     "sign all sent, verify all received (default off)")  # fmt: skip
@@ -110,6 +114,7 @@ OVERRIDES = (
     ("log_dir", "log.directory"),
     ("heartbeat_timeout_s", "session.heartbeat_timeout_s"),
     ("signing_key_file", "link.signing_key_file"),
+    ("phase_lock", "scheduler.align_to_state"),
 )
 
 
@@ -127,6 +132,8 @@ def load(args: argparse.Namespace):
         cfg = replace_nested(cfg, "bundled.jitter_s", args.jitter_ms * 1e-3)
     if args.loss is not None:
         cfg = replace_nested(cfg, "bundled.loss_prob", args.loss)
+    if args.spin_us is not None:
+        cfg = replace_nested(cfg, "scheduler.spin_s", args.spin_us * 1e-6)
     if args.no_figures:
         cfg = replace_nested(cfg, "log.figures", False)
     return cfg
