@@ -19,7 +19,9 @@ the recent state arrivals (local receive times) against the *current* grid:
   than ``min_gap_fraction`` x T (no burst; the rate is unchanged over time).
 
 It locks only while the state stream allows it; otherwise the grid free-runs (no
-slew) and :attr:`PhaseLock.reason` says why:
+slew) and :attr:`PhaseLock.reason` says why (after a fall-back it locks again only
+after ``RELOCK_TICKS`` good ticks in a row, so a marginal stream does not make it
+hunt):
 
 - fewer than ``MIN_ARRIVALS`` arrivals measured;
 - the state period (median of the vehicle's ``time_usec`` steps) differs from the
@@ -41,6 +43,7 @@ RATE_TOLERANCE = 0.01  # state period vs control period, relative
 STALL_PERIODS = 5.0  # no state for this many periods: free-running
 JITTER_MAX_FRACTION = 0.25  # arrival spread p90 - p10 beyond this x T: free-running
 GAIN = 0.25  # of the phase error corrected per tick (before the slew bound)
+RELOCK_TICKS = 50  # after a fall-back, this many good ticks in a row before locking again
 
 
 class PhaseLock:
@@ -66,6 +69,7 @@ class PhaseLock:
         self.spread_s = float("nan")
         self.slew_total_s = 0.0
         self.changes: list[str] = []  # lock / free-running transitions, to report
+        self._good = 0  # consecutive ticks the stream allowed a lock
 
     def update(
         self, arrivals: Sequence[tuple[float, int]], next_deadline_s: float, now_s: float
@@ -78,6 +82,9 @@ class PhaseLock:
             if self.spread_s > JITTER_MAX_FRACTION * self.period_s:
                 why = (f"state arrivals jitter (spread {self.spread_s * 1e3:.2f} ms > "
                        f"{JITTER_MAX_FRACTION:g} of the period)")  # fmt: skip
+        self._good = 0 if why is not None else self._good + 1
+        if why is None and self.changes and not self.locked and self._good < RELOCK_TICKS:
+            why = self.reason  # after a fall-back: not yet (hysteresis)
         if why is not None:
             self._set(False, why)
             self.slew_s = 0.0

@@ -136,3 +136,17 @@ def test_the_app_phase_locks_its_ticks_on_the_memory_transport():
     assert sum(gaps[-200:]) / 200 == pytest.approx(period, rel=1e-6)
     st = app.summary(ExitCode.OK, "")["link"]["phase_lock"]
     assert st["locked"] and st["slew_max_per_tick_us"] == pytest.approx(8.0)
+
+
+def test_a_marginal_stream_does_not_make_it_hunt():
+    """Jitter at the fall-back threshold: each return to the lock waits RELOCK_TICKS
+    good ticks, so the lock changes at most once per that many ticks."""
+    from offboard.timing.phase_lock import RELOCK_TICKS
+
+    for jitter in (0.30, 0.31, 0.32):
+        lock, ticks = simulate(jitter_s=jitter * T, n=1500)
+        assert 0 < len(lock.changes) <= len(ticks) / RELOCK_TICKS
+        flips = [i for i in range(1, len(ticks)) if ticks[i][3] != ticks[i - 1][3]]
+        relocks = [i for i in flips if ticks[i][3]]
+        assert all(b - a > RELOCK_TICKS for a, b in zip(flips, flips[1:], strict=False)
+                   if b in relocks)  # fmt: skip
