@@ -56,7 +56,7 @@ scheduler:
   rate_hz: null                    # null: the scenario's control_rate_hz
   stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
   align_to_state: true             # real time: phase-lock the tick grid to the state arrivals
-  align_margin_s: 0.0001           # least margin after the expected arrival (+ measured jitter)
+  align_margin_s: 0.00005          # least margin after the expected arrival (+ measured jitter)
   phase_slew_max_s_per_s: 0.002    # the grid moves at most 2 ms per second (8 us per 250 Hz tick)
   phase_min_gap_fraction: 0.95     # never two ticks closer than 0.95 of a period
   timer_slack_ns: 1                # PERFORMANCE_NOTES: 50 us default slack -> ~13 us lateness

@@ -126,9 +126,10 @@ def test_the_app_phase_locks_its_ticks_on_the_memory_transport():
         k += 1
     assert app.session.phase is Phase.FLY and app.phase_lock.locked
     assert rx_ages[10] == pytest.approx(0.45 * period)  # free-running: the state waited
-    assert max(rx_ages[-200:]) <= MARGIN + 1e-9  # locked: just after its arrival
+    margin = app.cfg.scheduler.align_margin_s
+    assert max(rx_ages[-200:]) <= margin + 1e-9  # locked: just after its arrival
     # the state age (the scripted vehicle's TIMESYNC answers add a constant) fell as much
-    assert ages[10] - max(ages[-200:]) == pytest.approx(0.45 * period - MARGIN, abs=1e-5)
+    assert ages[10] - max(ages[-200:]) == pytest.approx(0.45 * period - margin, abs=1e-5)
     assert "jitter" in app.phase_lock.changes[0]  # the old phase in the window, at first
     assert app.phase_lock.changes[-1].startswith("phase lock: locked")
     gaps = [b - a for a, b in zip(deadlines, deadlines[1:], strict=False)]
