@@ -88,9 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
     ap.add_argument("--heartbeat-timeout-s", type=float, help="wait this long for a vehicle")
     ap.add_argument("--phase-lock", action=argparse.BooleanOptionalAction, default=None,
-                    help="real time: phase-lock the ticks to the state arrivals (default on)")
+                    help="real time: lock the ticks to the state arrivals (default)")  # fmt: skip
     ap.add_argument("--spin-us", type=float,
-                    help="real time: poll this long before each deadline instead of sleeping")
+                    help="real time: poll this long before each deadline, not sleep")  # fmt: skip
     ap.add_argument("--signing-key-file", metavar="FILE",
                     help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256), mode 600; "
                     "sign all sent, verify all received (default off)")  # fmt: skip

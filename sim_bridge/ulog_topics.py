@@ -149,12 +149,19 @@ class VehicleULog:
         self._status: tuple | None = None
         self._takeoff_us = 0
 
+    def truth_row(
+        self, t_s: float, x: list[float], w_cmd: tuple[float, ...], dist: tuple[float, ...]
+    ) -> None:
+        """Queue sim_truth: the row truth.csv gets (the state at t_s, the rotor
+        command and disturbance over the step from t_s)."""
+        self.writer.write(TRUTH, (round(t_s * 1e6), *x[:17], *w_cmd, *dist))
+
     def sample(self, v, server) -> None:  # noqa: ANN001 - Vehicle, VehicleServer
-        """Queue the topics due at the vehicle's current step (a truth row)."""
+        """Queue the topics due at the vehicle's current step (a truth row; sim_truth
+        itself comes from :meth:`truth_row` once the step is integrated)."""
         t_us = round(v.t_s * 1e6)
         if self._params is None:
             self._start(v, server)
-        self.writer.write(TRUTH, (t_us, *v.x, *v.w_cmd, *v.dist))  # the 17 plant states
         self._groundtruth(v, t_us)
         self._published(server.last_snapshot, t_us)
         self._actuators(v, t_us)

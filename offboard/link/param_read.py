@@ -1,8 +1,9 @@
 """Reading one vehicle parameter by name (PARAM_REQUEST_READ -> PARAM_VALUE), pure.
 
 The request is resent every ``timeout_s`` until a value arrives, ``attempts`` times
-in all. A PARAM_VALUE of that name is kept only if it is finite and ``valid``
-(a forged or corrupted value is not believed); one arriving at any time is used.
+in all; the last one is given its ``timeout_s`` too before the read is given up. A
+PARAM_VALUE of that name is kept only if it is finite and ``valid`` (a forged or
+corrupted value is not believed); one arriving at any time is used.
 """
 
 from __future__ import annotations
@@ -28,10 +29,14 @@ class ParamReader:
         self.requests = 0
         self._sent_at_s = -math.inf
 
-    @property
-    def exhausted(self) -> bool:
-        """Every request sent and no value: the caller falls back or fails."""
-        return self.value is None and self.requests >= self.attempts
+    def exhausted(self, now_s: float) -> bool:
+        """Every request sent, the last one given its ``timeout_s`` too, and no value:
+        the caller falls back or fails."""
+        return (
+            self.value is None
+            and self.requests >= self.attempts
+            and now_s - self._sent_at_s >= self.timeout_s
+        )
 
     def on_param_value(self, name: str, param_id: str | bytes, value: float) -> bool:
         """A PARAM_VALUE: True if it is the parameter ``name`` with a usable value."""

@@ -51,7 +51,7 @@ class BackendBase:
     def open_logs(self) -> None:
         """Last in a backend's __init__: a config or socket error leaves no log behind."""
         if self.cfg.log.directory:
-            self.logs = Logs(self.cfg.log.directory)
+            self.logs = Logs(self.cfg.log.directory, self.vehicle.plant.mixer)
 
     def reset_vehicle(self) -> None:
         """Back to the start state and time 0 (an autopilot that restarted)."""
@@ -72,10 +72,14 @@ class BackendBase:
             if self.fail_at_s is not None and v.t_s >= self.fail_at_s:
                 raise RuntimeError(f"injected fault at vehicle time {v.t_s:.3f} s")
             if self.logs and v.k % self.truth_div == 0:
+                # the state at t_s; the command and disturbance over the step (logs.py)
+                t_s, landed, x = v.t_s, v.landed, v.x
+                v.step_rotors(self.w_cmd)
                 self.logs.truth.write(
-                    v.t_s, TRUTH_MODE, self.armed, v.landed, v.x, self.w_cmd, tuple(v.dist)
+                    t_s, TRUTH_MODE, self.armed, landed, x, self.w_cmd, tuple(v.dist), False
                 )
-            v.step_rotors(self.w_cmd)
+            else:
+                v.step_rotors(self.w_cmd)
             self.physics_steps += 1
 
     def close(self) -> None:
