@@ -47,6 +47,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from tools import bench_sections as micro  # noqa: E402
 from tools.bench_doc import FULL_ONLY  # noqa: E402
+from tools.bench_fastpath import bench_codec_fastpath  # noqa: E402
 from tools.bench_procs import interrupt_on_sigterm, run_bounded  # noqa: E402
 from tools.bench_report import aggregate, finite_or_none, get_path, judge  # noqa: E402
 
@@ -73,13 +74,14 @@ def bench_vehicle(q: bool) -> dict:
 def bench_offboard(q: bool) -> dict:
     """Whole ``offboard`` runs against the bundled vehicle (tools/bench_offboard.py):
     real time at 250 and 500 Hz (IBS-CF, motors level, flight phase only; quick
-    mode flies 5 s of the paper scenario instead of 20 s), and the whole command
+    mode flies 5 s of the paper scenario instead of 20 s), at 250 Hz once more
+    free-running without the spin (the scheduler before issue 16), and the whole command
     ``offboard --lockstep --no-figures`` (takeoff, the 20 s flight, landing)."""
     import yaml
 
     from quadcore.config import to_dict
     from quadcore.scenario import load_scenario
-    from tools.bench_offboard import lockstep_whole_command, realtime_flight
+    from tools.bench_offboard import FREE_RUNNING, lockstep_whole_command, realtime_flight
 
     sc = load_scenario(micro.SCENARIO_FILE)
     dur = 5.0 if q else sc.duration_s
@@ -97,6 +99,8 @@ def bench_offboard(q: bool) -> dict:
         scen.write_text(yaml.safe_dump(to_dict(dataclasses.replace(sc, duration_s=dur))))
         case("realtime_250hz", lambda: realtime_flight(scen, 250.0))
         case("realtime_500hz", lambda: realtime_flight(scen, 500.0))
+        # beside them: the scheduler without the phase lock and the spin (issue 16)
+        case("realtime_250hz_free_running", lambda: realtime_flight(scen, 250.0, FREE_RUNNING))
     case("lockstep_whole_command", lockstep_whole_command)
     lk = out["lockstep_whole_command"]
     grid = ("achieved_rate_hz", "rate_error_pct", "deadline_rate_hz", "tick_lateness_ms")
@@ -149,6 +153,7 @@ SECTIONS: dict[str, Callable[[bool], dict]] = {
     "closed_loop": micro.bench_closed_loop,
     "growth": micro.bench_growth,
     "codec": micro.bench_codec,
+    "codec_fastpath": bench_codec_fastpath,
     "udp": micro.bench_udp,
     "lateness": micro.bench_lateness,
     "rotorpy": micro.bench_rotorpy,

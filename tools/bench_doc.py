@@ -60,9 +60,9 @@ TARGETS: tuple[Target, ...] = (
            ("offboard", RT500, "e2e_vehicle_measured_ms", "p50"), "<=", 0.25, "ms"),
     Target("e2e p99 measured at the vehicle, 500 Hz", "16",
            ("offboard", RT500, "e2e_vehicle_measured_ms", "p99"), "<=", 0.5, "ms"),
-    Target("state age p50, 250 Hz (the target is with phase lock; today's scheduler)", "16",
+    Target("state age p50, 250 Hz (phase lock)", "16",
            ("offboard", RT250, "state_age_p50_ms"), "<=", 0.1, "ms"),
-    Target("state age p50, 500 Hz (the target is with phase lock; today's scheduler)", "16",
+    Target("state age p50, 500 Hz (phase lock)", "16",
            ("offboard", RT500, "state_age_p50_ms"), "<=", 0.1, "ms"),
     Target("tick lateness p99, 250 Hz", "16",
            ("offboard", RT250, "tick_lateness_ms", "p99"), "<=", 0.1, "ms"),
@@ -301,6 +301,40 @@ def _latency(page: Page) -> list[str]:
     return [*out, ""]
 
 
+FREE = "realtime_250hz_free_running"
+
+
+def _wakeup(page: Page) -> list[str]:
+    """Issue 16's scheduler (phase lock, spin) beside the one before it, same run."""
+    if not (_has(page, "offboard", RT250) and _has(page, "offboard", FREE)):
+        return []
+    o = (*A, "offboard")
+    out = [
+        "## Phase-locked ticks and the spin, beside the free-running scheduler",
+        "",
+        "The same flight twice: `realtime_250hz` with the phase lock and the spin",
+        "before each deadline (the defaults), `realtime_250hz_free_running` without",
+        "either (`--no-phase-lock`, no spin: the scheduler before them). The",
+        "phase lock moves the tick grid to just after the state arrivals",
+        "(docs/offboard.md); the spin polls the socket for the last part of each",
+        "wait instead of sleeping (its CPU share is the column below):",
+        "",
+        "| run | state age p50, ms | tick lateness p99, ms | e2e at the vehicle p50, ms |"
+        " offboard CPU, % | spin CPU, % | locked at the end |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for rate in (RT250, FREE):
+        p = (*o, rate)
+        out.append(
+            f"| {page.key(p)} | {page.agg((*p, 'state_age_p50_ms'))} | "
+            f"{page.agg((*p, 'tick_lateness_ms', 'p99'))} | "
+            f"{page.agg((*p, 'e2e_vehicle_measured_ms', 'p50'))} | "
+            f"{page.agg((*p, 'offboard_loop_cpu_share_pct'))} | "
+            f"{page.agg((*p, 'spin_cpu_share_pct'))} | {page.val((*p, 'phase_locked'))} |"
+        )
+    return [*out, ""]
+
+
 def _lockstep(page: Page) -> list[str]:
     out = []
     if _has(page, "vehicle", "lockstep_default_streams"):
@@ -457,6 +491,7 @@ def _build(results: dict) -> tuple[Page, str]:
             *_three_ways(page),
             *_rotorpy(page),
             *_latency(page),
+            *_wakeup(page),
             *_lockstep(page),
             *_sweep(page),
             *_growth(page),

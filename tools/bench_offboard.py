@@ -117,10 +117,30 @@ def figures(run: dict) -> dict:
     }
 
 
-def realtime_flight(scenario: Path, rate_hz: float) -> dict:
-    """IBS-CF at the motors level in real time, flight phase only."""
-    args = ["--controller", "ibs_cf", "--output", "motors", *FLIGHT_ONLY]
-    return figures(run_offboard([*args, "--rate-hz", f"{rate_hz:g}", "--scenario", str(scenario)]))
+def realtime_flight(scenario: Path, rate_hz: float, extra: tuple[str, ...] = ()) -> dict:
+    """IBS-CF at the motors level in real time, flight phase only (``extra``: more
+    offboard options, e.g. ``--no-phase-lock``)."""
+    args = ["--controller", "ibs_cf", "--output", "motors", *FLIGHT_ONLY, *extra]
+    run = run_offboard([*args, "--rate-hz", f"{rate_hz:g}", "--scenario", str(scenario)])
+    return {**figures(run), **wakeup_figures(run["summary"])}
+
+
+# the scheduler as it was before issue 16: no phase lock, no spin before the deadlines
+FREE_RUNNING = ("--no-phase-lock", "--spin-us", "0")
+
+
+def wakeup_figures(s: dict) -> dict:
+    """Real time: offboard's loop CPU share and the part the spin before each deadline
+    costs (``realtime_cpu``), and where the phase lock ended (``link.phase_lock``)."""
+    rt, lock = s.get("realtime_cpu") or {}, s["link"].get("phase_lock") or {}
+    return {
+        "offboard_loop_cpu_share_pct": _pct(rt.get("cpu_share_of_core"), 1.0),
+        "spin_cpu_share_pct": _pct(rt.get("spin_share_of_core"), 1.0),
+        "spin_us": rt["spin_s"] * 1e6 if rt else None,
+        "phase_locked": lock.get("locked"),
+        "phase_lock_reason": lock.get("reason"),
+        "phase_lock_margin_ms": lock.get("margin_ms"),
+    }
 
 
 def lockstep_whole_command() -> dict:
