@@ -89,7 +89,8 @@ class PhaseLock:
             self._set(False, why)
             self.slew_s = 0.0
             return 0.0
-        self._set(True, f"locked, margin {self.margin_s * 1e3:.3f} ms")
+        if not self.locked:  # (the margin in the text is the one at locking)
+            self._set(True, f"locked, margin {self.margin_s * 1e3:.3f} ms")
         cap = self.slew_max_per_tick_s
         self.slew_s = -max(-cap, min(cap, GAIN * self.phase_error_s))
         self.slew_total_s += self.slew_s
@@ -112,11 +113,13 @@ class PhaseLock:
         return None
 
     def _measure(self, arrivals: Sequence[tuple[float, int]], next_deadline_s: float) -> None:
-        T = self.period_s
-        raw = [(next_deadline_s - a) % T for a, _ in arrivals]
-        # unwrap around the newest arrival's phase (phases near 0 and near T are neighbours)
-        ref = raw[-1]
-        phi = sorted(ref + ((p - ref + T / 2.0) % T) - T / 2.0 for p in raw)
+        T, h = self.period_s, 0.5 * self.period_s
+        # phi of the newest arrival, then each one's unwrapped around it (phases near 0
+        # and near T are neighbours): phi_i = phi_last + ((a_last - a_i) wrapped)
+        a_last = arrivals[-1][0]
+        ref = (next_deadline_s - a_last) % T
+        phi = [ref + (a_last - a + h) % T - h for a, _ in arrivals]
+        phi.sort()
         p10, p50, p90 = percentile(phi, 10), percentile(phi, 50), percentile(phi, 90)
         self.spread_s = p90 - p10
         # a late state is one with a small phi: how far below the median the late tail is
