@@ -13,8 +13,8 @@ error at any rate):
 expm of that 2x2 matrix is written in closed form (Cayley-Hamilton / Putzer:
 expm(M t) = e^(s t) [(c - s h) I + h M] with s = trace / 2 = -F2 / 2, d = s^2 - F1,
 c = cosh, cos or 1 and h = sinh(q t) / q, sin(q t) / q or t for d > 0, < 0, = 0,
-q = sqrt(|d|)): no numpy or scipy in the controller (scipy's import alone took
-about a third of offboard's start-up), and equal to scipy's expm to about 1e-15
+q = sqrt(|d|)): no numpy or scipy in the controller (scipy's import was the larger
+part of offboard's import time), and equal to scipy's expm to 1e-12 relative
 (tests/unit/test_controllers.py).
 """
 

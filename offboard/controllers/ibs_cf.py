@@ -71,8 +71,8 @@ class IBSCFController(Cascade):
         self.translational.reset()
 
     def prepare(self, dt: float) -> None:
-        """The filters' transition factors for period dt (scipy's first expm call
-        costs about 15 ms: one skipped tick at 250 Hz if it happened in the loop)."""
+        """The filters' transition factors for period dt, computed once before the
+        loop (offboard/controllers/filters.py)."""
         if dt != self._disc_dt:
             self._discretise(dt)
 
