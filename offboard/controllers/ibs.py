@@ -61,6 +61,8 @@ def low_pass(raw: Vec3, prev: Vec3, f: Vec3) -> Vec3:
 
 
 class IBSController(Cascade):
+    name = "ibs"
+    default_config = "configs/controller/ibs.yaml"
     DIAG_ROTATIONAL = ("z1", "z2", "xi1", "v1", "dx1d", "dv1")
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
