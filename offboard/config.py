@@ -26,7 +26,7 @@ from quadcore.config import (
 )
 
 DEFAULT_CONFIG = shipped_config("offboard/default.yaml")
-OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")
+OUTPUT_LEVELS = ("motors", "thrust_torque", "rates", "attitude")  # = controllers.protocol's
 
 
 @dataclass(frozen=True)
@@ -123,9 +123,14 @@ class SessionSpec:
 class SchedulerSpec:
     rate_hz: float | None = spec(min=1.0, max=2000.0, doc="null: scenario control_rate_hz")
     stale_state_s: float = spec(min=0.0, min_exclusive=True, doc="older state is stale")
-    align_to_state: bool = spec(doc="real time: put deadlines just after the state arrivals")
-    align_margin_s: float = spec(min=0.0, max=0.1)
+    align_to_state: bool = spec(doc="real time: phase-lock the ticks to the state arrivals")
+    align_margin_s: float = spec(min=0.0, max=0.1, doc="phase lock: least margin after a state")
+    phase_slew_max_s_per_s: float = spec(min=0.0, max=0.1, doc="phase lock: grid slew bound")
+    phase_min_gap_fraction: float = spec(min=0.5, max=1.0, doc="phase lock: ticks never closer "
+                                         "than this x the period")  # fmt: skip
     timer_slack_ns: int = spec(min=1, max=1000000, doc="prctl(PR_SET_TIMERSLACK) value")
+    spin_s: float = spec(min=0.0, max=0.002, doc="real time: poll (no sleep) this last bit "
+                         "before each deadline")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -185,8 +190,11 @@ class FaultInjectionSpec:
 class OffboardConfig:
     """Top-level offboard config (configs/offboard/default.yaml)."""
 
-    controller: str = spec(choices=("ibs", "ibs_cf"))
-    controller_config: str | None = spec(doc="null: configs/controller/<controller>.yaml")
+    controller: str = spec(
+        doc="a built-in (ibs, ibs_cf, se3, px4_cascade), an entry point of the group "
+        "ibs_offboard.controllers, or pkg.module:Class (docs/controllers.md)"
+    )
+    controller_config: str | None = spec(doc="null: the controller's default_config")
     vehicle_config: str = spec(doc="the controller's nominal vehicle (motor order!)")
     scenario_config: str = spec()
     output: str = spec(choices=OUTPUT_LEVELS)
@@ -240,10 +248,27 @@ def replace_nested(cfg, dotted: str, value: object):
     return from_mapping(data, type(cfg), source="<command line>")
 
 
-def controller_config_path(cfg: OffboardConfig) -> Path:
-    if cfg.controller_config is not None:
-        return resolve_path(cfg.controller_config)
-    return shipped_config(f"controller/{cfg.controller}.yaml")
+def airframe_controller_config(vehicle_config: str, controller: str) -> Path | None:
+    """The shipped gains of ``controller`` for the airframe ``vehicle_config`` names,
+    configs/controller_airframe/<airframe>_<controller>.yaml, if there is one (the
+    scaling rule of docs/controllers.md made a file: IBS's absolute thrust limits)."""
+    p = shipped_config(f"controller_airframe/{Path(vehicle_config).stem}_{controller}.yaml")
+    return p if p.is_file() else None
+
+
+def controller_config_path(cfg: OffboardConfig) -> Path | None:
+    """The controller YAML the run reads: controller_config; else the shipped one for
+    this airframe (:func:`airframe_controller_config`); else the controller's
+    default_config (None: its schema's defaults). ControllerError (exit 2) if the
+    controller cannot be found."""
+    from offboard.controllers.registry import find_controller, params_path
+
+    cls = find_controller(cfg.controller)
+    if cfg.controller_config is None:
+        per_airframe = airframe_controller_config(cfg.vehicle_config, cfg.controller)
+        if per_airframe is not None:
+            return per_airframe
+    return params_path(cls, cfg.controller_config)
 
 
 __all__ = [

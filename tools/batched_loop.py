@@ -835,6 +835,7 @@ def run_batched(setups: Sequence[RunSetup]) -> BatchLog:
 
 
 MIN_BATCH = 8  # smaller groups fly on the scalar path: numpy's per-call cost would dominate
+BATCHED_KINDS = ("ibs", "ibs_cf")  # the laws written here; any other controller flies scalar
 
 
 def batch_plan(
@@ -842,7 +843,8 @@ def batch_plan(
 ) -> list[tuple[str, list[int]]]:
     """How :func:`run_many` flies the setups: ("batched" or "scalar", indices) groups.
     Setups share a batch if they share the controller kind, rates, duration,
-    reference and disturbance kinds; Gauss-Markov disturbances, groups smaller than
+    reference and disturbance kinds; Gauss-Markov disturbances, controllers other than
+    :data:`BATCHED_KINDS` (through the controller protocol), groups smaller than
     ``min_batch`` and ``batch=False`` go to the scalar path (the same floats), as do
     runs with latency compensation (offboard's LatencyCompensator is scalar code)."""
     if not batch:
@@ -851,7 +853,11 @@ def batch_plan(
     scalar: list[int] = []
     for i, s in enumerate(setups):
         sc = s.scenario
-        if s.latency_compensation or any(d.kind == "gauss_markov" for d in sc.disturbances):
+        if (
+            s.latency_compensation
+            or any(d.kind == "gauss_markov" for d in sc.disturbances)
+            or getattr(s.controller_params, "kind", None) not in BATCHED_KINDS
+        ):
             scalar.append(i)
             continue
         key = (

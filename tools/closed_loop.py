@@ -52,8 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from offboard.controllers import ControlOutput, VehicleState, make_controller
-from offboard.controllers.common import ControllerParams
+from offboard.controllers import ControlOutput, VehicleState, controller_class_for
 from offboard.reference import make_trajectory
 from offboard.timing.latency import LatencyCompensator
 from quadcore.airframe import VehicleParams
@@ -148,7 +147,7 @@ class RunSetup:
     tools/batched_loop.py reads the same objects, so both paths fly the same run."""
 
     vehicle: VehicleParams  # the true vehicle (the plant)
-    controller_params: ControllerParams
+    controller_params: object  # a controller's Params (its class: controller_class_for)
     scenario: ScenarioSpec
     nominal_vehicle: VehicleParams | None = None  # the controller's model (default: true)
     control_rate_hz: float | None = None  # default: the scenario's
@@ -202,9 +201,21 @@ def loop_timing(
     return n_sub, dt_phys, dt_ctrl, int(round(scenario.duration_s / dt_ctrl))
 
 
+def motor_controller(params: object, vehicle: VehicleParams, dt: float):
+    """The controller ``params`` belong to (controller protocol), built on ``vehicle``
+    and prepared for the period dt; it must fill the motors level (the loop commands
+    rotor speeds)."""
+    cls = controller_class_for(params)
+    if "motors" not in cls.output_levels:
+        raise ValueError(f"controller {cls.name} has no motors output: not flyable in process")
+    ctrl = cls(vehicle, params)
+    ctrl.prepare(dt)
+    return ctrl
+
+
 def run_closed_loop(
     vehicle: VehicleParams,
-    controller_params: ControllerParams,
+    controller_params: object,
     scenario: ScenarioSpec,
     *,
     nominal_vehicle: VehicleParams | None = None,
@@ -216,7 +227,9 @@ def run_closed_loop(
     latency_compensation: bool = False,
 ) -> RunLog:
     """Fly ``scenario`` with the true ``vehicle``; the controller is built on
-    ``nominal_vehicle`` (default: the true one, as in the paper). ``x0``
+    ``nominal_vehicle`` (default: the true one, as in the paper), through the
+    controller protocol (offboard/controllers/protocol.py: any controller with a
+    motors output, its class found from the parameters). ``x0``
     overrides the scenario's start state (plant state layout).
 
     ``observe_fn(x, plant, time_usec)`` and ``actuate_fn(out, plant, time_usec)``
@@ -227,10 +240,10 @@ def run_closed_loop(
     sensor noise (module docstring); none by default. ``latency_compensation``:
     offboard's LatencyCompensator predicts each state over the latency."""
     plant = QuadrotorPlant(vehicle)
-    ctrl = make_controller(nominal_vehicle or vehicle, controller_params)
     traj = make_trajectory(scenario.reference)
     dist = Disturbances(scenario.disturbances, random.Random(scenario.seed))
     n_sub, dt_phys, dt_ctrl, n_ticks = loop_timing(scenario, control_rate_hz)
+    ctrl = motor_controller(controller_params, nominal_vehicle or vehicle, dt_ctrl)
     x = list(x0) if x0 is not None else initial_state(plant, scenario)
     compensator = None
     if latency_compensation and impairments.latency_steps:

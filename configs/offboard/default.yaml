@@ -1,8 +1,8 @@
 # offboard defaults: fly the paper helix against the bundled software vehicle.
 # Every key is documented in offboard/config.py and docs/offboard.md.
-controller: ibs_cf
-controller_config: null            # null: configs/controller/<controller>.yaml
-vehicle_config: configs/vehicle/px4_quad_x.yaml   # nominal vehicle; PX4 motor order (motors level)
+controller: ibs_cf                 # ibs | ibs_cf | se3 | px4_cascade | a plug-in's name | pkg.module:Class
+controller_config: null            # null: configs/controller_airframe/<airframe>_<controller>.yaml if shipped, else the controller's default (configs/controller/<controller>.yaml)
+vehicle_config: configs/vehicle/px4_quad_x.yaml   # nominal vehicle (and the bundled vehicle's physics); PX4 motor order (motors level)
 scenario_config: configs/scenario/paper_helix.yaml
 output: motors                     # motors | thrust_torque | rates | attitude
 vehicle: bundled                   # bundled: start sim_bridge as a child; external: use what talks
@@ -55,9 +55,12 @@ session:
 scheduler:
   rate_hz: null                    # null: the scenario's control_rate_hz
   stale_state_s: 0.02              # 5 periods at 250 Hz: older states are stale
-  align_to_state: true             # deadlines 'align_margin_s' after the state arrivals
-  align_margin_s: 0.0001
+  align_to_state: true             # real time: phase-lock the tick grid to the state arrivals
+  align_margin_s: 0.00005          # least margin after the expected arrival (+ measured jitter)
+  phase_slew_max_s_per_s: 0.002    # the grid moves at most 2 ms per second (8 us per 250 Hz tick)
+  phase_min_gap_fraction: 0.95     # never two ticks closer than 0.95 of a period
   timer_slack_ns: 1                # PERFORMANCE_NOTES: 50 us default slack -> ~13 us lateness
+  spin_s: 0.0002                   # sleep to 0.2 ms before a deadline, then poll: lateness tail
 compensation:
   enabled: false
   latency_s: null                  # null: half the best TIMESYNC rtt; lockstep: bundled.latency_s

@@ -56,6 +56,8 @@ class IBSCFState(NamedTuple):
 
 
 class IBSCFController(Cascade):
+    name = "ibs_cf"
+    default_config = "configs/controller/ibs_cf.yaml"
     DIAG_ROTATIONAL = ("z1", "z2", "zbar1", "xi1", "v1", "v1f", "eps", "alpha1", "alpha2", "dv1f")
 
     def __init__(self, vehicle: VehicleParams, params: ControllerParams) -> None:
@@ -71,8 +73,8 @@ class IBSCFController(Cascade):
         self.translational.reset()
 
     def prepare(self, dt: float) -> None:
-        """The filters' transition factors for period dt (scipy's first expm call
-        costs about 15 ms: one skipped tick at 250 Hz if it happened in the loop)."""
+        """The filters' transition factors for period dt, computed once before the
+        loop (offboard/controllers/filters.py)."""
         if dt != self._disc_dt:
             self._discretise(dt)
 
