@@ -31,6 +31,7 @@ block here                  scalar original                                  equ
 ``_plant_step``             sim_bridge/dynamics/plant.py QuadrotorPlant.step  1, 2, 5
 ``_wrench``                 QuadrotorPlant._wrench (mixer rows, Omega_T)     2, 4
 ``_derivative``             QuadrotorPlant._rigid (RK4 stages of ``step``)   1, 2, q-dot
+``_stage``                  the stage states x + h k of ``step``             (RK4)
 ``_disturbance``            sim_bridge/disturbances.py Disturbances.sample   1 (F_d)
 ``_observe``                tools/closed_loop.py observe, rotations           3
                             euler_from_quat, Mixer.signed_speed_sum
