@@ -21,6 +21,7 @@ import yaml
 
 from offboard.config import OffboardConfig, resolve_path
 from quadcore.config import load_yaml, shipped_config
+from quadcore.io.realtime import die_with_parent
 
 DEFAULT_SIM_CONFIG = shipped_config("sim_bridge/default.yaml")
 # lockstep with offboard and the vehicle on CPUs of their own: each polls this long for
@@ -154,7 +155,10 @@ class VehicleProcess:
         env["PYTHONPATH"] = os.pathsep.join([str(import_root), env.get("PYTHONPATH", "")]).rstrip(
             os.pathsep
         )
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=env)
+        # the vehicle gets SIGTERM if this process dies without stopping it (SIGKILL)
+        self.proc = subprocess.Popen(
+            cmd, stdout=self._log, stderr=subprocess.STDOUT, env=env, preexec_fn=die_with_parent
+        )
 
     def exited(self) -> int | None:
         return self.proc.poll()

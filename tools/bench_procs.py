@@ -23,7 +23,6 @@ the same clean-up runs (tests/unit/test_bench_procs.py).
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -32,8 +31,6 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-
-PR_SET_PDEATHSIG = 1
 
 
 @dataclass
@@ -45,13 +42,6 @@ class Finished:
     stdout: str | None
     stderr: str | None
     left_behind: list[str]
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: the group clean-up still holds
-        pass
 
 
 def group_members(pgid: int) -> list[tuple[int, str]]:
@@ -118,7 +108,7 @@ def run_bounded(
             stderr=err if capture else None,
             text=True,
             start_new_session=True,
-            preexec_fn=_die_with_parent if die_with_parent else None,
+            preexec_fn=die_with_parent if die_with_parent else None,
         )
         try:
             p.wait(timeout=timeout_s)

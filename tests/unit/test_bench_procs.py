@@ -58,13 +58,15 @@ def test_what_a_command_leaves_behind_is_killed_and_reported():
 
 
 def test_a_timeout_ends_the_command_and_everything_it_started():
+    # processes an earlier test of this session left running are not this test's
+    before = set(descendants(os.getpid()))
     t0 = time.monotonic()
     with pytest.raises(subprocess.TimeoutExpired):
         run_bounded([sys.executable, "-c", SPAWNER, "60"], timeout_s=1.0, grace_s=0.3)
     assert time.monotonic() - t0 < 10  # SIGINT, then SIGKILL after the grace
     # the grandchild's pid was printed on a pipe the timeout discarded: find none left
-    # of this test's descendants instead
-    assert not [pid for pid in descendants(os.getpid()) if alive(pid)]
+    # of what this test started instead
+    assert not [p for p in descendants(os.getpid()) if alive(p) and p not in before]
 
 
 def descendants(root: int) -> list[int]:
