@@ -32,6 +32,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadcore.io.realtime import die_with_parent as _die_with_parent
+
 
 @dataclass
 class Finished:
@@ -108,7 +110,7 @@ def run_bounded(
             stderr=err if capture else None,
             text=True,
             start_new_session=True,
-            preexec_fn=die_with_parent if die_with_parent else None,
+            preexec_fn=_die_with_parent if die_with_parent else None,
         )
         try:
             p.wait(timeout=timeout_s)
