@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from sim_bridge.fc.commander import MAV_RESULT_UNSUPPORTED
 from sim_bridge.link.codec import mavlink
 
 if TYPE_CHECKING:
@@ -51,7 +52,19 @@ class Persona:
         raise NotImplementedError
 
     def command(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
-        """Answer a COMMAND_LONG/INT addressed to the vehicle (ACK + texts)."""
+        """Answer a COMMAND_LONG/INT addressed to the vehicle (ACK + texts): the
+        persona's handler for it (``_commands``), or, for a command it does not
+        answer, MAV_RESULT_UNSUPPORTED (counted in the server's statistics)."""
+        handler = self._commands.get(command)
+        if handler is None:
+            self.server.stats.unsupported_commands += 1
+            self.server.ack(msg, command, MAV_RESULT_UNSUPPORTED)
+        else:
+            handler(msg, command, p, t)
+
+    @property
+    def _commands(self) -> dict:
+        """Command id -> handler(msg, command, params, t): one method per command."""
         raise NotImplementedError
 
     def handle_other(self, msg: M.MAVLink_message, mtype: str, t: float) -> None:

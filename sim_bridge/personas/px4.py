@@ -110,14 +110,6 @@ class Px4Persona(Persona):
         )  # fmt: skip
 
     # --------------------------------------------------------- commands
-    def command(self, msg: M.MAVLink_message, command: int, p: tuple, t: float) -> None:
-        handler = self._commands.get(command)
-        if handler is None:
-            self.server.stats.unsupported_commands += 1
-            self.server.ack(msg, command, MAV_RESULT_UNSUPPORTED)
-        else:
-            handler(msg, command, p, t)
-
     @property
     def _commands(self) -> dict:
         """One method per command PX4 answers here."""
