@@ -6,7 +6,8 @@ vehicle's) and fly as without them.
 
 Real time on a shared 2-core machine with three busy processes: the bounds are
 those of the unflooded short flight (test_offboard_realtime.py) - rate within
-5 %, tracking 2x the lockstep figures - not performance figures."""
+5 %, tracking 2x the lockstep figures, stale ticks at most 1 % (CI saw one of 997
+when the machine was busy) - not performance figures."""
 
 from __future__ import annotations
 
@@ -62,7 +63,9 @@ def test_flood_from_another_system_while_offboard_flies(tmp_path):
     # the flood really reached offboard's decoder (heartbeats + setpoints of sysid 66)
     assert s["link"]["received_messages"] > 0.5 * flood["sent"], s["link"]
     assert abs(t["deadline_rate_hz"] - 250.0) < 5.0, t  # absolute deadlines (served: bench)
-    assert t["stale_ticks"] == 0, t
+    # a flood that starved the decoder would leave many ticks without a fresh state (and
+    # after stale_abort_s end the flight); one preempted moment on 2 busy cores may leave one
+    assert t["stale_ticks"] <= 0.01 * t["ticks"], t
     assert 3.9 < s["flight_time_s"] <= 4.0
     assert s["tracking_rmse_m"] < 0.3 and s["tracking_max_error_m"] < 0.6, s
     assert s["autopilot"] == "px4"  # the flood's heartbeats did not replace the vehicle
