@@ -14,6 +14,8 @@ from pathlib import Path  # noqa: E402
 
 from pymavlink import mavutil  # noqa: E402
 
+from tools.bench_procs import stop_vehicle  # noqa: E402
+
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -56,15 +58,8 @@ class SimBridge:
         return self.proc.poll() is None
 
     def stop(self, sig: int = 2) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            _out, err = self.proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _out, err = self.proc.communicate()
-        self.stats_line = err
-        return self.proc.returncode
+        rc, self.stats_line = stop_vehicle(self.proc, sig=sig)
+        return rc
 
 
 def _wanted(m, types: str | list[str] | None) -> bool:  # noqa: ANN001

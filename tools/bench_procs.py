@@ -19,6 +19,9 @@ another, ended by the run_bounded of that run (and with it, if it is killed).
 
 :func:`interrupt_on_sigterm` makes SIGTERM end this process as Ctrl-C does, so
 the same clean-up runs (tests/unit/test_bench_procs.py).
+
+:func:`stop_vehicle` stops one ``sim_bridge`` child the way the tools that drive
+a vehicle from a GCS end their session (SIGINT, then SIGKILL if it hangs).
 """
 
 from __future__ import annotations
@@ -138,6 +141,27 @@ def run_bounded(
             f.seek(0)
             texts.append(f.read() if capture else None)
     return Finished(p.returncode, texts[0], texts[1], left)
+
+
+def stop_vehicle(
+    proc: subprocess.Popen,
+    *,
+    sig: int = signal.SIGINT,
+    timeout_s: float = 10.0,
+    tail_chars: int | None = None,
+) -> tuple[int, str]:
+    """Stop a ``sim_bridge`` child started with ``stderr=PIPE`` (text): ``sig`` if it
+    still runs (SIGINT: it stops cleanly and prints its stats line), SIGKILL after
+    ``timeout_s``. -> (exit code, its stderr, the last ``tail_chars`` of it if given)."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        _out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _out, err = proc.communicate()
+    err = err or ""
+    return proc.returncode, err if tail_chars is None else err[-tail_chars:]
 
 
 def interrupt_on_sigterm() -> None:

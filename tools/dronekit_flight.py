@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from tools.bench_procs import stop_vehicle
 from tools.mavproxy_gcs import REPO, free_udp_port
 
 
@@ -81,15 +82,7 @@ def run_flight(workdir: Path) -> dict:
     finally:
         if vehicle is not None:
             vehicle.close()
-        if sim.poll() is None:
-            sim.send_signal(2)
-        try:
-            _o, err = sim.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-            _o, err = sim.communicate()
-        out["sim_rc"] = sim.returncode
-        out["sim_stderr_tail"] = err[-1500:]
+        out["sim_rc"], out["sim_stderr_tail"] = stop_vehicle(sim, tail_chars=1500)
     return out
 
 

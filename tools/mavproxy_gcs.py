@@ -34,6 +34,8 @@ import threading
 import time
 from pathlib import Path
 
+from tools.bench_procs import stop_vehicle
+
 REPO = Path(__file__).resolve().parent.parent
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -248,15 +250,7 @@ def run_session(workdir: Path, offboard: bool = True, connect_only: bool = False
         api_reserved.close()
         out["mavproxy_rc"] = gcs.close()
         console = gcs.text()
-        if sim.poll() is None:
-            sim.send_signal(2)
-        try:
-            _o, err = sim.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-            _o, err = sim.communicate()
-        out["sim_rc"] = sim.returncode
-        out["sim_stderr_tail"] = err[-2000:]
+        out["sim_rc"], out["sim_stderr_tail"] = stop_vehicle(sim, tail_chars=2000)
         out["ftp_timeouts"] = console.count("FTP: request timed out")
         out["mode_name_errors"] = console.count("required argument is not a float")
     tlog = state / "mav.tlog"

@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from tools.bench_procs import stop_vehicle
 from tools.mavproxy_gcs import (
     REPO,
     Console,
@@ -116,15 +117,7 @@ def run_session(workdir: Path, offboard: bool = True) -> dict:
         api_reserved.close()
         out["mavproxy_rc"] = gcs.close()
         console = gcs.text()
-        if sim.poll() is None:
-            sim.send_signal(2)
-        try:
-            _o, err = sim.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-            _o, err = sim.communicate()
-        out["sim_rc"] = sim.returncode
-        out["sim_stderr_tail"] = err[-2000:]
+        out["sim_rc"], out["sim_stderr_tail"] = stop_vehicle(sim, tail_chars=2000)
         out["mode_name_errors"] = console.count("required argument is not a float")
         out["unknown_mode"] = console.count("Unknown mode")
     tlog = state / "mav.tlog"

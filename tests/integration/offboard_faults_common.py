@@ -16,6 +16,7 @@ from pymavlink import mavutil
 from tests.helpers import REPO, free_udp_port
 from tests.integration.offboard_run import Result, offboard_cmd, sim_config_with
 from tests.integration.udp_proxy import UdpProxy
+from tools.bench_procs import stop_vehicle
 
 os.environ["MAVLINK20"] = "1"
 
@@ -67,14 +68,7 @@ class Vehicle:
     def stop(self) -> int | None:
         if self.proc is None:
             return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(2)
-        try:
-            self.proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.communicate()
-        return self.proc.returncode
+        return stop_vehicle(self.proc)[0]
 
 
 class Flight:

@@ -131,3 +131,37 @@ def test_the_benchmark_killed_outright_takes_its_command_with_it():
     finally:  # the command's own child is the command's to end (offboard stops its vehicle)
         if alive(grandchild):
             os.kill(grandchild, signal.SIGKILL)
+
+
+# a vehicle-like child: ready on stdout, a long stderr, then SIGINT ends it with
+# exit code 0 (handled) or is ignored (argv[1] == "ignore": a hung vehicle)
+VEHICLE_LIKE = textwrap.dedent(
+    """
+    import signal, sys, time
+    if sys.argv[1] == "ignore":
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    else:
+        signal.signal(signal.SIGINT, lambda *_: sys.exit(0))
+    sys.stderr.write("x" * 3000 + "stats END")
+    sys.stderr.flush()
+    print("ready", flush=True)
+    time.sleep(60)
+    """
+)
+
+
+@pytest.mark.parametrize("how", ["handle", "ignore"])
+def test_stop_vehicle_interrupts_then_kills_and_keeps_the_stderr_tail(how):
+    from tools.bench_procs import stop_vehicle
+
+    p = subprocess.Popen([sys.executable, "-c", VEHICLE_LIKE, how], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)  # fmt: skip
+    assert p.stdout.readline() == "ready\n"
+    t0 = time.monotonic()
+    rc, tail = stop_vehicle(p, timeout_s=1.0, tail_chars=9)
+    assert tail == "stats END"
+    if how == "handle":
+        assert rc == 0
+    else:
+        assert rc == -signal.SIGKILL and time.monotonic() - t0 >= 1.0
+    assert p.poll() is not None
