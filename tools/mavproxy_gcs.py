@@ -133,8 +133,15 @@ class Console:
         return "\n".join(line for _, line in self.lines)
 
     def close(self, timeout_s: float = 10.0) -> int:
+        """End the process: EOF on its stdin first (MAVProxy 1.8.75's input_loop sets
+        its stop event on EOFError, unloads its modules and exits with code 1; SIGTERM
+        alone sets the event but the loop stays blocked reading stdin), then SIGKILL
+        after ``timeout_s``."""
         if self.proc.poll() is None:
-            self.proc.terminate()  # MAVProxy has no quit command on a piped stdin
+            try:
+                self.proc.stdin.close()
+            except OSError:  # a broken pipe: it is exiting anyway
+                pass
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:

@@ -35,6 +35,7 @@ from tools.mavproxy_gcs import (
 )
 
 GCS_STREAM_RATE_HZ = 4  # MAVProxy's default streamrate
+TAKEOFF_WAIT_S = 4.0  # from takeoff 3 to mode land
 
 
 def _alt_from_tlog(tlog: Path) -> float | None:
@@ -104,7 +105,9 @@ def run_session(workdir: Path, offboard: bool = True) -> dict:
         gcs.expect(r"^ARMED", 5.0)
         t_to = gcs.send("takeoff 3")  # 3 m above home (ArduCopter: relative)
         gcs.expect(r"NAV_TAKEOFF: ACCEPTED", 5.0)
-        time.sleep(max(0.0, 6.0 - (time.monotonic() - t_to)))  # climb at WPNAV_SPEED_UP
+        # the climb at WPNAV_SPEED_UP peaks ~1.8 s after takeoff (3.3 m, then 2.9 m
+        # held: the vehicle's truth.csv, 2026-12-17); the top is read from the tlog
+        time.sleep(max(0.0, TAKEOFF_WAIT_S - (time.monotonic() - t_to)))
         gcs.send("mode land")
         gcs.expect(r"Mode LAND", 5.0)
         _t, _m = gcs.expect(r"^DISARMED", 30.0)  # ArduCopter LAND disarms on touchdown
