@@ -65,6 +65,19 @@ def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ])  # fmt: skip
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors: np.cross's arithmetic (the same floats) without its
+    per-call overhead (three calls a step, 17,000 steps in the 60 s hover)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def norm(v: np.ndarray) -> float:
+    """|v|: np.linalg.norm's sqrt(v . v) for a 1-D vector, without its overhead."""
+    return math.sqrt(float(v @ v))
+
+
 def dcm(q: np.ndarray) -> np.ndarray:
     """R(q): body FRD -> NED."""
     w, x, y, z = q
@@ -319,26 +332,27 @@ class Px4Peer:
         # complementary filter (Mahony): gravity from the accelerometer, heading from the mag
         R = dcm(self.q)
         err = np.zeros(3)
-        fn = np.linalg.norm(f)
+        fn = norm(f)
         if fn > 1e-3:
-            err += 1.0 * np.cross(-f / fn, R.T @ np.array([0.0, 0.0, 1.0]))
+            err += 1.0 * cross(-f / fn, R.T @ np.array([0.0, 0.0, 1.0]))
         if mag is not None:
             m_ned = R @ mag
             m_h = np.array([m_ned[0], m_ned[1], 0.0])
-            if np.linalg.norm(m_h) > 1e-6:
+            if norm(m_h) > 1e-6:
                 ref = np.array([math.cos(self.decl), math.sin(self.decl), 0.0])
-                err += 0.5 * (R.T @ np.cross(m_h / np.linalg.norm(m_h), ref))
+                err += 0.5 * (R.T @ cross(m_h / norm(m_h), ref))
         wc = w + err
         dq = np.array([1.0, *(0.5 * wc * dt)])
         self.q = qmul(self.q, dq)
-        self.q /= np.linalg.norm(self.q)
+        self.q /= norm(self.q)
         # position/velocity: IMU prediction, GPS and baro corrections
-        a_ned = dcm(self.q) @ f + np.array([0.0, 0.0, G])
+        R = dcm(self.q)
+        a_ned = R @ f + np.array([0.0, 0.0, G])
         self.v += a_ned * dt
         self.p += self.v * dt
         if self.baro_alt is not None and self.alt0 is not None and m.fields_updated & BARO == BARO:
             self.p[2] += 0.2 * (-(self.baro_alt - self.alt0) - self.p[2])
-        u = self._control(w, sp, dt) if armed else np.zeros(4)
+        u = self._control(w, sp, dt, R) if armed else np.zeros(4)
         self.log.append((self.t_s, self.p.copy(), np.array(sp)))
         self._answer(u, armed)
 
@@ -366,22 +380,22 @@ class Px4Peer:
         self.v += 0.4 * (v_gps - self.v)
 
     # ---------------------------------------------------------- controller
-    def _control(self, w: np.ndarray, sp: tuple, dt: float) -> np.ndarray:
+    def _control(self, w: np.ndarray, sp: tuple, dt: float, R: np.ndarray) -> np.ndarray:
+        """Motor outputs from the estimate (R: dcm of the attitude estimate)."""
         pos_err = np.array(sp) - self.p
         vel_sp = np.clip(1.0 * pos_err, -1.0, 1.0)
         vel_err = vel_sp - self.v
         self.vel_i = np.clip(self.vel_i + vel_err * dt, -2.0, 2.0)
         acc_sp = 2.0 * vel_err + 0.6 * self.vel_i
         thrust_ned = self.mass * (acc_sp - np.array([0.0, 0.0, G]))  # force the rotors must make
-        body_z = -thrust_ned / np.linalg.norm(thrust_ned)
-        R = dcm(self.q)
+        body_z = -thrust_ned / norm(thrust_ned)
         collective = float(-thrust_ned @ R[:, 2])  # along -z_body
         # attitude setpoint: body z from the thrust, yaw kept at its initial value (0 here)
         yaw_sp = self._yaw0 if hasattr(self, "_yaw0") else self._set_yaw0(R)
         x_c = np.array([math.cos(yaw_sp), math.sin(yaw_sp), 0.0])
-        y_b = np.cross(body_z, x_c)
-        y_b /= np.linalg.norm(y_b)
-        x_b = np.cross(y_b, body_z)
+        y_b = cross(body_z, x_c)
+        y_b /= norm(y_b)
+        x_b = cross(y_b, body_z)
         R_sp = np.column_stack([x_b, y_b, body_z])
         E = R_sp.T @ R - R.T @ R_sp  # attitude error (SO(3), Lee et al.)
         e_r = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
