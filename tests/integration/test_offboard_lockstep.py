@@ -132,9 +132,8 @@ def test_lockstep_refuses_a_rate_that_does_not_divide_the_physics_rate(tmp_path)
 
 
 @pytest.mark.slow
-def test_full_session_from_the_ground_in_lockstep(tmp_path):
-    sc = short_scenario(tmp_path, 3.0)
-    r = run_offboard("--lockstep", "--scenario", str(sc), log_dir=tmp_path / "runs")
+def test_full_session_from_the_ground_in_lockstep(ground_session_lockstep):
+    r = ground_session_lockstep  # tests/integration/conftest.py: 3 s of the helix
     assert r.rc == 0, r
     ev = r.events
     order = [

@@ -19,7 +19,6 @@ pyulog = pytest.importorskip("pyulog")
 from quadcore.rotations import q_enu_flu_to_ned_frd  # noqa: E402
 from sim_bridge.ulog import Topic, ULogWriter, logged_string, parameter  # noqa: E402
 from sim_bridge.ulog_topics import TRUTH_DISTURBANCE, TRUTH_STATE  # noqa: E402
-from tests.integration.offboard_run import run_offboard, short_scenario  # noqa: E402
 
 
 def _ulog_info() -> str:
@@ -30,12 +29,10 @@ def _ulog_info() -> str:
 
 
 @pytest.mark.slow
-def test_main_command_ulog_opens_with_pyulog_and_equals_truth(tmp_path):
-    # the main command (arm, takeoff, helix, land, disarm), in lockstep for speed
-    r = run_offboard(
-        "--controller", "ibs_cf", "--lockstep", "--scenario", str(short_scenario(tmp_path, 3.0)),
-        "--no-figures", log_dir=tmp_path / "runs",
-    )  # fmt: skip
+def test_main_command_ulog_opens_with_pyulog_and_equals_truth(ground_session_lockstep):
+    # the main command (arm, takeoff, helix, land, disarm), in lockstep for speed: the
+    # session test_offboard_lockstep.py checks too (tests/integration/conftest.py)
+    r = ground_session_lockstep
     assert r.rc == 0, r
     path = r.run_dir / "vehicle" / "sim_bridge.ulg"
     info = subprocess.run([_ulog_info(), str(path)], capture_output=True, text=True, timeout=60)
