@@ -267,10 +267,10 @@ def run_session(workdir: Path, offboard: bool = True, connect_only: bool = False
     return out
 
 
-def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
-    """The real offboard process flies a 6 s helix on the API port (external
-    vehicle, attitude setpoints at 100 Hz: the lightest load on a shared machine);
-    MAVProxy asks for LOCAL_POSITION_NED at 10 Hz on its link during OFFBOARD."""
+def start_offboard(api: int, workdir: Path) -> subprocess.Popen:
+    """The real offboard process flying a 6 s helix on the API port (external
+    vehicle, attitude setpoints at 100 Hz: the lightest load on a shared machine),
+    its scenario, config and logs in ``workdir``."""
     import yaml
 
     scen = yaml.safe_load((REPO / "configs/scenario/paper_helix.yaml").read_text())
@@ -284,13 +284,18 @@ def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
     ocfg["session"]["link_timeout_s"], ocfg["session"]["stale_abort_s"] = 2.0, 1.5
     cfg_path = workdir / "offboard.yaml"
     cfg_path.write_text(yaml.safe_dump(ocfg))
-    proc = subprocess.Popen(
+    return subprocess.Popen(
         [sys.executable, "-m", "offboard", "--config", str(cfg_path), "--vehicle", "external",
-         "--udp", str(api),
-         "--output", "attitude", "--rate-hz", "100", "--scenario", str(scen_path),
-         "--log-dir", str(workdir / "offboard"), "--no-figures"],
+         "--udp", str(api), "--output", "attitude", "--rate-hz", "100",
+         "--scenario", str(scen_path), "--log-dir", str(workdir / "offboard"), "--no-figures"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+
+
+def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
+    """offboard flies (:func:`start_offboard`); MAVProxy asks for LOCAL_POSITION_NED
+    at 10 Hz on its link during OFFBOARD."""
+    proc = start_offboard(api, workdir)
     try:
         gcs.expect(r"Mode OFFBOARD", 60.0)
         gcs.send("long SET_MESSAGE_INTERVAL 32 100000")  # LOCAL_POSITION_NED 10 Hz, GCS link

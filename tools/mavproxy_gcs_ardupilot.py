@@ -32,6 +32,7 @@ from tools.mavproxy_gcs import (
     free_udp_port,
     mavproxy_executable,
     reserve_udp_port,
+    start_offboard,
 )
 
 GCS_STREAM_RATE_HZ = 4  # MAVProxy's default streamrate
@@ -130,23 +131,9 @@ def run_session(workdir: Path, offboard: bool = True) -> dict:
 
 
 def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
-    """offboard flies a 6 s helix on the API port through GUIDED (attitude, 100 Hz)."""
-    import yaml
-
-    scen = yaml.safe_load((REPO / "configs/scenario/paper_helix.yaml").read_text())
-    scen["duration_s"] = 6.0
-    scen_path = workdir / "scenario_6s.yaml"
-    scen_path.write_text(yaml.safe_dump(scen))
-    ocfg = yaml.safe_load((REPO / "configs/offboard/default.yaml").read_text())
-    ocfg["session"]["link_timeout_s"], ocfg["session"]["stale_abort_s"] = 2.0, 1.5
-    cfg_path = workdir / "offboard.yaml"
-    cfg_path.write_text(yaml.safe_dump(ocfg))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "offboard", "--config", str(cfg_path), "--vehicle", "external",
-         "--udp", str(api), "--output", "attitude", "--rate-hz", "100",
-         "--scenario", str(scen_path), "--log-dir", str(workdir / "offboard"), "--no-figures"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    """offboard flies a 6 s helix on the API port through GUIDED (attitude, 100 Hz:
+    :func:`tools.mavproxy_gcs.start_offboard`)."""
+    proc = start_offboard(api, workdir)
     try:
         gcs.expect(r"Mode GUIDED", 60.0)
         gcs.expect(r"^ARMED", 30.0)
