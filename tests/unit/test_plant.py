@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import random
 
@@ -18,6 +19,13 @@ from sim_bridge.disturbances import Disturbances
 from sim_bridge.dynamics.plant import QuadrotorPlant
 
 VEHICLES = ["configs/vehicle/paper_plus.yaml", "configs/vehicle/px4_quad_x.yaml"]
+
+
+@functools.cache
+def vehicle(path: str) -> VehicleParams:
+    """The vehicle config, parsed once (VehicleParams is frozen): the property tests
+    below use it in every example (~12 ms a parse, 2 x 300 examples)."""
+    return load_config(path, VehicleParams)
 
 
 @pytest.fixture(params=VEHICLES, ids=["plus", "quad_x"])
@@ -120,7 +128,7 @@ def test_quad_x_is_px4_order():
 @settings(max_examples=200, deadline=None)
 def test_mixer_inverse_round_trip(w):
     for path in VEHICLES:
-        mixer = Mixer(load_config(path, VehicleParams))
+        mixer = Mixer(vehicle(path))
         w_back, sat = mixer.rotor_speeds(mixer.forward(w))
         assert not sat
         assert w_back == pytest.approx(w, rel=1e-9, abs=1e-6)
@@ -178,7 +186,7 @@ def g0(phi, theta):
 def test_state_derivative_matches_eqs_1_2_3(euler, omega, w):
     """At random states away from theta = +-90 deg, the quaternion model obeys
     eq 1 (translation), eq 2 (rotation) and eq 3 (Euler rates)."""
-    params = load_config(VEHICLES[0], VehicleParams)
+    params = vehicle(VEHICLES[0])
     plant = QuadrotorPlant(params)
     phi, theta, psi = euler
     q = quat_from_euler(phi, theta, psi)
@@ -270,7 +278,7 @@ def test_mixer_desaturation_keeps_roll_pitch_and_limits(U1, U2, U3, U4):
     """Saturated requests: speeds stay in limits, roll/pitch are kept exactly when
     they fit, yaw is only reduced (never reversed), thrust gives way."""
     for path in VEHICLES:
-        params = load_config(path, VehicleParams)
+        params = vehicle(path)
         mixer = Mixer(params)
         w, sat = mixer.rotor_speeds((U1, U2, U3, U4))
         assert all(params.rotor_speed_min_rad_s <= wi <= params.rotor_speed_max_rad_s for wi in w)
