@@ -167,6 +167,8 @@ def format_value(v: Any, spec: str = "s3") -> str:
         return "yes" if v else "no"
     if isinstance(v, str):
         return v
+    if isinstance(v, dict) and "runs" in v and all(x is None for x in v["runs"]):
+        return "n/a"  # measured in no run (e.g. a figure of a feature the run turned off)
     if isinstance(v, dict) and set(v) == {"runs"}:  # a label that differs by run
         seen = [x for i, x in enumerate(v["runs"]) if x is not None and x not in v["runs"][:i]]
         return " / ".join(format_value(x, spec) for x in seen) or "n/a"

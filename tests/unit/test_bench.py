@@ -19,7 +19,7 @@ from tools.bench import combine, main
 from tools.bench_baselines import NumpyIBSCF, NumpyPlant
 from tools.bench_doc import TARGETS, performance_doc
 from tools.bench_plain import PlainIBSCF, PlainPlant
-from tools.bench_report import aggregate, unsourced_numbers
+from tools.bench_report import aggregate, format_value, unsourced_numbers
 
 VEHICLE = load_config("configs/vehicle/paper_plus.yaml", VehicleParams)
 
@@ -143,6 +143,12 @@ def test_aggregate_is_median_and_range_of_runs():
         "runs": [3.0, 1.0, 2.0, None],
     }
     assert a["s"] == {"runs": ["a", "a", "b", None]}
+
+
+def test_a_figure_measured_in_no_run_reads_n_a():
+    a = aggregate([{"locked": None, "x": None}, {"locked": None, "x": None}])
+    assert format_value(a["locked"]) == format_value(a["x"]) == "n/a"
+    assert format_value(aggregate([{"s": "yes"}, {"s": None}])["s"]) == "yes"
 
 
 def test_a_target_missed_in_one_run_is_shown_missed_with_the_worst_value():
