@@ -75,13 +75,19 @@ def bench_offboard(q: bool) -> dict:
     """Whole ``offboard`` runs against the bundled vehicle (tools/bench_offboard.py):
     real time at 250 and 500 Hz (IBS-CF, motors level, flight phase only; quick
     mode flies 5 s of the paper scenario instead of 20 s), at 250 Hz once more
-    free-running without the spin (the scheduler before issue 16), and the whole command
+    free-running without the spin (the scheduler before issue 16) and once with a
+    1 ms spin instead of the configured one, and the whole command
     ``offboard --lockstep --no-figures`` (takeoff, the 20 s flight, landing)."""
     import yaml
 
     from quadcore.config import to_dict
     from quadcore.scenario import load_scenario
-    from tools.bench_offboard import FREE_RUNNING, lockstep_whole_command, realtime_flight
+    from tools.bench_offboard import (
+        FREE_RUNNING,
+        LONG_SPIN,
+        lockstep_whole_command,
+        realtime_flight,
+    )
 
     sc = load_scenario(micro.SCENARIO_FILE)
     dur = 5.0 if q else sc.duration_s
@@ -101,6 +107,8 @@ def bench_offboard(q: bool) -> dict:
         case("realtime_500hz", lambda: realtime_flight(scen, 500.0))
         # beside them: the scheduler without the phase lock and the spin (issue 16)
         case("realtime_250hz_free_running", lambda: realtime_flight(scen, 250.0, FREE_RUNNING))
+        # and with a 1 ms spin: what a wake-up tail of this VM's size costs to hide
+        case("realtime_250hz_spin_1ms", lambda: realtime_flight(scen, 250.0, LONG_SPIN))
     case("lockstep_whole_command", lockstep_whole_command)
     lk = out["lockstep_whole_command"]
     grid = ("achieved_rate_hz", "rate_error_pct", "deadline_rate_hz", "tick_lateness_ms")

@@ -302,6 +302,7 @@ def _latency(page: Page) -> list[str]:
 
 
 FREE = "realtime_250hz_free_running"
+LONG_SPIN = "realtime_250hz_spin_1ms"
 
 
 def _wakeup(page: Page) -> list[str]:
@@ -317,13 +318,17 @@ def _wakeup(page: Page) -> list[str]:
         "either (`--no-phase-lock`, no spin: the scheduler before them). The",
         "phase lock moves the tick grid to just after the state arrivals",
         "(docs/offboard.md); the spin polls the socket for the last part of each",
-        "wait instead of sleeping (its CPU share is the column below):",
+        "wait instead of sleeping (its CPU share is the column below);",
+        "`realtime_250hz_spin_1ms` (when measured) spins for the last 1 ms instead:",
+        "what hiding this machine's wake-up tail costs in CPU.",
         "",
         "| run | state age p50, ms | tick lateness p99, ms | e2e at the vehicle p50, ms |"
         " offboard CPU, % | spin CPU, % | locked at the end |",
         "|---|---|---|---|---|---|---|",
     ]
-    for rate in (RT250, FREE):
+    for rate in (RT250, FREE, LONG_SPIN):
+        if not _has(page, "offboard", rate):
+            continue
         p = (*o, rate)
         out.append(
             f"| {page.key(p)} | {page.agg((*p, 'state_age_p50_ms'))} | "

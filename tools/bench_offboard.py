@@ -127,6 +127,8 @@ def realtime_flight(scenario: Path, rate_hz: float, extra: tuple[str, ...] = ())
 
 # the scheduler as it was before issue 16: no phase lock, no spin before the deadlines
 FREE_RUNNING = ("--no-phase-lock", "--spin-us", "0")
+# the phase lock with a 1 ms spin before each deadline (the default is scheduler.spin_s)
+LONG_SPIN = ("--spin-us", "1000")
 
 
 def wakeup_figures(s: dict) -> dict:
