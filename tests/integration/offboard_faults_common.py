@@ -16,7 +16,6 @@ from pymavlink import mavutil
 from tests.helpers import REPO, free_udp_port
 from tests.integration.offboard_run import Result, offboard_cmd, sim_config_with
 from tests.integration.udp_proxy import UdpProxy
-from tools.bench_procs import stop_vehicle
 
 os.environ["MAVLINK20"] = "1"
 
@@ -64,11 +63,6 @@ class Vehicle:
         if self.proc is not None and self.proc.poll() is None:
             self.proc.kill()
             self.proc.communicate()
-
-    def stop(self) -> int | None:
-        if self.proc is None:
-            return None
-        return stop_vehicle(self.proc)[0]
 
 
 class Flight:
