@@ -27,7 +27,6 @@ from tools.closed_loop import LoopImpairments, RunSetup, initial_state
 VEHICLE = load_config("configs/vehicle/paper_plus.yaml", VehicleParams)
 PAPER = load_scenario("configs/scenario/paper_helix.yaml")
 PARAMS = {k: load_controller_params(f"configs/controller/{k}.yaml") for k in ("ibs", "ibs_cf")}
-SHIFT_S = 0.37  # the shifted run's disturbances start this much later
 
 
 def _setups(kind: str, duration_s: float) -> list[RunSetup]:
@@ -40,7 +39,7 @@ def _setups(kind: str, duration_s: float) -> list[RunSetup]:
     shifted = dataclasses.replace(
         sc,
         disturbances=tuple(
-            dataclasses.replace(d, start_s=d.start_s + SHIFT_S, accel_m_s2=(1.7 * d.accel_m_s2[0],
+            dataclasses.replace(d, start_s=d.start_s + 0.37, accel_m_s2=(1.7 * d.accel_m_s2[0],
                                 1.7 * d.accel_m_s2[1], 0.0))
             for d in sc.disturbances
         ),
@@ -134,19 +133,10 @@ def test_batched_equals_scalar_short(kind):
     _assert_same(setups[2:4])  # the diverging one and the impaired one
 
 
-# Every phase of the paper scenario: the min-jerk climb and its end (10 s), both
-# disturbance steps (4 s, 10 s; the shifted run's 0.37 s later) and the level helix
-# after them. The scenario's last 9 s are more of that level helix (the whole 20 s
-# took about 1.7 times as long for the same bit-equality).
-PAPER_PHASES_S = 11.0
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ibs", "ibs_cf"])
 def test_batched_equals_scalar_over_the_paper_scenario(kind):
-    last_step_s = max(d.start_s for d in PAPER.disturbances) + SHIFT_S
-    assert PAPER.reference.helix.climb_time_s < PAPER_PHASES_S and last_step_s < PAPER_PHASES_S
-    setups = _setups(kind, PAPER_PHASES_S)
+    setups = _setups(kind, PAPER.duration_s)
     diffs, logs = _assert_same(setups)
     assert logs[2].diverged and not logs[0].diverged  # the mix has both
     print(kind, "max |batched - scalar| position per run [m]:", diffs)
