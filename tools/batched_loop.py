@@ -162,8 +162,7 @@ def _plant_params(setups: Sequence[RunSetup], dt: float) -> SimpleNamespace:
         M=_rows(np.array([p.mixer.matrix for p in plants]).transpose(2, 1, 0)),
         spin=_rows(np.array([p.mixer.spin for p in plants]).T),  # (rotor, B)
         any_ideal=any(k is None for k in km),
-        scratch_y=np.empty((N_Y, len(vs))),
-        scratch_k=[np.empty((13, len(vs))) for _ in range(4)],
+        ws=_plant_workspace(len(vs)),
     )
 
 
@@ -293,23 +292,58 @@ def _with_neg_q(y13: np.ndarray) -> np.ndarray:
     return y
 
 
+def _plant_workspace(B: int) -> SimpleNamespace:
+    """The plant's buffers, allocated once per batch and written in place (out=).
+
+    Why: at B = 1024 a (17..21, B) float64 temporary is 140-170 KB, above glibc
+    malloc's mmap threshold (128 KB), so each fresh one was a new mapping whose
+    pages fault in on first touch (about 600 page faults per control tick); that,
+    not the arithmetic, was most of the plant's time. The floats do not change:
+    the same operations write into these buffers instead of new arrays."""
+    return SimpleNamespace(
+        ga=np.empty((len(_Y_A), B)),  # the two gathers of _derivative
+        gb=np.empty((len(_Y_B), B)),
+        prod=np.empty((18, B)),
+        f=np.empty(B),
+        acc=np.empty((3, B)),
+        qsum=np.empty((4, B)),
+        dom=np.empty((3, B)),
+        dom_ot=np.empty((3, B)),
+        stage=np.empty((N_Y, B)),  # an RK4 stage state (rows 0-2 scratch)
+        k=[np.empty((13, B)) for _ in range(4)],  # k1..k4
+        rk=np.empty((13, B)),  # their weighted sum
+        y=[np.empty((N_Y, B)) for _ in range(2)],  # the state after a step, alternately
+        qq=np.empty(B),
+    )
+
+
 def _derivative(
     P: SimpleNamespace, y: np.ndarray, U: np.ndarray, OT: np.ndarray, d: np.ndarray, k: np.ndarray
 ) -> np.ndarray:
     """QuadrotorPlant._rigid: the (13, B) derivative of the rigid-body states at the
     (17, B) state y (its rows 0-2 are not read), written into k."""
-    ga, gb = y.take(_Y_A, axis=0), y.take(_Y_B, axis=0)
-    prod = ga[0:18] * gb[0:18]
-    f = U[0] * P.m_inv
-    acc = 2.0 * (prod[0:3] + prod[3:6])
-    acc[2] = 1.0 - acc[2]
+    W = P.ws
+    ga, gb, prod = W.ga, W.gb, W.prod
+    np.take(y, _Y_A, axis=0, out=ga, mode="clip")  # "clip": out= unbuffered
+    np.take(y, _Y_B, axis=0, out=gb, mode="clip")
+    np.multiply(ga[0:18], gb[0:18], out=prod)
+    f = np.multiply(U[0], P.m_inv, out=W.f)
+    acc = np.add(prod[0:3], prod[3:6], out=W.acc)
+    acc *= 2.0
+    np.subtract(1.0, acc[2], out=acc[2])
     acc *= f
     acc[2] -= P.g
     np.add(acc, d[0:3], out=k[3:6])  # eq 1
-    np.multiply(0.5, prod[6:10] + prod[10:14] + prod[14:18], out=k[6:10])
+    qsum = np.add(prod[6:10], prod[10:14], out=W.qsum)
+    qsum += prod[14:18]
+    np.multiply(qsum, 0.5, out=k[6:10])
     om_a = ga[18:21]
     # eq 2: ((I_diff q r - Ipz q OT) + U2 + tau_x) / Ix, and the p, r rows alike
-    dom = P.I_diff * om_a * gb[18:21] + P.Ipz_signed * om_a * OT
+    dom = np.multiply(P.I_diff, om_a, out=W.dom)
+    dom *= gb[18:21]
+    dom_ot = np.multiply(P.Ipz_signed, om_a, out=W.dom_ot)
+    dom_ot *= OT
+    dom += dom_ot
     dom += U[1:4]
     dom += d[3:6]
     np.divide(dom, P.I, out=k[10:13])
@@ -337,7 +371,9 @@ def _plant_step(
 ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """QuadrotorPlant.step for each run: (17, B) states (``_with_neg_q``) and (4, B)
     rotor speeds -> the same after dt, command (4, B) and disturbance (6, B) held.
-    ``wrench_w`` is ``_wrench(P, w)`` if known (the last step's third return)."""
+    ``wrench_w`` is ``_wrench(P, w)`` if known (the last step's third return). The
+    state returned is one of two workspace buffers, written alternately: it stays
+    valid over the next step (its input), not beyond."""
     c = np.minimum(np.maximum(cmd, P.w_lo), P.w_hi)  # clipped to the rotor limits (NaN passes)
     # eq 5, exact: w(t + dt/2), w(t + dt) stacked as (2, 4, B)
     w_bc = c + (w - c) * P.esc_half_full
@@ -348,22 +384,27 @@ def _plant_step(
     U_bc, OT_bc = _wrench(P, w_bc)
     Ub, Uc, OTb, OTc = U_bc[0], U_bc[1], OT_bc[0], OT_bc[1]
     h = 0.5 * dt
-    ys, (b1, b2, b3, b4) = P.scratch_y, P.scratch_k
+    W = P.ws
+    ys, (b1, b2, b3, b4) = W.stage, W.k
     k1 = _derivative(P, y, Ua, OTa, d, b1)
     k2 = _derivative(P, _stage(y, h, k1, ys), Ub, OTb, d, b2)
     k3 = _derivative(P, _stage(y, h, k2, ys), Ub, OTb, d, b3)
     k4 = _derivative(P, _stage(y, dt, k3, ys), Uc, OTc, d, b4)
     # y + dt/6 (k1 + 2 k2 + 2 k3 + k4)
-    acc = np.multiply(2.0, k2)
+    acc = np.multiply(2.0, k2, out=W.rk)
     np.add(k1, acc, out=acc)
     acc += np.multiply(2.0, k3, out=ys[0:13])
     acc += k4
     acc *= dt / 6.0
-    out = np.empty_like(y)
+    out = W.y[0] if y is not W.y[0] else W.y[1]
     np.add(y[0:13], acc, out=out[0:13])
     q = out[6:10]
     qq = np.multiply(q, q, out=out[13:17])
-    n = 1.0 / np.sqrt(qq[0] + qq[1] + qq[2] + qq[3])  # renormalise
+    n = np.add(qq[0], qq[1], out=W.qq)
+    n += qq[2]
+    n += qq[3]
+    np.sqrt(n, out=n)
+    np.divide(1.0, n, out=n)  # renormalise
     q *= n
     np.negative(q, out=out[13:17])
     return out, w_bc[1], (Uc, OTc)
