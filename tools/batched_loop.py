@@ -274,14 +274,18 @@ def _wrench(P: SimpleNamespace, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # The state y is kept as 17 rows: the 13 rigid-body states and -q (rows 13-16), so
 # that the products of eq 1, of the quaternion kinematics (q_dot = 1/2 q (x) [0,
-# omega]) and the rates of eq 2 come from two gathers from y and one multiplication:
-# rows 0-5 give eq 1's 2 (qx qz + qw qy), 2 (qy qz - qw qx), 2 (qx^2 + qy^2) as
-# a + b; rows 6-17 give q_dot = 1/2 ((A1 B1 + A2 B2) + A3 B3) per component, the
-# signs carried by the -q rows (exact: (-a) b = -(a b), x + (-y) = x - y); rows
-# 18-20 are eq 2's rate pairs (q, r), (p, r), (p, q), gathered, not multiplied.
+# omega]) and the rates of eq 2 come from two gathers from y and one multiplication.
+# The products are ordered so that one addition forms both eq 1's and q_dot's first
+# sums, written straight into k's rows 3-9: rows 0-2 and 7-9 give eq 1's
+# 2 (qx qz + qw qy), 2 (qy qz - qw qx), 2 (qx^2 + qy^2) as a + b; rows 3-6, 10-13
+# and 14-17 give q_dot = 1/2 ((A1 B1 + A2 B2) + A3 B3) per component, the signs
+# carried by the -q rows (exact: (-a) b = -(a b), x + (-y) = x - y); rows 18-20 are
+# eq 2's rate pairs (q, r), (p, r), (p, q), gathered, not multiplied.
 N_Y = 17
-_Y_A = np.array([7, 8, 7, 6, 13, 8, 14, 6, 6, 6, 15, 8, 14, 7, 16, 16, 9, 15, 11, 10, 10])
-_Y_B = np.array([9, 9, 7, 8, 7, 8, 10, 10, 11, 12, 11, 12, 12, 11, 12, 11, 10, 10, 12, 12, 11])
+_Y_A = np.array([7, 8, 7, 14, 6, 6, 6, 6, 13, 8, 15, 8, 14, 7, 16, 16, 9, 15, 11, 10, 10])
+_Y_B = np.array([9, 9, 7, 10, 10, 11, 12, 8, 7, 8, 11, 12, 12, 11, 12, 11, 10, 10, 12, 12, 11])
+# k's rows 3-9 times this after the sums: eq 1's 2 (...), q_dot's 1/2 (...)
+_K_SCALE = np.array([2.0, 2.0, 2.0, 0.5, 0.5, 0.5, 0.5])[:, None]
 
 
 def _with_neg_q(y13: np.ndarray) -> np.ndarray:
@@ -292,6 +296,15 @@ def _with_neg_q(y13: np.ndarray) -> np.ndarray:
     return y
 
 
+def _k_views(k: np.ndarray) -> SimpleNamespace:
+    """The row blocks of a (13, B) derivative buffer that _derivative writes (views,
+    made once: a slice costs about as much as a small ufunc call)."""
+    return SimpleNamespace(
+        k=k, pos=k[0:3], sums=k[3:10], q_dot=k[6:10], acc=k[3:6], acc_z=k[5],
+        rates=k[10:13], vel_q_rates=k[3:13],
+    )  # fmt: skip
+
+
 def _plant_workspace(B: int) -> SimpleNamespace:
     """The plant's buffers, allocated once per batch and written in place (out=).
 
@@ -300,64 +313,64 @@ def _plant_workspace(B: int) -> SimpleNamespace:
     pages fault in on first touch (about 600 page faults per control tick); that,
     not the arithmetic, was most of the plant's time. The floats do not change:
     the same operations write into these buffers instead of new arrays."""
+    ga, gb, prod = np.empty((len(_Y_A), B)), np.empty((len(_Y_B), B)), np.empty((18, B))
+    ys = np.empty((N_Y, B))  # an RK4 stage state (rows 0-2 scratch)
+    # eq 1's and eq 2's disturbance rows in k's rows 3-12 order, -0.0 in the q_dot
+    # rows (x + (-0.0) is x, bit for bit, for every x: +0.0 would turn -0.0 into +0.0)
+    d10 = np.full((10, B), -0.0)
     return SimpleNamespace(
-        ga=np.empty((len(_Y_A), B)),  # the two gathers of _derivative
-        gb=np.empty((len(_Y_B), B)),
-        prod=np.empty((18, B)),
-        f=np.empty(B),
-        acc=np.empty((3, B)),
-        qsum=np.empty((4, B)),
-        dom=np.empty((3, B)),
-        dom_ot=np.empty((3, B)),
-        stage=np.empty((N_Y, B)),  # an RK4 stage state (rows 0-2 scratch)
-        k=[np.empty((13, B)) for _ in range(4)],  # k1..k4
+        ga=ga, gb=gb, ga_18=ga[0:18], gb_18=gb[0:18],
+        prod=prod, sums_a=prod[0:7], sums_b=prod[7:14], q_dot_c=prod[14:18],
+        om_a=ga[18:21], om_b=gb[18:21], dom_ot=np.empty((3, B)), f=np.empty((3, B)),
+        d10=d10, d10_acc=d10[0:3], d10_rates=d10[7:10], d_src=None,
+        stage=ys, stage_lo=ys[0:10], stage_vel_q_rates=ys[3:13], stage_q=ys[6:10],
+        stage_neg_q=ys[13:17], stage_13=ys[0:13],
+        k=[_k_views(np.empty((13, B))) for _ in range(4)],  # k1..k4
         rk=np.empty((13, B)),  # their weighted sum
         y=[np.empty((N_Y, B)) for _ in range(2)],  # the state after a step, alternately
         qq=np.empty(B),
-    )
+    )  # fmt: skip
 
 
 def _derivative(
-    P: SimpleNamespace, y: np.ndarray, U: np.ndarray, OT: np.ndarray, d: np.ndarray, k: np.ndarray
-) -> np.ndarray:
+    P: SimpleNamespace, y: np.ndarray, f: np.ndarray, U: np.ndarray, OT: np.ndarray,
+    kv: SimpleNamespace,
+) -> np.ndarray:  # fmt: skip
     """QuadrotorPlant._rigid: the (13, B) derivative of the rigid-body states at the
-    (17, B) state y (its rows 0-2 are not read), written into k."""
+    (17, B) state y (its rows 0-2 are not read), written into kv.k. f is U1 / m
+    (U[0] * m_inv); the disturbance is in the workspace's d10 (``_plant_step``)."""
     W = P.ws
-    ga, gb, prod = W.ga, W.gb, W.prod
-    np.take(y, _Y_A, axis=0, out=ga, mode="clip")  # "clip": out= unbuffered
-    np.take(y, _Y_B, axis=0, out=gb, mode="clip")
-    np.multiply(ga[0:18], gb[0:18], out=prod)
-    f = np.multiply(U[0], P.m_inv, out=W.f)
-    acc = np.add(prod[0:3], prod[3:6], out=W.acc)
-    acc *= 2.0
-    np.subtract(1.0, acc[2], out=acc[2])
-    acc *= f
-    acc[2] -= P.g
-    np.add(acc, d[0:3], out=k[3:6])  # eq 1
-    qsum = np.add(prod[6:10], prod[10:14], out=W.qsum)
-    qsum += prod[14:18]
-    np.multiply(qsum, 0.5, out=k[6:10])
-    om_a = ga[18:21]
+    y.take(_Y_A, 0, W.ga, "clip")  # "clip" (the indices are valid): out= unbuffered
+    y.take(_Y_B, 0, W.gb, "clip")
+    np.multiply(W.ga_18, W.gb_18, out=W.prod)
+    sums = np.add(W.sums_a, W.sums_b, out=kv.sums)
+    kv.q_dot += W.q_dot_c
+    sums *= _K_SCALE  # q_dot done
+    acc_z = kv.acc_z
+    np.subtract(1.0, acc_z, out=acc_z)
+    kv.acc *= f
+    acc_z -= P.g
     # eq 2: ((I_diff q r - Ipz q OT) + U2 + tau_x) / Ix, and the p, r rows alike
-    dom = np.multiply(P.I_diff, om_a, out=W.dom)
-    dom *= gb[18:21]
-    dom_ot = np.multiply(P.Ipz_signed, om_a, out=W.dom_ot)
+    dom = np.multiply(P.I_diff, W.om_a, out=kv.rates)
+    dom *= W.om_b
+    dom_ot = np.multiply(P.Ipz_signed, W.om_a, out=W.dom_ot)
     dom_ot *= OT
     dom += dom_ot
     dom += U[1:4]
-    dom += d[3:6]
-    np.divide(dom, P.I, out=k[10:13])
-    k[0:3] = y[3:6]
-    return k
+    kv.vel_q_rates += W.d10  # eq 1's + F_d (done), eq 2's + tau_d
+    dom /= P.I
+    np.copyto(kv.pos, y[3:6])
+    return kv.k
 
 
-def _stage(y: np.ndarray, a: float, k: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """The RK4 stage state y + a k into out (17, B); positions are not needed (the
-    derivative does not depend on them) and are left out."""
-    np.multiply(k[3:13], a, out=out[0:10])  # scratch: rows 0-2 are never read
-    np.add(y[3:13], out[0:10], out=out[3:13])
-    np.negative(out[6:10], out=out[13:17])
-    return out
+def _stage(W: SimpleNamespace, y: np.ndarray, a: float, kv: SimpleNamespace) -> np.ndarray:
+    """The RK4 stage state y + a k into the workspace's stage buffer (17, B);
+    positions are not needed (the derivative does not depend on them) and are left
+    out."""
+    np.multiply(kv.vel_q_rates, a, out=W.stage_lo)  # scratch: rows 0-2 are never read
+    np.add(y[3:13], W.stage_lo, out=W.stage_vel_q_rates)
+    np.negative(W.stage_q, out=W.stage_neg_q)
+    return W.stage
 
 
 def _plant_step(
@@ -383,17 +396,24 @@ def _plant_step(
     Ua, OTa = wrench_w if wrench_w is not None and not P.any_ideal else _wrench(P, w_a)
     U_bc, OT_bc = _wrench(P, w_bc)
     Ub, Uc, OTb, OTc = U_bc[0], U_bc[1], OT_bc[0], OT_bc[1]
-    h = 0.5 * dt
     W = P.ws
-    ys, (b1, b2, b3, b4) = W.stage, W.k
-    k1 = _derivative(P, y, Ua, OTa, d, b1)
-    k2 = _derivative(P, _stage(y, h, k1, ys), Ub, OTb, d, b2)
-    k3 = _derivative(P, _stage(y, h, k2, ys), Ub, OTb, d, b3)
-    k4 = _derivative(P, _stage(y, dt, k3, ys), Uc, OTc, d, b4)
+    if d is not W.d_src:  # the disturbance is held over steps: its rows are copied once
+        np.copyto(W.d10_acc, d[0:3])
+        np.copyto(W.d10_rates, d[3:6])
+        W.d_src = d
+    f = W.f  # U1 / m of the rotor speeds at t, t + dt/2, t + dt
+    np.multiply(Ua[0], P.m_inv, out=f[0])
+    np.multiply(U_bc[:, 0], P.m_inv, out=f[1:3])
+    h = 0.5 * dt
+    kv1, kv2, kv3, kv4 = W.k
+    k1 = _derivative(P, y, f[0], Ua, OTa, kv1)
+    k2 = _derivative(P, _stage(W, y, h, kv1), f[1], Ub, OTb, kv2)
+    k3 = _derivative(P, _stage(W, y, h, kv2), f[1], Ub, OTb, kv3)
+    k4 = _derivative(P, _stage(W, y, dt, kv3), f[2], Uc, OTc, kv4)
     # y + dt/6 (k1 + 2 k2 + 2 k3 + k4)
     acc = np.multiply(2.0, k2, out=W.rk)
     np.add(k1, acc, out=acc)
-    acc += np.multiply(2.0, k3, out=ys[0:13])
+    acc += np.multiply(2.0, k3, out=W.stage_13)
     acc += k4
     acc *= dt / 6.0
     out = W.y[0] if y is not W.y[0] else W.y[1]
