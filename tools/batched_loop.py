@@ -284,8 +284,9 @@ def _wrench(P: SimpleNamespace, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 N_Y = 17
 _Y_A = np.array([7, 8, 7, 14, 6, 6, 6, 6, 13, 8, 15, 8, 14, 7, 16, 16, 9, 15, 11, 10, 10])
 _Y_B = np.array([9, 9, 7, 10, 10, 11, 12, 8, 7, 8, 11, 12, 12, 11, 12, 11, 10, 10, 12, 12, 11])
-# k's rows 3-9 times this after the sums: eq 1's 2 (...), q_dot's 1/2 (...)
-_K_SCALE = np.array([2.0, 2.0, 2.0, 0.5, 0.5, 0.5, 0.5])[:, None]
+# k's rows 3-9 times this after the sums: eq 1's 2 (...), q_dot's 1/2 (...) (as a
+# full (7, B) array in the workspace: numpy's loop over a broadcast column is slower)
+_K_SCALE = (2.0, 2.0, 2.0, 0.5, 0.5, 0.5, 0.5)
 
 
 def _with_neg_q(y13: np.ndarray) -> np.ndarray:
@@ -323,6 +324,7 @@ def _plant_workspace(B: int) -> SimpleNamespace:
         prod=prod, sums_a=prod[0:7], sums_b=prod[7:14], q_dot_c=prod[14:18],
         om_a=ga[18:21], om_b=gb[18:21], dom_ot=np.empty((3, B)), f=np.empty((3, B)),
         d10=d10, d10_acc=d10[0:3], d10_rates=d10[7:10], d_src=None,
+        k_scale=np.repeat(np.array(_K_SCALE)[:, None], B, axis=1),
         stage=ys, stage_lo=ys[0:10], stage_vel_q_rates=ys[3:13], stage_q=ys[6:10],
         stage_neg_q=ys[13:17], stage_13=ys[0:13],
         k=[_k_views(np.empty((13, B))) for _ in range(4)],  # k1..k4
@@ -345,7 +347,7 @@ def _derivative(
     np.multiply(W.ga_18, W.gb_18, out=W.prod)
     sums = np.add(W.sums_a, W.sums_b, out=kv.sums)
     kv.q_dot += W.q_dot_c
-    sums *= _K_SCALE  # q_dot done
+    sums *= W.k_scale  # q_dot done
     acc_z = kv.acc_z
     np.subtract(1.0, acc_z, out=acc_z)
     kv.acc *= f
