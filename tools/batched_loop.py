@@ -284,6 +284,7 @@ def _wrench(P: SimpleNamespace, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 N_Y = 17
 _Y_A = np.array([7, 8, 7, 14, 6, 6, 6, 6, 13, 8, 15, 8, 14, 7, 16, 16, 9, 15, 11, 10, 10])
 _Y_B = np.array([9, 9, 7, 10, 10, 11, 12, 8, 7, 8, 11, 12, 12, 11, 12, 11, 10, 10, 12, 12, 11])
+_Y_AB = np.concatenate([_Y_A, _Y_B])
 # k's rows 3-9 times this after the sums: eq 1's 2 (...), q_dot's 1/2 (...) (as a
 # full (7, B) array in the workspace: numpy's loop over a broadcast column is slower)
 _K_SCALE = (2.0, 2.0, 2.0, 0.5, 0.5, 0.5, 0.5)
@@ -314,13 +315,14 @@ def _plant_workspace(B: int) -> SimpleNamespace:
     pages fault in on first touch (about 600 page faults per control tick); that,
     not the arithmetic, was most of the plant's time. The floats do not change:
     the same operations write into these buffers instead of new arrays."""
-    ga, gb, prod = np.empty((len(_Y_A), B)), np.empty((len(_Y_B), B)), np.empty((18, B))
+    gab, prod = np.empty((len(_Y_AB), B)), np.empty((18, B))  # both gathers, one call
+    ga, gb = gab[0 : len(_Y_A)], gab[len(_Y_A) :]
     ys = np.empty((N_Y, B))  # an RK4 stage state (rows 0-2 scratch)
     # eq 1's and eq 2's disturbance rows in k's rows 3-12 order, -0.0 in the q_dot
     # rows (x + (-0.0) is x, bit for bit, for every x: +0.0 would turn -0.0 into +0.0)
     d10 = np.full((10, B), -0.0)
     return SimpleNamespace(
-        ga=ga, gb=gb, ga_18=ga[0:18], gb_18=gb[0:18],
+        gab=gab, ga_18=ga[0:18], gb_18=gb[0:18],
         prod=prod, sums_a=prod[0:7], sums_b=prod[7:14], q_dot_c=prod[14:18],
         om_a=ga[18:21], om_b=gb[18:21], dom_ot=np.empty((3, B)), f=np.empty((3, B)),
         d10=d10, d10_acc=d10[0:3], d10_rates=d10[7:10], d_src=None,
@@ -342,8 +344,7 @@ def _derivative(
     (17, B) state y (its rows 0-2 are not read), written into kv.k. f is U1 / m
     (U[0] * m_inv); the disturbance is in the workspace's d10 (``_plant_step``)."""
     W = P.ws
-    y.take(_Y_A, 0, W.ga, "clip")  # "clip" (the indices are valid): out= unbuffered
-    y.take(_Y_B, 0, W.gb, "clip")
+    y.take(_Y_AB, 0, W.gab, "clip")  # "clip" (the indices are valid): out= unbuffered
     np.multiply(W.ga_18, W.gb_18, out=W.prod)
     sums = np.add(W.sums_a, W.sums_b, out=kv.sums)
     kv.q_dot += W.q_dot_c
