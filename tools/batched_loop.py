@@ -312,9 +312,12 @@ def _plant_workspace(B: int) -> SimpleNamespace:
 
     Why: at B = 1024 a (17..21, B) float64 temporary is 140-170 KB, above glibc
     malloc's mmap threshold (128 KB), so each fresh one was a new mapping whose
-    pages fault in on first touch (about 600 page faults per control tick); that,
-    not the arithmetic, was most of the plant's time. The floats do not change:
-    the same operations write into these buffers instead of new arrays."""
+    pages fault in on first touch: about 600 page faults per control tick in a
+    fresh process, where that was about a third of the batch's CPU time (glibc
+    raises its threshold after such frees, so later batches paid less, and the
+    figures depended on what ran before). Fewer temporaries also mean fewer
+    allocations and less cache traffic. The floats do not change: the same
+    operations write into these buffers instead of new arrays."""
     gab, prod = np.empty((len(_Y_AB), B)), np.empty((18, B))  # both gathers, one call
     ga, gb = gab[0 : len(_Y_A)], gab[len(_Y_A) :]
     ys = np.empty((N_Y, B))  # an RK4 stage state (rows 0-2 scratch)
