@@ -132,9 +132,18 @@ class Mixer:
         self._sq_lo_tol, self._sq_hi_tol = self._sq_lo - tol, self._sq_hi + tol
 
     def forward(self, w: tuple[float, ...] | list[float]) -> tuple[float, float, float, float]:
-        """Rotor speeds [rad/s] -> (U1 [N], U2, U3, U4 [N m])."""
-        sq = [wi * wi for wi in w]
-        return tuple(sum(m * s for m, s in zip(row, sq, strict=True)) for row in self.matrix)
+        """Rotor speeds [rad/s] -> (U1 [N], U2, U3, U4 [N m]). Written out (no
+        generator, no sum(): the vehicle logs it for every truth row), the same
+        products summed left to right as the plant's step (sim_bridge/dynamics/plant.py)."""
+        w1, w2, w3, w4 = w
+        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+        (a1, a2, a3, a4), (b1, b2, b3, b4), (c1, c2, c3, c4), (d1, d2, d3, d4) = self.matrix
+        return (
+            a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4,
+            b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4,
+            c1 * s1 + c2 * s2 + c3 * s3 + c4 * s4,
+            d1 * s1 + d2 * s2 + d3 * s3 + d4 * s4,
+        )
 
     def signed_speed_sum(self, w: tuple[float, ...] | list[float]) -> float:
         """Omega_T of eq 2."""

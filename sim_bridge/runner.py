@@ -139,6 +139,7 @@ class Runner:
         self.answer_limit = AnswerRateLimit(ANSWER_RATE_PER_SOURCE_HZ, ANSWER_RATE_TOTAL_HZ)
         self._t0 = 0.0  # real time: monotonic time of vehicle time 0 (boot)
         self._rx_now = 0.0  # real time: when the datagrams being handled were read
+        self._rx_maybe = True  # real time: a datagram may be waiting (see _serve_until)
         # real time: setpoint read -> in effect (0: applied within the step, a direct level)
         self.apply_delay_s: deque[float] = deque(maxlen=120_000)
         # state sample -> setpoint in effect, for every setpoint (sim_bridge/setpoint_latency.py)
@@ -215,12 +216,17 @@ class Runner:
     def _send_first(self, items: list, exempt: tuple[int, ...], t_sim: float) -> list:
         """Send the ``exempt`` messages of ``items`` now, in ``exempt``'s order, one
         datagram per link; the rest of ``items``."""
-        first = sorted(
-            (it for it in items if it[0].get_msgId() in exempt),
-            key=lambda it: exempt.index(it[0].get_msgId()),
-        )
-        if not first:
+        rest: list = []
+        by_id: dict[int, list] = {}
+        for it in items:
+            mid = it[0].get_msgId()
+            if mid in exempt:
+                by_id.setdefault(mid, []).append(it)
+            else:
+                rest.append(it)
+        if not by_id:
             return items
+        first = [it for mid in exempt for it in by_id.get(mid, ())]
         by_link: dict[tuple, list[bytes]] = {}
         for msg, dest in first:
             frame = self.codec.encode(msg, dest)
@@ -231,7 +237,7 @@ class Runner:
         for dest, frames in by_link.items():
             self.transport.send_frames(frames, to=dest)
         self._handshake_sent_s = self.monotonic()
-        return [it for it in items if it[0].get_msgId() not in exempt]
+        return rest
 
     def _encode_impaired(
         self, items: list, exempt: tuple[int, ...], impair: bool, t_link: float, t_sim: float
@@ -344,7 +350,9 @@ class Runner:
                 self._t0 += late
             t_sim = v.t_s
             self.latency.sampled(v.k, now)  # the state of t_sim, as telemetry reads it
-            self._receive(now, t_sim, now)  # what came in just now (RX_GUARANTEED of it)
+            # what came in just now (RX_GUARANTEED of it); no read when the wait has
+            # just seen the socket empty at the deadline (one system call per step less)
+            self._receive(now, t_sim, now, read=self._rx_maybe)
             server.telemetry(t_sim, self.transport.peers)
             self._flush_outbox(now, t_sim)
             if self._pending is not None:  # received -> driving this step
@@ -361,9 +369,12 @@ class Runner:
                     next_flush = now + 0.5
 
     def _serve_until(self, deadline: float) -> float:
-        """Wait for ``deadline``, handling what arrives meanwhile; returns the time."""
+        """Wait for ``deadline``, handling what arrives meanwhile; returns the time.
+        ``_rx_maybe`` is False when the wait ended with the socket seen empty at the
+        deadline (nothing to read), True otherwise."""
         tr, uplink = self.transport, self.uplink
         now = self.monotonic()
+        self._rx_maybe = True
         while now < deadline:
             if not (self._rx_owner or self._rx_other):  # no backlog: sleep on the socket
                 wake = deadline
@@ -371,17 +382,19 @@ class Runner:
                 if due is not None and due < wake:
                     wake = due  # an impaired datagram is due before the deadline
                 if not tr.wait_readable(wake - now) and wake == deadline:
+                    self._rx_maybe = False
                     return self.monotonic()
                 now = self.monotonic()
             self._receive(now, self.vehicle.t_s, min(deadline, now + RX_BUDGET_S))
             now = self.monotonic()
         return now
 
-    def _receive(self, now: float, t_sim: float, budget_end: float) -> None:
-        """Read, impair and handle datagrams (at most until ``budget_end``); send the
-        replies they cause. ``t_sim`` is the vehicle time the commands act at (the
-        next physics step's); TIMESYNC answers carry the clock at ``now``."""
-        arrived = self.transport.recv_all(RX_READ_MAX)
+    def _receive(self, now: float, t_sim: float, budget_end: float, read: bool = True) -> None:
+        """Read (unless not ``read``), impair and handle datagrams (at most until
+        ``budget_end``); send the replies they cause. ``t_sim`` is the vehicle time the
+        commands act at (the next physics step's); TIMESYNC answers carry the clock at
+        ``now``."""
+        arrived = self.transport.recv_all(RX_READ_MAX) if read else []
         if arrived and self.uplink.outages and self.uplink.in_outage(t_sim):
             self.uplink.outage_lost += len(arrived)
             arrived = []

@@ -101,9 +101,12 @@ class Vehicle:
         self.w_cmd: tuple[float, ...] = tuple(self.x[ROTORS])
         self.dist: tuple[float, ...] = (0.0,) * 6
         self._vel_prev = tuple(self.x[VEL])  # velocity one physics step ago (for accel)
-        # the inputs of the step last integrated: (state at its start, [(time into the
-        # step, rotor command)], disturbance), for apply_within_last_step
-        self._last_step: tuple | None = None
+        # the step last integrated, for apply_within_last_step: its start state (None:
+        # no step yet) and, once a setpoint split it, its [(time into the step, rotor
+        # command)] pieces (None: one piece, the held ``w_cmd``, over the whole step;
+        # its disturbance is ``dist``). Kept as references: no allocation per step
+        self._last_x0: list[float] | None = None
+        self._last_pieces: list[tuple[float, tuple[float, ...]]] | None = None
         self._has_disturbances = bool(scenario.disturbances)
         self.max_rate_rad_s = self.onboard.max_rate_rad_s
 
@@ -211,20 +214,22 @@ class Vehicle:
         setpoint drives the next step) for the loop levels, outside OFFBOARD, or
         if the arrival is not inside the step."""
         cmd = self.commander
-        if self._last_step is None or not (0.0 < elapsed_s < self.dt):
+        if self._last_x0 is None or not (0.0 < elapsed_s < self.dt):
             return False
         if not (cmd.armed and cmd.mode is Mode.OFFBOARD):
             return False
         w_new = self.onboard.direct_rotor_speeds(sp)
         if w_new is None:
             return False
-        x0, pieces, dist = self._last_step
+        x0, pieces, dist = self._last_x0, self._last_pieces, self.dist
+        if pieces is None:
+            pieces = [(0.0, self.w_cmd)]
         pieces = [p for p in pieces if p[0] < elapsed_s] + [(elapsed_s, w_new)]
         ends = [p[0] for p in pieces[1:]] + [self.dt]
         x, on_ground = x0, self.on_ground
         for (t_a, w), t_b in zip(pieces, ends, strict=True):
             x, on_ground = self.ground.step(x, w, t_b - t_a, dist)
-        self._last_step = (x0, pieces, dist)
+        self._last_pieces = pieces
         self.x, self.on_ground, self.w_cmd = x, on_ground, w_new
         self._state_k = -1  # the cached NED state was of the replaced end state
         return True
@@ -233,11 +238,10 @@ class Vehicle:
     def step(self) -> None:
         """Integrate [t_k, t_k+1) and advance the FC rules to t_k+1."""
         cmd = self.commander
-        st = self.state_ned()
         sp = cmd.override_setpoint or self.setpoint  # ArduCopter's own targets first
-        self.w_cmd = self.onboard.update(self.k, st, cmd, sp, self.on_ground)
+        self.w_cmd = self.onboard.update(self.k, self.state_ned(), cmd, sp, self.on_ground)
         self._integrate()
-        st = self.state_ned()
+        st = self.state_ned()  # of the new state: cached for the next step's loops
         cmd.update(self.k * self.dt, self.on_ground, st.pos_ned_m, yaw_of(st.q_ned_frd))
 
     def step_rotors(self, w_cmd: tuple[float, ...]) -> None:
@@ -253,10 +257,10 @@ class Vehicle:
         x = self.x
         if self._has_disturbances:
             self.dist = self.disturbances.sample(self.k * self.dt)
-        self._last_step = (x, [(0.0, self.w_cmd)], self.dist)
+        self._last_x0, self._last_pieces = x, None
         x_next, self.on_ground = self.ground.step(x, self.w_cmd, self.dt, self.dist)
         if not math.isfinite(sum(x_next)):  # never happens with validated inputs
             raise FloatingPointError(f"non-finite plant state at t={self.t_s}")
-        self._vel_prev = tuple(x[VEL])
+        self._vel_prev = (x[3], x[4], x[5])  # x[VEL]
         self.x = x_next
         self.k += 1

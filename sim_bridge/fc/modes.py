@@ -19,14 +19,20 @@ class Mode(enum.Enum):
 
     @property
     def custom_mode(self) -> int:
-        main, sub = self.value
-        return (main << 16) | (sub << 24)
+        return _CUSTOM_MODE[self._name_]  # a dict lookup: read for every HEARTBEAT check
 
     @property
     def label(self) -> str:
-        return {"HOLD": "Hold", "LAND": "Land", "TAKEOFF": "Takeoff", "OFFBOARD": "Offboard"}[
-            self.name
-        ]
+        return _LABEL[self._name_]  # a dict lookup: read for every truth row
+
+
+def _px4_custom_mode(main: int, sub: int) -> int:
+    """px4_custom_mode.h: main mode in byte 2, sub mode in byte 3."""
+    return (main << 16) | (sub << 24)
+
+
+_CUSTOM_MODE = {m.name: _px4_custom_mode(*m.value) for m in Mode}
+_LABEL = {"HOLD": "Hold", "LAND": "Land", "TAKEOFF": "Takeoff", "OFFBOARD": "Offboard"}
 
 
 def mode_from_px4(main_mode: int, sub_mode: int) -> Mode | None:

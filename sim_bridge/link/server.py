@@ -156,9 +156,11 @@ class VehicleServer:
 
     def after_change(self) -> None:
         """STATUSTEXTs of FC events, and a HEARTBEAT at once when mode/arming changed."""
-        for severity, text in self.vehicle.commander.drain_events():
-            self._text(severity, text)
-        self.ownership.sync(self.vehicle.commander.in_offboard)  # released on leaving it
+        c = self.vehicle.commander
+        if c.events:  # called after every physics step (real time): mostly none
+            for severity, text in c.drain_events():
+                self._text(severity, text)
+        self.ownership.sync(c.in_offboard)  # released on leaving it
         shown = self._shown()
         if shown != self._last_shown:
             self._last_shown = shown
