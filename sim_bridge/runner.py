@@ -188,13 +188,17 @@ class Runner:
         together on a link share datagrams. Every frame is encoded for the one link it
         goes to (each link has its own sequence numbers); what the outbox holds goes to
         every link."""
-        outbox, self.server.outbox = self.server.outbox, []
-        if self.server.outbox_all:
-            outbox += self.server.outbox_all
-            self.server.outbox_all = []
-        streams = self.server.take_streams()
-        if not (outbox or streams or self._directed or self.downlink.queue):
-            return  # most physics ticks: nothing due
+        server = self.server
+        if (
+            not (server.outbox or server.outbox_all or server.streams or self._directed)
+            and not self.downlink.queue
+        ):
+            return  # most physics ticks: nothing due (and nothing allocated)
+        outbox, server.outbox = server.outbox, []
+        if server.outbox_all:
+            outbox += server.outbox_all
+            server.outbox_all = []
+        streams = server.take_streams()
         if self.codec.signing is not None and (outbox or streams):
             self.codec.signing.advance_clock(self.unix_time())
         # replies first (an ACK precedes the HEARTBEAT it causes), then the streams;
