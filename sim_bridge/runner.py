@@ -5,7 +5,8 @@ The only place that reads the wall clock (injected, so tests may replace it).
 - Real time: physics steps on absolute deadlines t0 + k * dt (timer slack 1 us
   via prctl); until a deadline the loop sleeps on the socket and handles each
   datagram as it arrives (replies leave at once); at the deadline: telemetry
-  of the state at t_k -> one physics step (with the newest setpoint).
+  of the state at t_k -> one physics step (with the newest setpoint). Steps whose
+  start state is not published may run late, back to back (run_realtime).
 - Lockstep: the vehicle owns time; see docs/sim_bridge.md for the handshake.
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import gc
 import json
+import math
 import random
 import time
 from collections import deque
@@ -49,6 +51,10 @@ LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated 
 # LOCAL_POSITION_NED + ATTITUDE_QUATERNION), in that order (the rotor speeds first, so
 # a client has them when the state arrives)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
+# real time: at most this many physics steps in a row run late (back to back, at the
+# deadline of the last of them) when no stream publishes their start states; what
+# the FC says meanwhile (STATUSTEXT, a HEARTBEAT on a mode change) waits that long
+LAZY_MAX_STEPS = 8
 # caused by a request but sent to every peer (the rest of a request's replies go to its
 # sender only, real time)
 BROADCAST_IDS = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_STATUSTEXT})
@@ -86,6 +92,14 @@ def _sets_handshake_rate(msg: M.MAVLink_message, handshake: tuple[int, ...]) -> 
         msg.get_type() in ("COMMAND_LONG", "COMMAND_INT")
         and msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL
         and msg.param1 in handshake
+    )
+
+
+def _impaired(uplink: Impairment, downlink: Impairment) -> bool:
+    """A link that delays, loses or cuts datagrams by wall time (real time: then every
+    physics step runs at its deadline)."""
+    return not (uplink.passthrough and downlink.passthrough) or bool(
+        uplink.outages or downlink.outages
     )
 
 
@@ -140,6 +154,8 @@ class Runner:
         self._t0 = 0.0  # real time: monotonic time of vehicle time 0 (boot)
         self._rx_now = 0.0  # real time: when the datagrams being handled were read
         self._rx_maybe = True  # real time: a datagram may be waiting (see _serve_until)
+        self._impaired = _impaired(self.uplink, self.downlink)  # real time: no late steps
+        self._steps_end: int | None = None  # real time: stop after this many steps
         # real time: setpoint read -> in effect (0: applied within the step, a direct level)
         self.apply_delay_s: deque[float] = deque(maxlen=120_000)
         # state sample -> setpoint in effect, for every setpoint (sim_bridge/setpoint_latency.py)
@@ -334,16 +350,28 @@ class Runner:
         served as datagrams arrive (as PX4's receiver thread does): replies
         (COMMAND_ACK, TIMESYNC, PING, parameters) leave at once; a motors or
         thrust_torque setpoint takes effect at its arrival (the step under way is
-        split there), the others from the next physics step on."""
+        split there), the others from the next physics step on.
+
+        A step whose start state no stream publishes, with no setpoint waiting for
+        it, need not run at its own deadline: the loop sleeps until the deadline of
+        the step before the next published one and integrates the steps due by then
+        back to back (at most LAZY_MAX_STEPS; a datagram that arrives meanwhile is
+        handled after the steps due before it, so each step has the inputs it would
+        have had on time: only the wall schedule changes). Lateness is that of the
+        steps that run at their deadlines."""
         set_timer_slack(1)
         v, server = self.vehicle, self.server
         dt = v.dt
         self._t0 = self.monotonic() - v.k * dt
+        self._steps_end = None if max_steps is None else self.steps + max_steps
         next_flush = 0.0
-        n = 0
-        while not self.stop and (max_steps is None or n < max_steps):
-            if self.fail_at_s is not None and v.t_s >= self.fail_at_s:
-                raise RuntimeError(f"injected fault at vehicle time {v.t_s:.3f} s")
+        while not self.stop and not self._steps_done():
+            k_on = self._on_time_step()
+            if k_on > v.k + 1:  # v.k .. k_on - 2 may run late: wake at k_on - 1's deadline
+                now = self._serve_until(self._t0 + (k_on - 1) * dt, k_on)
+                self._catch_up(now, min(k_on, self._on_time_step()))
+                continue
+            self._check_fault()
             deadline = self._t0 + v.k * dt
             now = self._serve_until(deadline)
             late = now - deadline
@@ -365,17 +393,51 @@ class Runner:
                 self.apply_delay_s.append(t_eff - a.rx_mono_s)
                 self._in_effect(a, t_eff, t_sim)
             self._step()
-            n += 1
             if self.logs:
                 self.logs.drain()  # this tick's records, after its physics step
                 if now >= next_flush:
                     self.logs.flush()
                     next_flush = now + 0.5
 
-    def _serve_until(self, deadline: float) -> float:
+    def _steps_done(self) -> bool:
+        return self._steps_end is not None and self.steps >= self._steps_end
+
+    def _check_fault(self) -> None:
+        if self.fail_at_s is not None and self.vehicle.t_s >= self.fail_at_s:
+            raise RuntimeError(f"injected fault at vehicle time {self.vehicle.t_s:.3f} s")
+
+    def _on_time_step(self) -> int:
+        """Real time: the index of the next physics step that must run at its deadline:
+        the first whose start state a stream publishes (on a link not yet streaming:
+        at once), the next one while a setpoint waits for it, the link is impaired or
+        has a backlog; at most LAZY_MAX_STEPS ahead."""
+        v = self.vehicle
+        k = v.k
+        if self._pending is not None or self._impaired or self._rx_owner or self._rx_other:
+            return k
+        t_due = self.server.next_stream_due_s(self.transport.peers)
+        if t_due <= v.t_s + 1e-9:
+            return k
+        if t_due == math.inf:
+            return k + LAZY_MAX_STEPS
+        # TelemetryScheduler.due(t) sends at the first t = j dt with t + 1e-9 >= due
+        return min(math.ceil((t_due - 1e-9) / v.dt - 1e-6), k + LAZY_MAX_STEPS)
+
+    def _catch_up(self, now: float, k_limit: int) -> None:
+        """Real time: integrate the steps before ``k_limit`` whose deadlines have come
+        by ``now``, back to back (nothing arrived since the first of them was due,
+        so each has the setpoint it would have had on time; none is published)."""
+        v = self.vehicle
+        while v.k < k_limit and self._t0 + v.k * v.dt <= now and not self._steps_done():
+            self._check_fault()
+            self._step()
+
+    def _serve_until(self, deadline: float, lazy_until: int | None = None) -> float:
         """Wait for ``deadline``, handling what arrives meanwhile; returns the time.
         ``_rx_maybe`` is False when the wait ended with the socket seen empty at the
-        deadline (nothing to read), True otherwise."""
+        deadline (nothing to read), True otherwise. ``lazy_until``: the steps before
+        it may run late; the ones due by a datagram's arrival are integrated before it
+        is handled, and the wait ends early if the datagram needs a step on time."""
         tr, uplink = self.transport, self.uplink
         now = self.monotonic()
         self._rx_maybe = True
@@ -389,8 +451,12 @@ class Runner:
                     self._rx_maybe = False
                     return self.monotonic()
                 now = self.monotonic()
+            if lazy_until is not None:
+                self._catch_up(now, lazy_until)  # the step under way is the last one run
             self._receive(now, self.vehicle.t_s, min(deadline, now + RX_BUDGET_S))
             now = self.monotonic()
+            if lazy_until is not None and self._on_time_step() < lazy_until:
+                break  # e.g. a setpoint now waits for the next step: plan again
         return now
 
     def _receive(self, now: float, t_sim: float, budget_end: float, read: bool = True) -> None:

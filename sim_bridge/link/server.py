@@ -196,6 +196,18 @@ class VehicleServer:
                 if msg is not None:  # None: a message with nothing to say now
                     self.streams.append((msg, addr))
 
+    def next_stream_due_s(self, peers: list[Address] | tuple = (None,)) -> float:
+        """The earliest vehicle time [s] at which a stream is due on one of the
+        ``peers``' links (0: a link with no stream table yet, it starts at once;
+        inf: none), so that the real-time loop knows which physics steps it publishes."""
+        t = math.inf
+        for addr in peers:
+            sched = self.links.get(addr)
+            if sched is None:
+                return 0.0
+            t = min(t, sched.next_due_s())
+        return t
+
     def drain_log_texts(self) -> list[tuple[int, str]]:
         """The (severity, text) of the STATUSTEXTs since the last call (for a log)."""
         out = self.log_texts or []

@@ -189,6 +189,10 @@ class TelemetryScheduler:
         i = self.interval_s.get(msg_id)
         return -1 if i is None else round(i * 1e6)
 
+    def next_due_s(self) -> float:
+        """No stream of this link is due before this vehicle time [s] (inf: none on)."""
+        return self._earliest
+
     def due(self, t: float) -> list[int]:
         eps = 1e-9
         if t + eps < self._earliest:  # most ticks: nothing due (one comparison)
