@@ -51,10 +51,12 @@ LOCKSTEP_EPOCH_S = 1.7e9  # tlog timestamps in lockstep: this epoch + simulated 
 # LOCAL_POSITION_NED + ATTITUDE_QUATERNION), in that order (the rotor speeds first, so
 # a client has them when the state arrives)
 REANCHOR_S = 0.2  # real time: this far behind, the schedule restarts from now
-# real time: at most this many physics steps in a row run late (back to back, at the
-# deadline of the last of them) when no stream publishes their start states; what
-# the FC says meanwhile (STATUSTEXT, a HEARTBEAT on a mode change) waits that long
-LAZY_MAX_STEPS = 8
+# real time: the next on-time physics step is at most this many steps ahead, so at
+# most LAZY_MAX_STEPS - 1 steps run late, back to back: what arrives meanwhile is
+# handled after that catch-up (a few steps' compute) and what the FC says (STATUSTEXT,
+# a HEARTBEAT on a mode change) waits at most this many steps. 4: one published state
+# in four at 250 Hz over 1 kHz physics, two wake-ups per 4 ms instead of four
+LAZY_MAX_STEPS = 4
 # caused by a request but sent to every peer (the rest of a request's replies go to its
 # sender only, real time)
 BROADCAST_IDS = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_STATUSTEXT})
