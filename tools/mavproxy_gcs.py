@@ -34,6 +34,8 @@ import threading
 import time
 from pathlib import Path
 
+from tools.bench_procs import stop_vehicle
+
 REPO = Path(__file__).resolve().parent.parent
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -131,8 +133,15 @@ class Console:
         return "\n".join(line for _, line in self.lines)
 
     def close(self, timeout_s: float = 10.0) -> int:
+        """End the process: EOF on its stdin first (MAVProxy 1.8.75's input_loop sets
+        its stop event on EOFError, unloads its modules and exits with code 1; SIGTERM
+        alone sets the event but the loop stays blocked reading stdin), then SIGKILL
+        after ``timeout_s``."""
         if self.proc.poll() is None:
-            self.proc.terminate()  # MAVProxy has no quit command on a piped stdin
+            try:
+                self.proc.stdin.close()
+            except OSError:  # a broken pipe: it is exiting anyway
+                pass
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
@@ -248,15 +257,7 @@ def run_session(workdir: Path, offboard: bool = True, connect_only: bool = False
         api_reserved.close()
         out["mavproxy_rc"] = gcs.close()
         console = gcs.text()
-        if sim.poll() is None:
-            sim.send_signal(2)
-        try:
-            _o, err = sim.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-            _o, err = sim.communicate()
-        out["sim_rc"] = sim.returncode
-        out["sim_stderr_tail"] = err[-2000:]
+        out["sim_rc"], out["sim_stderr_tail"] = stop_vehicle(sim, tail_chars=2000)
         out["ftp_timeouts"] = console.count("FTP: request timed out")
         out["mode_name_errors"] = console.count("required argument is not a float")
     tlog = state / "mav.tlog"
@@ -266,10 +267,10 @@ def run_session(workdir: Path, offboard: bool = True, connect_only: bool = False
     return out
 
 
-def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
-    """The real offboard process flies a 6 s helix on the API port (external
-    vehicle, attitude setpoints at 100 Hz: the lightest load on a shared machine);
-    MAVProxy asks for LOCAL_POSITION_NED at 10 Hz on its link during OFFBOARD."""
+def start_offboard(api: int, workdir: Path) -> subprocess.Popen:
+    """The real offboard process flying a 6 s helix on the API port (external
+    vehicle, attitude setpoints at 100 Hz: the lightest load on a shared machine),
+    its scenario, config and logs in ``workdir``."""
     import yaml
 
     scen = yaml.safe_load((REPO / "configs/scenario/paper_helix.yaml").read_text())
@@ -283,13 +284,18 @@ def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
     ocfg["session"]["link_timeout_s"], ocfg["session"]["stale_abort_s"] = 2.0, 1.5
     cfg_path = workdir / "offboard.yaml"
     cfg_path.write_text(yaml.safe_dump(ocfg))
-    proc = subprocess.Popen(
+    return subprocess.Popen(
         [sys.executable, "-m", "offboard", "--config", str(cfg_path), "--vehicle", "external",
-         "--udp", str(api),
-         "--output", "attitude", "--rate-hz", "100", "--scenario", str(scen_path),
-         "--log-dir", str(workdir / "offboard"), "--no-figures"],
+         "--udp", str(api), "--output", "attitude", "--rate-hz", "100",
+         "--scenario", str(scen_path), "--log-dir", str(workdir / "offboard"), "--no-figures"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+
+
+def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
+    """offboard flies (:func:`start_offboard`); MAVProxy asks for LOCAL_POSITION_NED
+    at 10 Hz on its link during OFFBOARD."""
+    proc = start_offboard(api, workdir)
     try:
         gcs.expect(r"Mode OFFBOARD", 60.0)
         gcs.send("long SET_MESSAGE_INTERVAL 32 100000")  # LOCAL_POSITION_NED 10 Hz, GCS link

@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from tools.bench_procs import stop_vehicle
 from tools.mavproxy_gcs import (
     REPO,
     Console,
@@ -31,9 +32,11 @@ from tools.mavproxy_gcs import (
     free_udp_port,
     mavproxy_executable,
     reserve_udp_port,
+    start_offboard,
 )
 
 GCS_STREAM_RATE_HZ = 4  # MAVProxy's default streamrate
+TAKEOFF_WAIT_S = 4.0  # from takeoff 3 to mode land
 
 
 def _alt_from_tlog(tlog: Path) -> float | None:
@@ -103,7 +106,9 @@ def run_session(workdir: Path, offboard: bool = True) -> dict:
         gcs.expect(r"^ARMED", 5.0)
         t_to = gcs.send("takeoff 3")  # 3 m above home (ArduCopter: relative)
         gcs.expect(r"NAV_TAKEOFF: ACCEPTED", 5.0)
-        time.sleep(max(0.0, 6.0 - (time.monotonic() - t_to)))  # climb at WPNAV_SPEED_UP
+        # the climb at WPNAV_SPEED_UP peaks ~1.8 s after takeoff (3.3 m, then 2.9 m
+        # held: the vehicle's truth.csv, 2026-12-17); the top is read from the tlog
+        time.sleep(max(0.0, TAKEOFF_WAIT_S - (time.monotonic() - t_to)))
         gcs.send("mode land")
         gcs.expect(r"Mode LAND", 5.0)
         _t, _m = gcs.expect(r"^DISARMED", 30.0)  # ArduCopter LAND disarms on touchdown
@@ -116,15 +121,7 @@ def run_session(workdir: Path, offboard: bool = True) -> dict:
         api_reserved.close()
         out["mavproxy_rc"] = gcs.close()
         console = gcs.text()
-        if sim.poll() is None:
-            sim.send_signal(2)
-        try:
-            _o, err = sim.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-            _o, err = sim.communicate()
-        out["sim_rc"] = sim.returncode
-        out["sim_stderr_tail"] = err[-2000:]
+        out["sim_rc"], out["sim_stderr_tail"] = stop_vehicle(sim, tail_chars=2000)
         out["mode_name_errors"] = console.count("required argument is not a float")
         out["unknown_mode"] = console.count("Unknown mode")
     tlog = state / "mav.tlog"
@@ -134,23 +131,9 @@ def run_session(workdir: Path, offboard: bool = True) -> dict:
 
 
 def _offboard_flight(gcs: Console, api: int, workdir: Path) -> dict:
-    """offboard flies a 6 s helix on the API port through GUIDED (attitude, 100 Hz)."""
-    import yaml
-
-    scen = yaml.safe_load((REPO / "configs/scenario/paper_helix.yaml").read_text())
-    scen["duration_s"] = 6.0
-    scen_path = workdir / "scenario_6s.yaml"
-    scen_path.write_text(yaml.safe_dump(scen))
-    ocfg = yaml.safe_load((REPO / "configs/offboard/default.yaml").read_text())
-    ocfg["session"]["link_timeout_s"], ocfg["session"]["stale_abort_s"] = 2.0, 1.5
-    cfg_path = workdir / "offboard.yaml"
-    cfg_path.write_text(yaml.safe_dump(ocfg))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "offboard", "--config", str(cfg_path), "--vehicle", "external",
-         "--udp", str(api), "--output", "attitude", "--rate-hz", "100",
-         "--scenario", str(scen_path), "--log-dir", str(workdir / "offboard"), "--no-figures"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    """offboard flies a 6 s helix on the API port through GUIDED (attitude, 100 Hz:
+    :func:`tools.mavproxy_gcs.start_offboard`)."""
+    proc = start_offboard(api, workdir)
     try:
         gcs.expect(r"Mode GUIDED", 60.0)
         gcs.expect(r"^ARMED", 30.0)
