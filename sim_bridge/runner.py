@@ -288,16 +288,25 @@ class Runner:
         accepted frame (not for garbage, nor for rejected unsigned frames)."""
         msgs = self.codec.decode(data, self.server.fast_drop)
         dropped = self.codec.fast_dropped
-        for frame, msgid, sysid, compid in dropped:
-            self.server.note_fast_drop(msgid, sysid, compid)
-            if self.logs:
-                self.logs.tlog.write(self._link_time_unix(t_sim), frame)
         if (msgs or dropped) and addr is not None:
             self.transport.learn(addr)
-        if self.logs:
+        if self.logs and (msgs or dropped):
+            t_rx = self._rx_time_unix(t_sim)
+            for frame, *_ in dropped:
+                self.logs.tlog.write(t_rx, frame)
             for m in msgs:
-                self.logs.tlog.write(self._link_time_unix(t_sim), bytes(m.get_msgbuf()))
+                self.logs.tlog.write(t_rx, bytes(m.get_msgbuf()))
+        for _, msgid, sysid, compid in dropped:
+            self.server.note_fast_drop(msgid, sysid, compid)
         return msgs
+
+    def _rx_time_unix(self, t_sim: float) -> float:
+        """The .tlog stamp of a received frame: in real time the wake-up that saw its
+        datagram (``_rx_now``, before any late physics steps were caught up), not the
+        moment it is decoded; in lockstep the simulated time."""
+        if self.lockstep:
+            return LOCKSTEP_EPOCH_S + t_sim
+        return self.unix_time() - (self.monotonic() - self._rx_now)
 
     def _step(self) -> None:
         """One physics step, and its truth row (every truth_div-th step): the state
