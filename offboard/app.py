@@ -35,15 +35,23 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from offboard.config import OffboardConfig, controller_config_path, resolve_path
-from offboard.controllers import find_controller, load_params
+from offboard.config import OffboardConfig
 from offboard.controllers.protocol import hover_output
+from offboard.launch import (
+    BundledVehicle,
+    Launch,
+    Resolved,
+    control_period_s,
+    new_run_dir,
+    resolve_configs,
+    start_bundled_vehicle,
+)
 from offboard.link.codec import MavCodec
 from offboard.link.phases import EndReason, ExitCode, Phase
 from offboard.link.pump import LinkPump
 from offboard.link.session import Session
 from offboard.link.setpoints import SetpointEncoder
-from offboard.link.transport import Transport, UdpTransport
+from offboard.link.transport import Transport
 from offboard.recorder import Recorder, vehicle_measured_latency
 from offboard.runlog import RunLog, read_ticks
 from offboard.tick import NO_STATE, TickRecord, TickRunner
@@ -51,11 +59,9 @@ from offboard.timing.clock import Clock, WallClock
 from offboard.timing.latency import LatencyCompensator
 from offboard.timing.phase_lock import PhaseLock
 from offboard.timing.scheduler import TickScheduler
-from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, vehicle_command
-from quadcore.airframe import Mixer, VehicleParams
-from quadcore.config import ConfigError, load_config, to_dict
-from quadcore.io.realtime import set_timer_slack
-from quadcore.scenario import ScenarioSpec, control_period, load_scenario
+from offboard.vehicle_process import VehicleProcess
+from quadcore.airframe import Mixer
+from quadcore.config import to_dict
 from quadcore.stats import percentile
 from quadcore.wire.scales import WireScales
 
@@ -70,19 +76,6 @@ class RunResult:
     summary: dict
 
 
-def control_period_s(
-    rate_hz: float, scenario: ScenarioSpec, lockstep: bool, rate_key: str, scenario_path: str
-) -> float:
-    """In lockstep the vehicle integrates each control period in whole physics steps,
-    so the period is the one tools/closed_loop.py uses (the very same float), and a
-    rate that does not divide the physics rate is a ConfigError naming both keys
-    (quadcore.scenario.control_period). In real time the vehicle's physics runs on
-    its own clock: the period is 1 / rate."""
-    if lockstep:
-        return control_period(scenario.physics_rate_hz, rate_hz, rate_key, scenario_path).period_s
-    return 1.0 / rate_hz
-
-
 class OffboardApp:
     def __init__(
         self,
@@ -93,10 +86,14 @@ class OffboardApp:
         unix_time=time.time,
         printer=print,
         signing_key: bytes | None = None,
+        resolved: Resolved | None = None,
+        bundled: BundledVehicle | None = None,
     ) -> None:
+        """``resolved``, ``bundled``: the configs and the vehicle offboard.launch settled
+        (None: loaded here, started by :meth:`start_vehicle`)."""
         self.cfg, self.clock, self.transport = cfg, clock, transport
         self.unix_time, self.print, self.run_dir = unix_time, printer, run_dir
-        self._load_configs()
+        self._load_configs(resolved or resolve_configs(cfg))
         self.ctrl = self.controller_cls(self.vehicle, self.controller_params)
         self.ctrl.prepare(self.period_s)
         link = cfg.link
@@ -119,10 +116,10 @@ class OffboardApp:
             hover=lambda yaw: hover_output(self.vehicle, Mixer(self.vehicle), yaw),
         )  # fmt: skip
         self.recorder = Recorder(self.period_s)
+        self.bundled = bundled
         self.vehicle_proc: VehicleProcess | None = None
         # the bundled vehicle's (wall time, CPU time) as the FLY phase begins / ends
         self._fly_vehicle_cpu: list[tuple[float, float] | None] = [None, None]
-        self.cpu_pair: CpuPair | None = None
         self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
         self.scheduler: TickScheduler | None = None
         sc = cfg.scheduler
@@ -141,30 +138,11 @@ class OffboardApp:
         self.spin_total_s = 0.0  # real time: time spent polling before deadlines
         self._loop_wall_cpu = (0.0, 0.0)  # real time: the loop's wall and CPU seconds
 
-    def _load_configs(self) -> None:
-        cfg = self.cfg
-        self.scenario_path = resolve_path(cfg.scenario_config)
-        self.scenario = load_scenario(str(self.scenario_path))
-        self.vehicle: VehicleParams = load_config(resolve_path(cfg.vehicle_config), VehicleParams)
-        cls = self.controller_cls = find_controller(cfg.controller)
-        self.controller_params_path = controller_config_path(cfg)
-        self.controller_params = load_params(cls, self.controller_params_path)
-        kind = getattr(self.controller_params, "kind", cls.name)
-        if kind != cls.name:
-            raise ConfigError(
-                f"{self.controller_params_path}: kind '{kind}' does not match --controller "
-                f"{cfg.controller} ({cls.name})"
-            )
-        if cfg.output not in cls.output_levels:
-            raise ConfigError(
-                f"controller '{cfg.controller}' does not produce the output level "
-                f"'{cfg.output}' (it produces: {', '.join(cls.output_levels)})"
-            )
-        self.rate_hz = cfg.scheduler.rate_hz or self.scenario.control_rate_hz
-        rate_key = "scheduler.rate_hz" if cfg.scheduler.rate_hz else "control_rate_hz"
-        self.period_s = control_period_s(
-            self.rate_hz, self.scenario, cfg.lockstep, rate_key, str(self.scenario_path)
-        )
+    def _load_configs(self, r: Resolved) -> None:
+        self.scenario_path, self.scenario, self.vehicle = r.scenario_path, r.scenario, r.vehicle
+        self.controller_cls, self.controller_params = r.controller_cls, r.controller_params
+        self.controller_params_path = r.controller_params_path
+        self.rate_hz, self.period_s = r.rate_hz, r.period_s
 
     def _vehicle_apply_step_s(self) -> float | None:
         """The bundled vehicle applies a rates / attitude setpoint at its next physics
@@ -220,25 +198,22 @@ class OffboardApp:
         self.pump.tlog = log.tlog
 
     def start_vehicle(self) -> None:
+        """The bundled vehicle: the one :class:`~offboard.launch.Launch` started, or one
+        started now; its start is logged."""
         if self.cfg.vehicle != "bundled":
             return
         assert self.run_dir is not None
-        pair = CpuPair.claim() if self.cfg.bundled.separate_cpus else None
-        cmd = vehicle_command(
-            self.cfg, self.scenario_path, self.rate_hz, self.run_dir, spin=pair is not None
-        )
-        self.vehicle_proc = VehicleProcess(
-            cmd, self.run_dir / "vehicle.log", Path(__file__).resolve().parent.parent
-        )
-        self._event(f"started bundled vehicle: {' '.join(cmd)}")
-        if pair is not None and pair.pin(self.vehicle_proc.proc.pid):
-            self.cpu_pair = pair
-            self._event(f"offboard on CPU {pair.ours}, the vehicle on CPU {pair.theirs}")
-            self.lockstep_spin_s = LOCKSTEP_SPIN_S
-        elif self.cfg.bundled.separate_cpus:
-            if pair is not None:  # claimed but the kernel refused the affinity
-                pair.release()
-            self._event("no free pair of CPUs (or no affinity control): processes not pinned")
+        if self.bundled is None:
+            self.bundled = start_bundled_vehicle(self.cfg, self._resolved(), self.run_dir)
+        self.vehicle_proc = self.bundled.proc
+        self.lockstep_spin_s = self.bundled.lockstep_spin_s
+        for note in self.bundled.notes:
+            self._event(note)
+
+    def _resolved(self) -> Resolved:
+        return Resolved(self.scenario_path, self.scenario, self.vehicle, self.controller_cls,
+                        self.controller_params_path, self.controller_params, self.rate_hz,
+                        self.period_s)  # fmt: skip
 
     def install_signal_handlers(self) -> None:
         def handler(signum: int, _frame: object) -> None:
@@ -402,7 +377,7 @@ class OffboardApp:
                 self._note_vehicle_cpu()
                 last_answered_usec = s.time_usec
                 k += 1
-                self._report_session_events()
+            self._report_session_events()  # at once: the events log times the phases
             self.recorder.maybe_flush(self.clock.now_s())
 
     def run(self) -> RunResult:
@@ -447,11 +422,9 @@ class OffboardApp:
     def _close(self, code: ExitCode, reason: str) -> dict:
         """Stop the vehicle, write the summary and the figures, close the logs."""
         self._note_vehicle_cpu(end=True)
-        if self.vehicle_proc is not None:
-            rc = self.vehicle_proc.stop()
+        if self.bundled is not None:
+            rc = self.bundled.stop()
             self._event(f"bundled vehicle stopped (exit code {rc})")
-        if self.cpu_pair is not None:
-            self.cpu_pair.release()
         try:
             summary = self.summary(code, reason)
         except Exception:  # never lose the logs over a statistic
@@ -714,31 +687,29 @@ def _e2e_line(e: dict) -> str:
     )
 
 
-def new_run_dir(cfg: OffboardConfig, unix_time: float) -> Path:
-    base = Path(cfg.log.directory)  # relative to the working directory
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(unix_time))
-    ctrl = cfg.controller.replace(":", "-").replace("/", "-")  # pkg.module:Class
-    name = f"{stamp}-{ctrl}-{cfg.output}{'-lockstep' if cfg.lockstep else ''}"
-    d = base / name
-    i = 1
-    while d.exists():
-        i += 1
-        d = base / f"{name}-{i}"
-    return d
-
-
-def run(cfg: OffboardConfig, printer=print, signing_key: bytes | None = None) -> RunResult:
-    """Build everything on the real clock and UDP, and fly."""
-    set_timer_slack(cfg.scheduler.timer_slack_ns)
-    transport = UdpTransport(cfg.link.bind_address, cfg.link.port)
+def run(
+    cfg: OffboardConfig,
+    printer=print,
+    signing_key: bytes | None = None,
+    launch: Launch | None = None,
+) -> RunResult:
+    """Build everything on the real clock and UDP, and fly. ``launch``: the configs,
+    port, run folder and bundled vehicle already settled by :meth:`Launch.begin`
+    (offboard.cli does it before importing this module, so that the vehicle starts
+    while offboard does)."""
+    launch = launch or Launch.begin(cfg)
     try:
-        run_dir = new_run_dir(cfg, time.time())
-        app = OffboardApp(cfg, WallClock(), transport, run_dir, time.time, printer, signing_key)
+        app = OffboardApp(cfg, WallClock(), launch.transport, launch.run_dir, time.time,
+                          printer, signing_key, launch.resolved, launch.vehicle)  # fmt: skip
+    except BaseException:
+        launch.abandon()
+        raise
+    try:
         app.install_signal_handlers()
         result = app.run()
     finally:
-        transport.close()
+        launch.transport.close()
     return result
 
 
-__all__ = ["OffboardApp", "RunResult", "control_period_s", "format_summary", "run"]
+__all__ = ["OffboardApp", "RunResult", "control_period_s", "format_summary", "new_run_dir", "run"]

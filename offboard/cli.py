@@ -18,7 +18,7 @@ from offboard.config import (
     load_offboard_config,
     replace_nested,
 )
-from offboard.link.session import ExitCode
+from offboard.link.phases import ExitCode
 from quadcore.config import ConfigError, field_range
 from quadcore.io.keyfile import SigningKeyError, load_signing_key
 
@@ -160,9 +160,17 @@ def main(argv: list[str] | None = None) -> int:
         key = None
         if cfg.link.signing_key_file is not None:  # checked before anything starts
             key = load_signing_key(cfg.link.signing_key_file)
-        from offboard.app import format_summary, run
+        # the configs, the port and the bundled vehicle first: the vehicle starts up
+        # while offboard imports the rest (offboard/launch.py)
+        from offboard.launch import Launch
 
-        result = run(cfg, signing_key=key)
+        launch = Launch.begin(cfg)
+        try:
+            from offboard.app import format_summary, run
+        except BaseException:
+            launch.abandon()
+            raise
+        result = run(cfg, signing_key=key, launch=launch)
     except ConfigError as exc:
         print(f"offboard: bad configuration: {exc}", file=sys.stderr)
         return int(ExitCode.USAGE)

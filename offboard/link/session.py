@@ -610,7 +610,9 @@ class _Configure(_Handler):
         ts = s.timesync_client
         if ts.estimator.samples >= sp.timesync_samples:
             return True
-        if ts.due(now_s, sp.timesync_burst_spacing_s):
+        # lockstep: the vehicle answers at once (its time stands still), so the next
+        # request goes as soon as the last one is answered, not a wall-clock spacing later
+        if ts.due(now_s, sp.timesync_burst_spacing_s) or (s.lockstep and not ts.waiting):
             s._send(ts.request(now_s))
         if now_s - self.entered_s < sp.timesync_wait_s:
             return False

@@ -25,6 +25,11 @@ class TimesyncClient:
     def due(self, now_s: float, period_s: float) -> bool:
         return now_s - self.last_sent_s >= period_s
 
+    @property
+    def waiting(self) -> bool:
+        """A request of ours is still unanswered."""
+        return bool(self._pending)
+
     def request(self, now_s: float):  # noqa: ANN201 (a pymavlink message)
         """A TIMESYNC request stamped ``now_s`` (remembered as pending)."""
         ts1 = int(now_s * 1e9)
