@@ -16,7 +16,6 @@ class that breaks the protocol (:func:`~offboard.controllers.protocol.protocol_p
 from __future__ import annotations
 
 import importlib
-import importlib.metadata
 import sys
 import traceback
 from pathlib import Path
@@ -49,7 +48,11 @@ class Found(NamedTuple):
     problem: str | None
 
 
-def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
+def _entry_points() -> dict:
+    """name -> importlib.metadata.EntryPoint (imported here: ~0.1 s that a built-in
+    controller's start-up does not pay)."""
+    import importlib.metadata
+
     return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
