@@ -131,6 +131,11 @@ def field_range(schema: type, name: str) -> tuple[float | None, float | None]:
     return meta["min"], meta["max"]
 
 
+# libyaml's parser when PyYAML has it (a tenth of the pure-Python parser's time: every
+# process start reads 3-4 files), with the same safe constructor: the same objects
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def load_yaml(path: str | Path) -> Any:
     """Parse a YAML file; syntax errors become ConfigError naming the file."""
     path = Path(path)
@@ -139,7 +144,7 @@ def load_yaml(path: str | Path) -> Any:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from exc
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=SAFE_LOADER)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: malformed YAML: {exc}") from exc
 

@@ -116,3 +116,27 @@ def test_malformed_yaml_and_missing_file(tmp_path):
     p = write(tmp_path, "- just\n- a list\n")
     with pytest.raises(ConfigError, match="expected a mapping"):
         load_config(p, VehicleParams)
+
+
+def test_the_fast_yaml_parser_reads_every_shipped_file_as_the_python_one():
+    """quadcore.config parses with libyaml where PyYAML has it (start-up time); every
+    shipped file (configs/, examples/) must come out the same as with the pure-Python
+    safe loader, value and type (True is not 1, 1.0 is not 1)."""
+    import yaml
+
+    from quadcore.config import SAFE_LOADER, load_yaml
+
+    def typed(v):  # noqa: ANN001, ANN202
+        if isinstance(v, dict):
+            return {k: typed(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [typed(x) for x in v]
+        return (type(v).__name__, v)
+
+    paths = sorted(ROOT.glob("configs/**/*.yaml")) + sorted(ROOT.glob("examples/**/*.yaml"))
+    assert len(paths) > 20
+    for path in paths:
+        reference = yaml.load(path.read_text(), Loader=yaml.SafeLoader)
+        assert typed(load_yaml(path)) == typed(reference), path
+    if yaml.__with_libyaml__:
+        assert SAFE_LOADER is yaml.CSafeLoader
