@@ -128,10 +128,18 @@ def vehicle_measured_latency(
     veh: list[float] = []
     unmatched = 0
     with open(setpoints_csv, newline="") as f:
-        for row in csv.DictReader(f):
-            if row["in_offboard"] != "1" or round(float(row["stamp_s"]) * 1e6) not in want:
+        rows = csv.reader(f)  # by column index: a third of csv.DictReader's time
+        header = next(rows, [])
+        cols = [header.index(c) for c in ("in_offboard", "stamp_s", "e2e_wall_ms",
+                                          "e2e_vehicle_ms")]  # fmt: skip
+        i_off, i_stamp, i_wall, i_veh = cols
+        width = max(cols) + 1
+        for row in rows:
+            if len(row) < width:
+                raise ValueError(f"a row of {len(row)} fields (a write cut short?)")
+            if row[i_off] != "1" or round(float(row[i_stamp]) * 1e6) not in want:
                 continue
-            w, v = float(row["e2e_wall_ms"]), float(row["e2e_vehicle_ms"])
+            w, v = float(row[i_wall]), float(row[i_veh])
             if math.isnan(w):
                 unmatched += 1
                 continue

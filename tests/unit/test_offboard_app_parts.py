@@ -253,3 +253,29 @@ def test_a_controller_fault_sends_hover_and_stops_to_the_safe_state(tmp_path, ho
     text = sess.outcome.detail
     t_fault = faulted[0].plan.t_scenario_s
     assert detail in text and f"controller fault at t = {t_fault:.3f} s" in text
+
+
+def test_the_vehicle_measured_latency_is_read_for_the_flight_stamps_only(tmp_path):
+    """offboard.recorder.vehicle_measured_latency over a setpoints.csv as the bundled
+    vehicle writes it: only rows in OFFBOARD whose stamp is a flight tick's count; a
+    setpoint never in effect (nan) is unmatched; a row cut short is an error."""
+    from offboard.recorder import vehicle_measured_latency
+    from quadcore.stats import percentile
+
+    header = "stamp_s,kind,rx_vehicle_s,effect_vehicle_s,in_offboard,e2e_wall_ms,e2e_vehicle_ms,x\n"
+    rows = [
+        "0.004,motors,0.004,0.004,0,9.0,0.0,0.1",  # not in OFFBOARD
+        "0.008,motors,0.008,0.008,1,1.0,0.5,0.1",
+        "0.012,motors,0.012,0.012,1,3.0,1.5,0.1",
+        "0.016,motors,0.016,0.016,1,nan,nan,0.1",  # never in effect
+        "0.020,motors,0.020,0.020,1,7.0,2.0,0.1",  # not a flight stamp
+    ]
+    path = tmp_path / "setpoints.csv"
+    path.write_text(header + "\n".join(rows) + "\n")
+    v = vehicle_measured_latency(path, [4000, 8000, 12000, 16000])
+    assert (v["setpoints"], v["unmatched"]) == (2, 1)
+    assert (v["wall_p50_ms"], v["wall_p99_ms"]) == (percentile([1.0, 3.0], 50), 3.0)
+    assert (v["vehicle_p50_ms"], v["vehicle_p99_ms"]) == (percentile([0.5, 1.5], 50), 1.5)
+    path.write_text(header + rows[1] + "\n0.012,motors,0.012\n")
+    with pytest.raises(ValueError, match="3 fields"):
+        vehicle_measured_latency(path, [8000, 12000])
