@@ -431,6 +431,7 @@ class OffboardApp:
             summary = {"exit_code": int(code), "exit_name": code.name, "reason": reason,
                        "summary_error": traceback.format_exc()}  # fmt: skip
         summary["wall_s"] = self.clock.now_s() - self._t_start
+        summary["phase_wall_s"] = self._phase_wall_s()
         summary["flight_wall_s"] = self.recorder.flight_wall_s()
         summary["flight_cpu_offboard_s"] = self.recorder.flight_cpu_s()
         summary.update(self._vehicle_flight_cpu())
@@ -445,6 +446,22 @@ class OffboardApp:
             if self.cfg.log.figures and self.run_dir is not None:
                 self._figures()
         return summary
+
+    def _phase_wall_s(self) -> dict[str, float]:
+        """Wall seconds spent in each phase (summed when one recurs), in the order first
+        entered: ``start`` (from :meth:`run` to the session's first poll: logs, the
+        vehicle's adoption), then the session's phases, ``done`` until now (the vehicle
+        stopped, the summary made). Where a lockstep command's time goes (docs/timing.md)."""
+        sess = self.session
+        if sess.start_s is None:
+            return {}
+        out = {"start": sess.start_s - self._t_start}
+        t, phase = sess.start_s, Phase.WAIT_HEARTBEAT
+        for tr in sess.transitions:
+            out[phase.value] = out.get(phase.value, 0.0) + tr.t_s - t
+            t, phase = tr.t_s, tr.new
+        out[phase.value] = out.get(phase.value, 0.0) + self.clock.now_s() - t
+        return out
 
     def _note_vehicle_cpu(self, end: bool = False) -> None:
         """The bundled vehicle's CPU time after the first FLY tick and after the

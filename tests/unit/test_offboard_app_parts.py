@@ -279,3 +279,17 @@ def test_the_vehicle_measured_latency_is_read_for_the_flight_stamps_only(tmp_pat
     path.write_text(header + rows[1] + "\n0.012,motors,0.012\n")
     with pytest.raises(ValueError, match="3 fields"):
         vehicle_measured_latency(path, [8000, 12000])
+
+
+def test_the_phase_wall_times_cover_the_run_in_the_order_of_the_phases():
+    """summary.json ``phase_wall_s``: every phase the session went through, in order,
+    each with the time between its transitions, adding up to the run's wall time."""
+    app, _veh_end, _vehicle, clock, _k = fly(50)
+    clock.advance(0.25)
+    wall = app._phase_wall_s()
+    went = [Phase.WAIT_HEARTBEAT.value] + [tr.new.value for tr in app.session.transitions]
+    assert list(wall) == ["start", *dict.fromkeys(went)]
+    t_fly = next(tr.t_s for tr in app.session.transitions if tr.new is Phase.FLY)
+    assert wall["fly"] == pytest.approx(clock.now_s() - t_fly) and wall["fly"] > 50 * app.period_s
+    assert sum(wall.values()) == pytest.approx(clock.now_s() - app._t_start)
+    assert all(v >= 0.0 for v in wall.values())
