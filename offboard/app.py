@@ -66,6 +66,9 @@ from quadcore.stats import percentile
 from quadcore.wire.scales import WireScales
 
 GOLDEN = 0.6180339887  # the mid-wait poll's phase sequence (fractions of a period)
+# lockstep: the longest wait for a datagram before the session is polled again (its
+# wall-clock timeouts: heartbeat, command retries, link loss)
+LOCKSTEP_POLL_S = 0.05
 
 
 @dataclass
@@ -354,8 +357,10 @@ class OffboardApp:
         self.overruns = 0
         k = 0
         last_answered_usec: int | None = None
+        wait_s = LOCKSTEP_POLL_S
         while not sess.done:
-            if self.transport.wait_readable(0.05, self.lockstep_spin_s):
+            phase = sess.phase
+            if self.transport.wait_readable(wait_s, self.lockstep_spin_s):
                 pump.receive(1)  # one datagram: no empty read after it
             self._check_signals_and_child()
             pump.poll_session()
@@ -377,6 +382,9 @@ class OffboardApp:
                 self._note_vehicle_cpu()
                 last_answered_usec = s.time_usec
                 k += 1
+            # a new phase acts at its first poll (its commands, its checks): poll again
+            # at once, not after waiting for a datagram that may not come
+            wait_s = 0.0 if sess.phase is not phase else LOCKSTEP_POLL_S
             self._report_session_events()  # at once: the events log times the phases
             self.recorder.maybe_flush(self.clock.now_s())
 

@@ -38,6 +38,8 @@ import yaml
 
 from quadcore.io.tlog import TlogWriter
 
+SAFE_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
 BASE_COLUMNS = (
     "k phase t_ctrl_s t_scenario_s vehicle_time_us lateness_ms state_age_ms e2e_ms compute_us "
     "stale controlled x_m y_m z_m vx_m_s vy_m_s vz_m_s phi_rad theta_rad psi_rad p_rad_s q_rad_s "
@@ -84,8 +86,8 @@ class RunLog:
         self.rows = 0
 
     def write_config(self, resolved: dict) -> None:
-        with (self.dir / "config.yaml").open("w") as f:
-            yaml.safe_dump(resolved, f, sort_keys=False)
+        with (self.dir / "config.yaml").open("w") as f:  # libyaml's emitter: a fourth of the time
+            yaml.dump(resolved, f, Dumper=SAFE_DUMPER, sort_keys=False)
 
     def row(self, values: tuple) -> None:
         self._csv_file.write(self._fmt % values)
