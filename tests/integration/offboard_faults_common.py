@@ -64,18 +64,6 @@ class Vehicle:
             self.proc.kill()
             self.proc.communicate()
 
-    def stop(self) -> int | None:
-        if self.proc is None:
-            return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(2)
-        try:
-            self.proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.communicate()
-        return self.proc.returncode
-
 
 class Flight:
     """offboard --vehicle external against a :class:`Vehicle` (through a
