@@ -732,6 +732,10 @@ def run(
     try:
         app.install_signal_handlers()
         result = app.run()
+    except BaseException:  # e.g. the run folder could not be written: no vehicle left behind
+        if launch.vehicle is not None:
+            launch.vehicle.stop()
+        raise
     finally:
         launch.transport.close()
     return result

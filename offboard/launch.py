@@ -109,9 +109,11 @@ class BundledVehicle:
         return LOCKSTEP_SPIN_S if self.cpu_pair is not None else 0.0
 
     def stop(self) -> int | None:
+        """SIGINT (SIGKILL after a grace period), then its CPUs freed; again: a no-op."""
         rc = self.proc.stop()
         if self.cpu_pair is not None:
             self.cpu_pair.release()
+            self.cpu_pair = None
         return rc
 
 

@@ -108,3 +108,27 @@ def test_a_pair_held_by_another_process_is_not_claimed(tmp_path):
     mine = CpuPair.claim(tmp_path)  # the holder exited: its pair is free
     assert mine is not None and {mine.ours, mine.theirs} == held
     mine.release()
+
+
+def test_a_launch_starts_the_vehicle_and_an_abandoned_one_leaves_nothing(tmp_path):
+    """offboard/launch.py: the port bound and the bundled vehicle running (its start-up
+    overlaps offboard's); abandoned (offboard failed to build): the vehicle stopped,
+    its CPUs freed, no run folder, the port free again."""
+    import socket
+
+    from offboard.config import replace_nested
+    from offboard.launch import Launch
+    from tests.helpers import free_udp_port
+
+    port = free_udp_port()
+    cfg = replace_nested(load_offboard_config(), "link.port", port)
+    cfg = replace_nested(replace_nested(cfg, "lockstep", True), "log.directory", str(tmp_path))
+    launch = Launch.begin(cfg)
+    assert launch.vehicle is not None and launch.vehicle.proc.exited() is None
+    assert launch.run_dir.parent == tmp_path and (launch.run_dir / "vehicle.log").exists()
+    assert launch.resolved.period_s == 0.004 and launch.resolved.controller_cls.name == "ibs_cf"
+    launch.abandon()
+    assert launch.vehicle.proc.exited() is not None and launch.vehicle.cpu_pair is None
+    assert not launch.run_dir.exists()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", port))  # released
