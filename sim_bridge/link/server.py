@@ -156,9 +156,11 @@ class VehicleServer:
 
     def after_change(self) -> None:
         """STATUSTEXTs of FC events, and a HEARTBEAT at once when mode/arming changed."""
-        for severity, text in self.vehicle.commander.drain_events():
-            self._text(severity, text)
-        self.ownership.sync(self.vehicle.commander.in_offboard)  # released on leaving it
+        c = self.vehicle.commander
+        if c.events:  # called after every physics step (real time): mostly none
+            for severity, text in c.drain_events():
+                self._text(severity, text)
+        self.ownership.sync(c.in_offboard)  # released on leaving it
         shown = self._shown()
         if shown != self._last_shown:
             self._last_shown = shown
@@ -193,6 +195,18 @@ class VehicleServer:
                     msg = built[m] = b.stream(m, snap or self.snapshot(), st)
                 if msg is not None:  # None: a message with nothing to say now
                     self.streams.append((msg, addr))
+
+    def next_stream_due_s(self, peers: list[Address] | tuple = (None,)) -> float:
+        """The earliest vehicle time [s] at which a stream is due on one of the
+        ``peers``' links (0: a link with no stream table yet, it starts at once;
+        inf: none), so that the real-time loop knows which physics steps it publishes."""
+        t = math.inf
+        for addr in peers:
+            sched = self.links.get(addr)
+            if sched is None:
+                return 0.0
+            t = min(t, sched.next_due_s())
+        return t
 
     def drain_log_texts(self) -> list[tuple[int, str]]:
         """The (severity, text) of the STATUSTEXTs since the last call (for a log)."""
