@@ -52,8 +52,8 @@ def _run(steps: int, with_ulog: bool, log_dir: Path) -> dict:
         r._flush_outbox(0.0, t)
         if v.k % r.truth_div == 0:
             c = v.commander
-            logs.truth.write(t, c.mode.label, c.armed, v.landed, v.x, tuple(v.w_cmd),
-                             tuple(v.dist))  # fmt: skip
+            logs.truth.write(t, c.mode_label, c.armed, v.landed, v.x, tuple(v.w_cmd),
+                             tuple(v.dist), v.onboard.saturated)  # fmt: skip
             if with_ulog:
                 a = pc()
                 sample(v, server)
