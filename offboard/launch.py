@@ -13,6 +13,7 @@ A bad configuration still starts nothing: no run folder, no vehicle (exit 2).
 
 from __future__ import annotations
 
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -21,7 +22,13 @@ from pathlib import Path
 from offboard.config import OffboardConfig, controller_config_path, resolve_path
 from offboard.controllers import find_controller, load_params
 from offboard.link.transport import UdpTransport
-from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, VehicleProcess, vehicle_command
+from offboard.vehicle_process import (
+    LOCKSTEP_SPIN_S,
+    CpuPair,
+    VehicleProcess,
+    lockstep_spin_pays,
+    vehicle_command,
+)
 from quadcore.airframe import VehicleParams
 from quadcore.config import ConfigError, load_config
 from quadcore.io.realtime import set_timer_slack
@@ -102,11 +109,13 @@ class BundledVehicle:
     proc: VehicleProcess
     cpu_pair: CpuPair | None
     notes: list[str] = field(default_factory=list)
+    spin: bool = False  # lockstep: both sides poll (pinned, and a CPU to spare)
 
     @property
     def lockstep_spin_s(self) -> float:
-        """> 0 once offboard and the vehicle have CPUs of their own (both may poll)."""
-        return LOCKSTEP_SPIN_S if self.cpu_pair is not None else 0.0
+        """> 0 once offboard and the vehicle have CPUs of their own and the machine
+        has a CPU to spare besides (both may poll; ``lockstep_spin_pays``)."""
+        return LOCKSTEP_SPIN_S if self.spin and self.cpu_pair is not None else 0.0
 
     def stop(self) -> int | None:
         """SIGINT (SIGKILL after a grace period), then its CPUs freed; again: a no-op."""
@@ -123,18 +132,22 @@ def start_bundled_vehicle(cfg: OffboardConfig, r: Resolved, run_dir: Path) -> Bu
     (``bundled.separate_cpus``; docs/offboard.md)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     pair = CpuPair.claim() if cfg.bundled.separate_cpus else None
-    cmd = vehicle_command(cfg, r.scenario_path, r.rate_hz, run_dir, spin=pair is not None)
+    spin = pair is not None and lockstep_spin_pays(len(os.sched_getaffinity(0)), os.getloadavg()[0])
+    cmd = vehicle_command(cfg, r.scenario_path, r.rate_hz, run_dir, spin=spin)
     proc = VehicleProcess(cmd, run_dir / "vehicle.log", Path(__file__).resolve().parent.parent)
     notes = [f"started bundled vehicle: {' '.join(cmd)}"]
     if pair is not None and pair.pin(proc.proc.pid):
-        notes.append(f"offboard on CPU {pair.ours}, the vehicle on CPU {pair.theirs}")
+        notes.append(
+            f"offboard on CPU {pair.ours}, the vehicle on CPU {pair.theirs}; lockstep "
+            + ("polling" if spin else "sleeping (no CPU to spare for polling)")
+        )
     else:
         if pair is not None:  # claimed but the kernel refused the affinity
             pair.release()
             pair = None
         if cfg.bundled.separate_cpus:
             notes.append("no free pair of CPUs (or no affinity control): processes not pinned")
-    return BundledVehicle(proc, pair, notes)
+    return BundledVehicle(proc, pair, notes, spin)
 
 
 @dataclass

@@ -28,6 +28,20 @@ DEFAULT_SIM_CONFIG = shipped_config("sim_bridge/default.yaml")
 # the other's message before sleeping (a wait is usually 0.1-0.3 ms; a sleeping process
 # takes tens of us to wake)
 LOCKSTEP_SPIN_S = 0.0005
+# ... but polling keeps both CPUs busy for the whole run, so it pays only while the
+# machine has at least one more idle CPU for everything else. Measured 2026-12-17 on
+# this project's 2-CPU machine (`offboard --lockstep --no-figures`, runs alternated):
+# alone, polling flew the paper flight 5-18 % faster (900-1000 Hz against 850-890 Hz);
+# beside one other busy process it was 2.5x slower (290 Hz, 30 s for the whole
+# command against 760-800 Hz, 12 s without polling), its wait starved by the other.
+SPIN_SPARE_CPUS = 1.0
+
+
+def lockstep_spin_pays(cpus: int, load_1min: float) -> bool:
+    """Whether the pinned pair may poll in lockstep: ``cpus`` usable CPUs, minus the
+    pair, minus the machine's 1-minute load average (what else wants a CPU), leaves
+    at least SPIN_SPARE_CPUS."""
+    return cpus - 2 - load_1min >= SPIN_SPARE_CPUS
 
 
 def vehicle_command(

@@ -11,7 +11,13 @@ from pathlib import Path
 import pytest
 
 from offboard.config import load_offboard_config
-from offboard.vehicle_process import LOCKSTEP_SPIN_S, CpuPair, can_separate_cpus, vehicle_command
+from offboard.vehicle_process import (
+    LOCKSTEP_SPIN_S,
+    CpuPair,
+    can_separate_cpus,
+    lockstep_spin_pays,
+    vehicle_command,
+)
 from quadcore.config import resolve_path
 from tests.helpers import REPO
 
@@ -27,6 +33,13 @@ def test_lockstep_command_polls_only_with_cpus_of_its_own(tmp_path):
     real_time = dataclasses.replace(cfg, lockstep=False)
     cmd = vehicle_command(real_time, SCENARIO, 250.0, tmp_path, spin=True)
     assert "--lockstep" not in cmd and "--lockstep-spin-s" not in cmd
+
+
+def test_lockstep_polls_only_with_a_cpu_to_spare_besides_the_pair():
+    assert not lockstep_spin_pays(2, 0.0)  # 2 CPUs: the pair takes both, nothing spare
+    assert lockstep_spin_pays(4, 0.5) and lockstep_spin_pays(3, 0.0)
+    assert not lockstep_spin_pays(4, 1.5)  # another busy process or two: sleep instead
+    assert not lockstep_spin_pays(8, 6.0)
 
 
 def test_every_path_given_to_the_vehicle_is_absolute(tmp_path, monkeypatch):
