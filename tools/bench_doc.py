@@ -319,7 +319,7 @@ def _wakeup(page: Page) -> list[str]:
         "phase lock moves the tick grid to just after the state arrivals",
         "(docs/offboard.md); the spin polls the socket for the last part of each",
         "wait instead of sleeping (its CPU share is the column below);",
-        "`realtime_250hz_spin_1ms` (when measured) spins for the last 1 ms instead:",
+        "`realtime_250hz_spin_1ms` (when measured) spins for the last millisecond instead:",
         "what hiding this machine's wake-up tail costs in CPU.",
         "",
         "| run | state age p50, ms | tick lateness p99, ms | e2e at the vehicle p50, ms |"
