@@ -1303,6 +1303,45 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_loop_timing.py",),
     ),
     Mutant(
+        "realtime_published_step_late",
+        "timing",
+        "vehicle real time: the step whose state a stream publishes planned one step late",
+        (
+            E(
+                "sim_bridge/runner.py",
+                "return min(math.ceil((t_due - 1e-9) / v.dt - 1e-6), k + LAZY_MAX_STEPS)",
+                "return min(math.ceil((t_due - 1e-9) / v.dt - 1e-6) + 1, k + LAZY_MAX_STEPS)",
+            ),
+        ),
+        ("tests/unit/test_sim_bridge_realtime_plan.py",),
+    ),
+    Mutant(
+        "realtime_waiting_setpoint_runs_late",
+        "timing",
+        "vehicle real time: a step a received setpoint waits for may run late",
+        (
+            E(
+                "sim_bridge/runner.py",
+                "if self._pending is not None or self._impaired or",
+                "if self._impaired or",
+            ),
+        ),
+        ("tests/unit/test_sim_bridge_realtime_plan.py",),
+    ),
+    Mutant(
+        "lockstep_spin_pair_not_counted",
+        "timing",
+        "lockstep polls when the pinned pair is all the machine has (2 CPUs)",
+        (
+            E(
+                "offboard/vehicle_process.py",
+                "return cpus - 2 - load_1min >= SPIN_SPARE_CPUS",
+                "return cpus - load_1min >= SPIN_SPARE_CPUS",
+            ),
+        ),
+        ("tests/unit/test_offboard_vehicle_process.py",),
+    ),
+    Mutant(
         "timing_compensation_backwards",
         "timing",
         "latency compensation predicts backwards in time",
