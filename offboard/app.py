@@ -62,6 +62,7 @@ from offboard.timing.scheduler import TickScheduler
 from offboard.vehicle_process import VehicleProcess
 from quadcore.airframe import Mixer
 from quadcore.config import to_dict
+from quadcore.io.realtime import set_fifo_priority, set_normal_scheduling
 from quadcore.stats import percentile
 from quadcore.wire.scales import WireScales
 
@@ -125,21 +126,24 @@ class OffboardApp:
         self._fly_vehicle_cpu: list[tuple[float, float] | None] = [None, None]
         self.lockstep_spin_s = 0.0  # > 0 once offboard and the vehicle have CPUs of their own
         self.scheduler: TickScheduler | None = None
-        sc = cfg.scheduler
-        self.phase_lock: PhaseLock | None = None  # real time, align_to_state
-        if sc.align_to_state and not cfg.lockstep:
-            self.phase_lock = PhaseLock(
-                self.period_s, sc.align_margin_s, sc.phase_slew_max_s_per_s,
-                sc.phase_min_gap_fraction,
-            )  # fmt: skip
+        self.phase_lock = self._phase_lock()
         self._reported_lock_changes = 0
         self.overruns = 0
         self._flight_overruns = 0
         self._signal: int | None = None
         self._reported_events = 0
         self._t_start = 0.0
-        self.spin_total_s = 0.0  # real time: time spent polling before deadlines
-        self._loop_wall_cpu = (0.0, 0.0)  # real time: the loop's wall and CPU seconds
+        # real time: time spent polling before deadlines; the loop's wall and CPU
+        # seconds; what set_fifo_priority gave the loop
+        self.spin_total_s, self._loop_wall_cpu, self.scheduling = 0.0, (0.0, 0.0), "SCHED_OTHER"
+
+    def _phase_lock(self) -> PhaseLock | None:
+        """Real time with ``scheduler.align_to_state``: the tick grid's phase lock."""
+        sc = self.cfg.scheduler
+        if not sc.align_to_state or self.cfg.lockstep:
+            return None
+        return PhaseLock(self.period_s, sc.align_margin_s, sc.phase_slew_max_s_per_s,
+                         sc.phase_min_gap_fraction)  # fmt: skip
 
     def _load_configs(self, r: Resolved) -> None:
         self.scenario_path, self.scenario, self.vehicle = r.scenario_path, r.scenario, r.vehicle
@@ -277,11 +281,16 @@ class OffboardApp:
         gc.collect()
         gc.freeze()
         gc.disable()
+        # SCHED_FIFO when allowed: other load then no longer lengthens the wake-up tail
+        self.scheduling = set_fifo_priority(self.cfg.scheduler.fifo_priority)
+        if self.cfg.scheduler.fifo_priority:
+            self._event(f"real-time loop under {self.scheduling}")
         wall0, cpu0 = self.clock.now_s(), time.process_time()
         try:
             self._realtime_loop(sched)
         finally:
             self._loop_wall_cpu = (self.clock.now_s() - wall0, time.process_time() - cpu0)
+            set_normal_scheduling()
             gc.enable()
             gc.unfreeze()
 
@@ -577,6 +586,7 @@ class OffboardApp:
         if self.cfg.lockstep or wall <= 0.0:
             return None
         return {
+            "scheduling": self.scheduling,
             "spin_s": self.cfg.scheduler.spin_s,
             "cpu_share_of_core": cpu / wall,
             "spin_share_of_core": self.spin_total_s / wall,

@@ -99,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="real time: lock the ticks to the state arrivals (default)")  # fmt: skip
     ap.add_argument("--spin-us", type=float,
                     help="real time: poll this long before each deadline, not sleep")  # fmt: skip
+    ap.add_argument("--fifo-priority", type=int, metavar="N",
+                    help="real time: SCHED_FIFO priority of offboard and the bundled vehicle "
+                    "when allowed (default 20); 0: the normal scheduler")  # fmt: skip
     ap.add_argument("--signing-key-file", metavar="FILE",
                     help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256), mode 600; "
                     "sign all sent, verify all received (default off)")  # fmt: skip
@@ -124,6 +127,7 @@ OVERRIDES = (
     ("heartbeat_timeout_s", "session.heartbeat_timeout_s"),
     ("signing_key_file", "link.signing_key_file"),
     ("phase_lock", "scheduler.align_to_state"),
+    ("fifo_priority", "scheduler.fifo_priority"),
 )
 
 

@@ -131,6 +131,11 @@ class SchedulerSpec:
     timer_slack_ns: int = spec(min=1, max=1000000, doc="prctl(PR_SET_TIMERSLACK) value")
     spin_s: float = spec(min=0.0, max=0.002, doc="real time: poll (no sleep) this last bit "
                          "before each deadline")  # fmt: skip
+    fifo_priority: int = spec(
+        default=0, min=0, max=99,
+        doc="real time: run the loop (and the bundled vehicle) under SCHED_FIFO at this "
+        "priority when the kernel allows it; 0: the normal scheduler",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -71,6 +71,8 @@ def vehicle_command(
         cmd += ["--lockstep", "--lockstep-rate-hz", repr(float(rate_hz))]
         if spin:
             cmd += ["--lockstep-spin-s", repr(LOCKSTEP_SPIN_S)]
+    elif cfg.scheduler.fifo_priority:  # real time: the vehicle's loop as offboard's
+        cmd += ["--fifo-priority", str(cfg.scheduler.fifo_priority)]
     if b.latency_s:
         cmd += ["--latency-s", repr(b.latency_s)]
     if b.jitter_s:

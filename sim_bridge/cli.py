@@ -46,6 +46,9 @@ OVERRIDES: list[tuple[str, tuple[str, ...], Any, str]] = [
     ("--lockstep-spin-s", ("lockstep.spin_s",), float,
      "lockstep: poll this long for the answer before sleeping; use only when the "
      "vehicle has a CPU of its own (default 0: sleep at once)"),
+    ("--fifo-priority", ("realtime.fifo_priority",), int,
+     "real time: SCHED_FIFO priority of the vehicle's loop when allowed (default 0: the "
+     "normal scheduler; offboard passes its scheduler.fifo_priority to its bundled vehicle)"),
     ("--latency-s", ("impairment.uplink.latency_s", "impairment.downlink.latency_s"), float,
      "link latency [s], both directions"),
     ("--jitter-s", ("impairment.uplink.jitter_s", "impairment.downlink.jitter_s"), float,

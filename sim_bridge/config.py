@@ -87,6 +87,17 @@ class LockstepSpec:
 
 
 @dataclass(frozen=True)
+class RealtimeSpec:
+    fifo_priority: int = spec(
+        default=0,
+        min=0,
+        max=99,
+        doc="real time: run under SCHED_FIFO at this priority when the kernel allows it "
+        "(as PX4 runs its tasks on Linux); 0: the normal scheduler",
+    )
+
+
+@dataclass(frozen=True)
 class TelemetryRatesSpec:
     """Default stream rates [Hz] of the API (onboard) link; 0 = off. The GCS link starts
     from PX4's normal-mode rates (link/telemetry.py). SET_MESSAGE_INTERVAL changes a
@@ -241,6 +252,7 @@ class SimBridgeConfig:
         choices=PERSONAS,
         doc="mavlink backend: speak as PX4 (px4) or as ArduCopter (ardupilot)",
     )
+    realtime: RealtimeSpec = spec(default=RealtimeSpec())
 
     def validate(self) -> str | None:
         if self.link.gcs_port and self.link.gcs_port == self.link.api_port:

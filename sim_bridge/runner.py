@@ -23,7 +23,7 @@ from collections.abc import Callable
 from quadcore.airframe import VehicleParams
 from quadcore.config import load_config, resolve_path
 from quadcore.io.keyfile import load_signing_key
-from quadcore.io.realtime import set_timer_slack
+from quadcore.io.realtime import set_fifo_priority, set_normal_scheduling, set_timer_slack
 from quadcore.scenario import ScenarioSpec, control_period
 from quadcore.stats import percentile
 from quadcore.wire.datagram import frame_msgid, frame_source
@@ -148,6 +148,7 @@ class Runner:
         self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
         self.lateness_s: deque[float] = deque(maxlen=120_000)
         self.overruns = 0
+        self.scheduling = "SCHED_OTHER"  # real time: what set_fifo_priority gave the loop
         self.rx_shed = 0  # datagrams dropped by the receive budget (load)
         self._directed: list[tuple[M.MAVLink_message, tuple]] = []  # replies to one peer
         self._rx_owner: deque[tuple[bytes, tuple]] = deque()  # received, not yet handled
@@ -369,8 +370,20 @@ class Runner:
         back to back (at most LAZY_MAX_STEPS; a datagram that arrives meanwhile is
         handled after the steps due before it, so each step has the inputs it would
         have had on time: only the wall schedule changes). Lateness is that of the
-        steps that run at their deadlines."""
+        steps that run at their deadlines.
+
+        ``realtime.fifo_priority`` > 0: the loop runs under SCHED_FIFO when the kernel
+        allows it (what it got is printed and in the statistics' ``scheduling``)."""
         set_timer_slack(1)
+        self.scheduling = set_fifo_priority(self.cfg.realtime.fifo_priority)
+        if self.cfg.realtime.fifo_priority:
+            print(f"sim_bridge: real-time loop under {self.scheduling}", flush=True)
+        try:
+            self._realtime_loop(max_steps)
+        finally:
+            set_normal_scheduling()
+
+    def _realtime_loop(self, max_steps: int | None) -> None:
         v, server = self.vehicle, self.server
         dt = v.dt
         self._t0 = self.monotonic() - v.k * dt
@@ -687,6 +700,7 @@ class Runner:
             "setpoint_apply_delay_p99_ms": percentile(apply, 99) * 1e3 if apply else None,
             "e2e_latency": self.latency.statistics(),
             "overruns": self.overruns,
+            "scheduling": None if self.lockstep else self.scheduling,
             "codec": vars(self.codec.stats),
             "signing": self.codec.signing.stats.as_dict() if self.codec.signing else None,
             "setpoints": {

@@ -61,6 +61,8 @@ scheduler:
   phase_min_gap_fraction: 0.95     # never two ticks closer than 0.95 of a period
   timer_slack_ns: 1                # PERFORMANCE_NOTES: 50 us default slack -> ~13 us lateness
   spin_s: 0.0002                   # sleep to 0.2 ms before a deadline, then poll: lateness tail
+  fifo_priority: 20                # real time: SCHED_FIFO 20 for offboard and the bundled vehicle
+                                   # if allowed (root / CAP_SYS_NICE / rtprio limit), else normal; 0: off
 compensation:
   enabled: false
   latency_s: null                  # null: half the best TIMESYNC rtt; lockstep: bundled.latency_s

@@ -16,6 +16,8 @@ lockstep:
   enabled: false
   rate_hz: null                  # null: scenario control_rate_hz
   spin_s: 0.0                    # > 0: poll this long for the answer before sleeping (own CPU only)
+realtime:
+  fifo_priority: 0               # > 0: SCHED_FIFO at this priority if allowed (offboard passes 20)
 impairment:
   seed: 1
   uplink: {latency_s: 0.0, jitter_s: 0.0, loss_prob: 0.0}

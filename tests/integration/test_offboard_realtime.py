@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -86,6 +87,12 @@ def test_short_real_time_flight(tmp_path):
     window, fly_cpu = s["flight_cpu_vehicle_window_s"], s["flight_cpu_vehicle_s"]
     assert abs(window - s["flight_wall_s"]) < 0.1, s
     assert 0.0 < fly_cpu < s["cpu_vehicle_s"], s
+    # both loops run under SCHED_FIFO 20 (scheduler.fifo_priority) where this machine
+    # allows it, and say why not where it does not
+    may = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))"
+    allowed = subprocess.run([sys.executable, "-c", may], capture_output=True).returncode == 0
+    for got in (s["realtime_cpu"]["scheduling"], vstats["scheduling"]):
+        assert got == "SCHED_FIFO 20" if allowed else got.startswith("SCHED_OTHER (SCHED_FIFO"), got
 
 
 @pytest.mark.slow
