@@ -128,6 +128,7 @@ class OffboardApp:
         self.scheduler: TickScheduler | None = None
         self.phase_lock = self._phase_lock()
         self._reported_lock_changes = 0
+        self._last_tick_usec = -1  # time_usec of the state the last real-time tick used
         self.overruns = 0
         self._flight_overruns = 0
         self._signal: int | None = None
@@ -261,9 +262,11 @@ class OffboardApp:
                 )
 
     # ------------------------------------------------------------ one tick
-    def tick(self, k: int, deadline_s: float, wake_s: float) -> TickRecord | None:
+    def tick(
+        self, k: int, deadline_s: float, wake_s: float, hold_s: float = 0.0
+    ) -> TickRecord | None:
         """Control tick ``k``: run it, record it (None: no state yet, nothing sent)."""
-        rec = self.ticks.run(k, deadline_s, wake_s, self.pump.latest_rx_s)
+        rec = self.ticks.run(k, deadline_s, wake_s, self.pump.latest_rx_s, hold_s)
         if rec is NO_STATE:
             self.recorder.no_state()
             return None
@@ -305,8 +308,10 @@ class OffboardApp:
             self.overruns = sched.overruns
             # poll the session once mid-wait at a varying phase (golden-ratio sequence):
             # its TIMESYNC requests then sample every phase of the vehicle's input
-            # polling, and the best of them is the link's transit time
-            self._wait_for(deadline, deadline - poll_phase * self.period_s)
+            # polling, and the best of them is the link's transit time (never in the
+            # spin before the deadline: the tick's state arrives then)
+            early = max(poll_phase * self.period_s, self.cfg.scheduler.spin_s)
+            self._wait_for(deadline, deadline - early)
             poll_phase = (poll_phase + GOLDEN) % 1.0
             wake = clock.now_s()
             self.pump.receive()
@@ -315,14 +320,38 @@ class OffboardApp:
             if sess.done:
                 break
             if sess.streaming:
-                self.realtime_tick(sched, k, deadline, wake)
+                self.realtime_tick(sched, k, deadline, wake, self._hold_for_late_state(deadline))
             self.recorder.maybe_flush(clock.now_s())
 
-    def realtime_tick(self, sched: TickScheduler, k: int, deadline: float, wake: float) -> None:
-        """A streaming real-time tick: run it, then phase-lock the grid to the state
-        arrivals (``scheduler.align_to_state``; offboard/timing/phase_lock.py): the
-        next deadlines move by the lock's bounded slew."""
-        self.tick(k, deadline, wake)
+    def _hold_for_late_state(self, deadline: float) -> float:
+        """Phase-locked, and the state this tick expects has not come (none newer than
+        the last tick's): wait for it, polling, until the deadline + the lock's
+        ``hold_max_s`` (no two ticks then come closer than the gap). The time waited
+        after now (0: the state was here, or no lock)."""
+        lock, s, clock = self.phase_lock, self.session.latest, self.clock
+        if lock is None or not lock.locked or s is None or s.time_usec != self._last_tick_usec:
+            return 0.0
+        start = now = clock.now_s()
+        until = deadline + lock.hold_max_s
+        while now < until:  # poll (bounded: hold_max_s), the state is due any moment
+            if not self.transport.wait_readable(until - now, until - now):
+                break
+            new_state = self.pump.receive()
+            now = clock.now_s()
+            if new_state:
+                break
+        return clock.now_s() - start
+
+    def realtime_tick(
+        self, sched: TickScheduler, k: int, deadline: float, wake: float, hold: float = 0.0
+    ) -> None:
+        """A streaming real-time tick (``hold``: waited after ``wake`` for its late
+        state): run it, then phase-lock the grid to the state arrivals
+        (``scheduler.align_to_state``; offboard/timing/phase_lock.py): the next
+        deadlines move by the lock's bounded slew."""
+        rec = self.tick(k, deadline, wake, hold)
+        if rec is not None:
+            self._last_tick_usec = rec.sample.time_usec
         self._note_vehicle_cpu()
         self._report_session_events()
         lock = self.phase_lock
@@ -669,7 +698,7 @@ def format_summary(s: dict) -> str:
         "  timing ({}): rate {:.2f} Hz (target {:.0f}), "
         "lateness p50/p99/max {:.3f}/{:.3f}/{:.3f} ms, "
         "overruns {}, state age p50/p99 {:.3f}/{:.3f} ms, e2e p50/p99 {:.3f}/{:.3f} ms, "
-        "compute p50/p99 {:.0f}/{:.0f} us, stale {}".format(
+        "compute p50/p99 {:.0f}/{:.0f} us, stale {}, held {}".format(
             "flight" if s["flight_ticks"] > 1 else "all ticks",
             t["achieved_rate_hz"],
             t["target_rate_hz"],
@@ -684,6 +713,7 @@ def format_summary(s: dict) -> str:
             t["compute_p50_us"],
             t["compute_p99_us"],
             t["stale_ticks"],
+            t.get("held_ticks", 0),
         )
     )
     e = s.get("e2e_latency")

@@ -110,7 +110,7 @@ def tick_row(
         *s.pos_enu, *s.vel_enu, *s.euler_rad, *s.omega_flu, s.rotor_speed_sum_rad_s,
         *ref.pos_enu, *ref.vel_enu, ref.yaw_rad,
         *U, *x1d, *rc, *w, sat, fault, *setpoint_columns(r.setpoint),
-        err_s * 1e6, slew_s * 1e6, *diag_values(diag, diag_cols),
+        err_s * 1e6, slew_s * 1e6, r.hold_s * 1e6, *diag_values(diag, diag_cols),
     )  # fmt: skip
 
 
@@ -189,6 +189,9 @@ class Recorder:
         for st in (self.timing, self.timing_flight) if fly else (self.timing,):
             st.add(r.wake_s, r.lateness_s, r.state_age_s, r.e2e_s, r.compute_s)
             st.stale += r.stale
+            if r.hold_s > 0.0:
+                st.held += 1
+                st.hold_max_s = max(st.hold_max_s, r.hold_s)
         if fly and r.plan.t_scenario_s is not None and r.out is not None:
             self._flight_tick(r)
         if self.log:  # after the send: off the control path

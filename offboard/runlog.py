@@ -14,6 +14,9 @@ body FLU like the controllers):
   e2e_ms (estimated state-sample -> setpoint-applied latency), compute_us
   (controller + encode + send), stale (1: the state was older than the bound,
   the previous setpoint was resent), controlled (1: controller ran this tick)
+- phase lock: phase_error_us, slew_us (the grid's shift after this tick; nan
+  without the lock), hold_us (how long the tick waited past its wake-up for a
+  late state; 0: none)
 - numbers are written with 9 significant digits; "nan" means "not applicable"
 - state: x_m, y_m, z_m, vx_m_s, vy_m_s, vz_m_s, phi_rad, theta_rad, psi_rad,
   p_rad_s, q_rad_s, r_rad_s, Omega_T_rad_s
@@ -46,7 +49,7 @@ BASE_COLUMNS = (
     "r_rad_s Omega_T_rad_s ref_x_m ref_y_m ref_z_m ref_vx_m_s ref_vy_m_s ref_vz_m_s ref_yaw_rad "
     "U1_N U2_N_m U3_N_m U4_N_m phi_d_rad theta_d_rad psi_d_rad rate_cmd_p_rad_s rate_cmd_q_rad_s "
     "rate_cmd_r_rad_s w1_rad_s w2_rad_s w3_rad_s w4_rad_s rotor_saturated fault sp0 sp1 sp2 sp3 "
-    "sp_thrust phase_error_us slew_us"
+    "sp_thrust phase_error_us slew_us hold_us"
 ).split()
 
 

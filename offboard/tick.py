@@ -44,8 +44,9 @@ class TickRecord(NamedTuple):
     sample: StateSample  # the state answered (as received; before compensation)
     out: ControlOutput | None  # the controller output sent (None: the idle setpoint)
     setpoint: object  # the pymavlink message sent
-    wake_s: float
+    wake_s: float  # the tick's time: the loop's wake-up plus any hold
     lateness_s: float  # wake-up minus deadline
+    hold_s: float  # waited after the wake-up for a late state (phase lock; 0: none)
     state_age_s: float  # wake-up minus the state's sample time (TIMESYNC-mapped)
     e2e_s: float  # estimated state sample -> setpoint in effect at the vehicle (latency.py)
     compute_s: float  # plan, controller, encode and send
@@ -90,30 +91,38 @@ class TickRunner:
         self._stall_pending = cfg.faults.stall_at_s is not None and cfg.faults.stall_s > 0.0
 
     def run(
-        self, k: int, deadline_s: float, wake_s: float, latest_rx_s: float | None
+        self,
+        k: int,
+        deadline_s: float,
+        wake_s: float,
+        latest_rx_s: float | None,
+        hold_s: float = 0.0,
     ) -> TickRecord | object | None:
         """Tick ``k``: its record; :data:`NO_STATE` when no state has arrived yet, None
         when the autopilot flies by itself (ArduCopter's takeoff): nothing sent then
-        (in lockstep a tick answer), nothing recorded."""
+        (in lockstep a tick answer), nothing recorded. ``wake_s``: when the loop woke
+        for the deadline (its lateness); ``hold_s``: how long it then waited for a
+        late state, so the tick itself (state age, e2e) is at ``wake_s + hold_s``."""
         sess = self.session
         sample = sess.latest
-        plan = sess.on_tick(k, wake_s)
+        tick_s = wake_s + hold_s
+        plan = sess.on_tick(k, tick_s)
         t_start = self.clock.now_s()
         if sample is None:
             return NO_STATE
-        age = self._state_age_s(sample, wake_s, latest_rx_s)
+        age = self._state_age_s(sample, tick_s, latest_rx_s)
         stale = (not self.lockstep) and age > self.cfg.scheduler.stale_state_s
         if not plan.send:
             if not stale:
-                self.last_fresh_tick_s = wake_s
+                self.last_fresh_tick_s = tick_s
             if self.lockstep:
                 self.send(self.encoder.lockstep_tick(sample.time_usec))
             return None
         controlled = plan.control and not stale
         if controlled:
-            self._control(k, plan, sample, age, wake_s)
+            self._control(k, plan, sample, age, tick_s)
         elif stale:
-            self._check_stale_abort(wake_s)
+            self._check_stale_abort(tick_s)
         out = self.last_out
         self._sync_encoder(sample)
         if out is None:
@@ -126,9 +135,9 @@ class TickRunner:
         if self.lockstep:
             e2e = e2e_lockstep_estimate_s(latest_rx_s, t_sent, rtt)
         else:
-            e2e = e2e_estimate_s(age, wake_s, t_sent, rtt, self.apply_step_s)
-        return TickRecord(k, plan, sample, out, msg, wake_s, wake_s - deadline_s, age, e2e,
-                          t_sent - t_start, t_sent, stale, controlled)  # fmt: skip
+            e2e = e2e_estimate_s(age, tick_s, t_sent, rtt, self.apply_step_s)
+        return TickRecord(k, plan, sample, out, msg, tick_s, wake_s - deadline_s, hold_s, age,
+                          e2e, t_sent - t_start, t_sent, stale, controlled)  # fmt: skip
 
     def _sync_encoder(self, sample: StateSample) -> None:
         """What the encoder must know of the vehicle: ArduCopter or not, its hover

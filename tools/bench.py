@@ -85,6 +85,7 @@ def bench_offboard(q: bool) -> dict:
     from tools.bench_offboard import (
         FREE_RUNNING,
         LONG_SPIN,
+        NORMAL,
         lockstep_whole_command,
         realtime_flight,
     )
@@ -109,6 +110,8 @@ def bench_offboard(q: bool) -> dict:
         case("realtime_250hz_free_running", lambda: realtime_flight(scen, 250.0, FREE_RUNNING))
         # and with a 1 ms spin: what a wake-up tail of this VM's size costs to hide
         case("realtime_250hz_spin_1ms", lambda: realtime_flight(scen, 250.0, LONG_SPIN))
+        # and under the normal scheduler (the default is SCHED_FIFO 20 where allowed)
+        case("realtime_250hz_normal_scheduler", lambda: realtime_flight(scen, 250.0, NORMAL))
     case("lockstep_whole_command", lockstep_whole_command)
     lk = out["lockstep_whole_command"]
     grid = ("achieved_rate_hz", "rate_error_pct", "deadline_rate_hz", "tick_lateness_ms")
@@ -248,6 +251,24 @@ def machine() -> dict:
     }
 
 
+def cpu_ticks() -> tuple[int, int] | None:
+    """(steal, total) clock ticks of all CPUs since boot, from /proc/stat's first line:
+    steal is the time the hypervisor ran something else while this VM wanted a CPU.
+    None where there is no /proc/stat."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+def steal_pct(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:
+    """The share [%] of the CPUs' time the hypervisor took between two cpu_ticks()."""
+    if before is None or after is None or after[1] <= before[1]:
+        return None
+    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
+
+
 def run_once(names: list[str], quick: bool) -> dict:
     """Every selected section once, in this process, in order."""
     out: dict = {
@@ -256,6 +277,7 @@ def run_once(names: list[str], quick: bool) -> dict:
         "sections_selected": names,
         "sections": {},
     }
+    ticks0 = cpu_ticks()
     t_run = time.perf_counter()
     for name in names:
         t0 = time.perf_counter()
@@ -269,6 +291,7 @@ def run_once(names: list[str], quick: bool) -> dict:
         out["sections"][name] = r
     out["comparisons"] = comparisons(out["sections"])
     out["loadavg_end"] = list(os.getloadavg())
+    out["cpu_steal_pct"] = steal_pct(ticks0, cpu_ticks())
     out["wall_s"] = time.perf_counter() - t_run
     return finite_or_none(out)
 

@@ -303,6 +303,7 @@ def _latency(page: Page) -> list[str]:
 
 FREE = "realtime_250hz_free_running"
 LONG_SPIN = "realtime_250hz_spin_1ms"
+NORMAL = "realtime_250hz_normal_scheduler"
 
 
 def _wakeup(page: Page) -> list[str]:
@@ -320,24 +321,75 @@ def _wakeup(page: Page) -> list[str]:
         "(docs/offboard.md); the spin polls the socket for the last part of each",
         "wait instead of sleeping (its CPU share is the column below);",
         "`realtime_250hz_spin_1ms` (when measured) spins for the last millisecond instead:",
-        "what hiding this machine's wake-up tail costs in CPU.",
+        "what hiding this machine's wake-up tail costs in CPU. `realtime_250hz_normal_scheduler`",
+        "runs both loops under the normal scheduler (`--fifo-priority 0`); the others under",
+        "the scheduling their row names. Held ticks waited (at most the hold bound) past",
+        "their deadline for a late state (docs/offboard.md, phase lock).",
         "",
-        "| run | state age p50, ms | tick lateness p99, ms | e2e at the vehicle p50, ms |"
+        "| run | scheduling | state age p50, ms | tick lateness p99, ms |"
+        " e2e at the vehicle p50, ms | e2e at the vehicle p99, ms | held ticks |"
         " offboard CPU, % | spin CPU, % | locked at the end |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for rate in (RT250, FREE, LONG_SPIN):
+    for rate in (RT250, FREE, LONG_SPIN, NORMAL):
         if not _has(page, "offboard", rate):
             continue
         p = (*o, rate)
         out.append(
-            f"| {page.key(p)} | {page.agg((*p, 'state_age_p50_ms'))} | "
+            f"| {page.key(p)} | {page.val((*p, 'scheduling'))} | "
+            f"{page.agg((*p, 'state_age_p50_ms'))} | "
             f"{page.agg((*p, 'tick_lateness_ms', 'p99'))} | "
             f"{page.agg((*p, 'e2e_vehicle_measured_ms', 'p50'))} | "
+            f"{page.agg((*p, 'e2e_vehicle_measured_ms', 'p99'))} | "
+            f"{page.agg((*p, 'held_ticks'))} | "
             f"{page.agg((*p, 'offboard_loop_cpu_share_pct'))} | "
             f"{page.agg((*p, 'spin_cpu_share_pct'))} | {page.val((*p, 'phase_locked'))} |"
         )
     return [*out, ""]
+
+
+def _scheduling(page: Page) -> list[str]:
+    """SCHED_FIFO beside busy processes, and the cost of a computation after a sleep."""
+    out = []
+    b = (*A, "lateness", "beside_busy_processes")
+    if _has(page, "lateness", "beside_busy_processes", "normal_scheduler"):
+        out += [
+            "## Real-time priority beside busy processes",
+            "",
+            f"offboard's wait (sleep to {page.agg((*b, 'spin_us'))} us before each",
+            f"{page.agg((*b, 'rate_hz'))} Hz deadline, then poll) with",
+            f"{page.agg((*b, 'busy_processes'))} busy processes (one per CPU) beside it,",
+            "under the normal scheduler and under SCHED_FIFO at priority",
+            f"{page.agg((*b, 'fifo_priority'))} (`scheduler.fifo_priority`; what the kernel",
+            f"gave: {page.val((*b, 'sched_fifo_got'))}), alternated; lateness, us (section",
+            "`lateness`):",
+            "",
+            "| scheduler | p50 | p99 | max |",
+            "|---|---|---|---|",
+        ]
+        for name in ("normal_scheduler", "sched_fifo"):
+            p = (*b, name)
+            out.append(
+                f"| {page.key(p)} | {page.agg((*p, 'p50_us'))} | {page.agg((*p, 'p99_us'))} | "
+                f"{page.agg((*p, 'max_us'))} |"
+            )
+        out.append("")
+    c = (*A, "controller")
+    if _has(page, "controller", "ibs_cf_step_after_sleep_us"):
+        out += [
+            "## What a sleep costs the computation after it",
+            "",
+            "The IBS-CF step, us: back to back (the replay of section `controller`)",
+            f"{page.agg((*c, 'per_call_us', 'ibs_cf_step', 'median'))}; each call right",
+            f"after a {page.agg((*c, 'ibs_cf_step_after_sleep_us', 'sleep_ms'))} ms sleep, as a"
+            " real-time tick runs it",
+            f"{page.agg((*c, 'ibs_cf_step_after_sleep_us', 'median'))} (p75",
+            f"{page.agg((*c, 'ibs_cf_step_after_sleep_us', 'p75'))}). The floor above adds",
+            "back-to-back figures; every stage of a real-time period (the vehicle's",
+            "publish, offboard's decode and tick, the vehicle's apply) runs after a sleep.",
+            "",
+        ]
+    return out
 
 
 def _lockstep(page: Page) -> list[str]:
@@ -448,11 +500,12 @@ def _machine(page: Page) -> list[str]:
         f"{page.val((*m, 'rotorpy'))}, Dask {page.val((*m, 'dask'))}.",
         "",
         "Load average (the kernel's one, five and fifteen minute figures) at the start and the",
-        "end of each run:",
+        "end of each run, and the CPU time the hypervisor gave to others while this VM wanted",
+        "it (steal, /proc/stat, over the run; no scheduler inside the VM can win it back):",
         "",
-        "| run | started (UTC) | load at start | load at end | wall s | exit code |"
+        "| run | started (UTC) | load at start | load at end | steal, % | wall s | exit code |"
         " processes it left running (killed) |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for i, _r in enumerate(page.data["runs"]):
         p = ("runs", i)
@@ -462,7 +515,8 @@ def _machine(page: Page) -> list[str]:
         ]
         out.append(
             f"| {page.val((*p, 'run'))} | {page.val((*p, 'started_utc'))} | {load[0]} | "
-            f"{load[1]} | {page.val((*p, 'wall_s'), '.0f')} | {page.val((*p, 'exit_code'))} | "
+            f"{load[1]} | {page.val((*p, 'cpu_steal_pct'), '.2f')} | "
+            f"{page.val((*p, 'wall_s'), '.0f')} | {page.val((*p, 'exit_code'))} | "
             f"{page.val((*p, 'processes_left_behind'))} |"
         )
     return out
@@ -497,6 +551,7 @@ def _build(results: dict) -> tuple[Page, str]:
             *_rotorpy(page),
             *_latency(page),
             *_wakeup(page),
+            *_scheduling(page),
             *_lockstep(page),
             *_sweep(page),
             *_growth(page),

@@ -129,13 +129,19 @@ def realtime_flight(scenario: Path, rate_hz: float, extra: tuple[str, ...] = ())
 FREE_RUNNING = ("--no-phase-lock", "--spin-us", "0")
 # the phase lock with a 1 ms spin before each deadline (the default is scheduler.spin_s)
 LONG_SPIN = ("--spin-us", "1000")
+# both loops under the normal scheduler (the default is SCHED_FIFO 20 where allowed)
+NORMAL = ("--fifo-priority", "0")
 
 
 def wakeup_figures(s: dict) -> dict:
     """Real time: offboard's loop CPU share and the part the spin before each deadline
     costs (``realtime_cpu``), and where the phase lock ended (``link.phase_lock``)."""
     rt, lock = s.get("realtime_cpu") or {}, s["link"].get("phase_lock") or {}
+    t = s.get("timing_flight") or {}
     return {
+        "scheduling": rt.get("scheduling"),
+        "held_ticks": t.get("held_ticks"),
+        "hold_max_ms": t.get("hold_max_ms"),
         "offboard_loop_cpu_share_pct": _pct(rt.get("cpu_share_of_core"), 1.0),
         "spin_cpu_share_pct": _pct(rt.get("spin_share_of_core"), 1.0),
         "spin_us": rt["spin_s"] * 1e6 if rt else None,

@@ -127,6 +127,7 @@ def bench_controller(q: bool) -> dict:
     r = {k: {**v, **{s: v[s] / n for s in ("median", "p25", "p75")}} for k, v in r.items()}
     return {
         "per_call_us": r,
+        "ibs_cf_step_after_sleep_us": _step_after_sleep(vehicle, params["ibs_cf"], pairs, q),
         "steps_per_replay": n,
         "ratios": {
             "plain_ibs_cf / ibs_cf": ratio(r["plain_ibs_cf_step"], r["ibs_cf_step"]),
@@ -134,6 +135,21 @@ def bench_controller(q: bool) -> dict:
             "numpy_ibs_cf / plain_ibs_cf": ratio(r["numpy_ibs_cf_step"], r["plain_ibs_cf_step"]),
         },
     }
+
+
+def _step_after_sleep(vehicle, params, pairs, q: bool) -> dict:  # noqa: ANN001
+    """The IBS-CF step as a real-time tick runs it: each call right after a sleep of
+    most of a 250 Hz period (3.5 ms), so the CPU has idled and its caches have cooled
+    meanwhile; per call, us (the replay above runs the calls back to back)."""
+    c = make_controller(vehicle, params)
+    c.prepare(1 / 250)
+    samples, sleep_s = [], 0.0035
+    for x, r in pairs[: 250 if q else 1000]:
+        time.sleep(sleep_s)
+        t0 = time.perf_counter()
+        c.step(x, r, 1 / 250)
+        samples.append(time.perf_counter() - t0)
+    return {**summary(samples, 1e6), "sleep_ms": sleep_s * 1e3}
 
 
 def bench_plant(q: bool) -> dict:
@@ -555,4 +571,62 @@ def bench_lateness(q: bool) -> dict:
             "ratio p99 scheduler / bare": pct(ours, 99) / pct(base, 99),
         }
     set_timer_slack(50_000)
+    out["beside_busy_processes"] = _lateness_beside_load(2.0 if q else 5.0)
+    return out
+
+
+BUSY = "while True: pass"
+
+
+def _lateness_beside_load(seconds: float) -> dict:
+    """offboard's wait (sleep to 0.2 ms before each 250 Hz deadline, then poll) with one
+    busy process per CPU beside it, under the normal scheduler and under SCHED_FIFO at
+    offboard's default priority (scheduler.fifo_priority), alternated twice; lateness
+    in us. SCHED_FIFO needs root
+    or CAP_SYS_NICE: where it is refused its row says so."""
+    from offboard.timing.clock import WallClock
+    from offboard.timing.scheduler import TickScheduler
+    from quadcore.io.realtime import set_fifo_priority, set_normal_scheduling, set_timer_slack
+
+    rate_hz, spin, priority = 250.0, 0.0002, 20
+
+    def loop() -> list[float]:
+        clock, lat = WallClock(), []
+        sched = TickScheduler(1 / rate_hz, clock.now_s() + 0.01)
+        end = sched.t0_s + seconds / 2
+        while True:
+            _k, deadline = sched.next_tick(clock.now_s())
+            if deadline > end:
+                return lat
+            clock.sleep_until(deadline - spin)
+            while clock.now_s() < deadline:
+                pass
+            lat.append(clock.now_s() - deadline)
+
+    set_timer_slack(1)
+    busy = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(os.cpu_count() or 2)]
+    samples: dict[str, list[float]] = {"normal_scheduler": [], "sched_fifo": []}
+    got = ""
+    try:
+        time.sleep(0.2)
+        for _ in range(2):
+            samples["normal_scheduler"] += loop()
+            got = set_fifo_priority(priority)
+            try:
+                samples["sched_fifo"] += loop()
+            finally:
+                set_normal_scheduling()
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+        set_timer_slack(50_000)
+    out: dict = {"busy_processes": len(busy), "rate_hz": rate_hz, "spin_us": spin * 1e6,
+                 "fifo_priority": priority, "sched_fifo_got": got}  # fmt: skip
+    for name, lat in samples.items():
+        out[name] = {
+            "p50_us": float(np.percentile(lat, 50)) * 1e6,
+            "p99_us": float(np.percentile(lat, 99)) * 1e6,
+            "max_us": max(lat) * 1e6,
+        }
     return out

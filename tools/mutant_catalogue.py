@@ -1329,6 +1329,58 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_sim_bridge_realtime_plan.py",),
     ),
     Mutant(
+        "phase_lock_long_way_round",
+        "timing",
+        "phase lock: the phase error not wrapped (a state just after the deadlines waits a period)",
+        (
+            E(
+                "offboard/timing/phase_lock.py",
+                "self.phase_error_s = (p50 - self.margin_s + h) % T - h",
+                "self.phase_error_s = p50 - self.margin_s",
+            ),
+        ),
+        ("tests/unit/test_phase_lock.py",),
+    ),
+    Mutant(
+        "phase_lock_no_hold",
+        "timing",
+        "phase lock: a tick whose state is late does not wait for it (answers the old one)",
+        (
+            E(
+                "offboard/app.py",
+                "s.time_usec != self._last_tick_usec:",
+                "True:",
+            ),
+        ),
+        ("tests/unit/test_phase_lock.py",),
+    ),
+    Mutant(
+        "phase_lock_hold_past_the_gap",
+        "timing",
+        "phase lock: the hold bound ignores the slew (two ticks may come closer than the gap)",
+        (
+            E(
+                "offboard/timing/phase_lock.py",
+                "(1.0 - min_gap_fraction) * period_s - self.slew_max_per_tick_s)",
+                "(1.0 - min_gap_fraction) * period_s)",
+            ),
+        ),
+        ("tests/unit/test_phase_lock.py",),
+    ),
+    Mutant(
+        "fifo_inherited_by_children",
+        "timing",
+        "SCHED_FIFO without SCHED_RESET_ON_FORK: the vehicle and figure scripts inherit it",
+        (
+            E(
+                "quadcore/io/realtime.py",
+                'policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)',
+                "policy = os.SCHED_FIFO",
+            ),
+        ),
+        ("tests/unit/test_realtime_scheduling.py",),
+    ),
+    Mutant(
         "lockstep_spin_pair_not_counted",
         "timing",
         "lockstep polls when the pinned pair is all the machine has (2 CPUs)",

@@ -47,7 +47,8 @@ class LinkPump:
         self.rx_count = 0  # messages decoded (from anyone)
         self.invalid_states = 0  # ODOMETRY dropped by decode_odometry (frame, NaN, bounds)
         self.latest_rx_s: float | None = None  # local arrival time of the newest state
-        # (local rx time, vehicle time_usec) of the recent states
+        # (local time the state was ready: received and decoded, vehicle time_usec) of
+        # the recent states: the phase lock places the ticks after these
         self.arrivals: deque[tuple[float, int]] = deque(maxlen=ARRIVALS_KEPT)
         self.rotor_seen = False  # the vehicle sends rotor speeds (lockstep waits for them)
         self.rotor_stamped = True  # False: ESC_TELEMETRY_1_TO_4 (no time field)
@@ -128,7 +129,7 @@ class LinkPump:
         if not self.session.accept_state_time(sample.time_usec, now):
             return False  # duplicate / reordered / from before a vehicle restart
         self.latest_rx_s = now
-        self.arrivals.append((now, sample.time_usec))
+        self.arrivals.append((self.clock.now_s(), sample.time_usec))
         self.session.on_state(sample, now)
         return True
 

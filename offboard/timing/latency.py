@@ -94,6 +94,8 @@ class TimingStats:
         self.compute_s: deque[float] = deque(maxlen=window)
         self.stale = 0
         self.no_state = 0
+        self.held = 0  # ticks that waited for a late state (phase lock hold)
+        self.hold_max_s = 0.0
 
     def add(
         self, tick_s: float, lateness_s: float, state_age_s: float, e2e_s: float, compute_s: float
@@ -133,6 +135,8 @@ class TimingStats:
             "compute_p99_us": percentile(self.compute_s, 99) * 1e6,
             "stale_ticks": self.stale,
             "no_state_ticks": self.no_state,
+            "held_ticks": self.held,
+            "hold_max_ms": self.hold_max_s * ms,
         }
 
 

@@ -4,7 +4,9 @@ after the expected arrival of the state each tick will use.
 The vehicle streams its state on its own clock (PX4: ODOMETRY from its estimator's
 loop; the bundled vehicle: at its physics deadlines), so in real time a state waits
 up to a period for offboard's next tick. Each tick :meth:`PhaseLock.update` looks at
-the recent state arrivals (local receive times) against the *current* grid:
+the recent state arrivals (local times each state was ready: received and decoded,
+so a tick placed after one does not start late for the decoding) against the
+*current* grid:
 
 - arrival phase phi_i = (next deadline - arrival_i) mod T: how long before a
   deadline state i arrived (state arrivals are T-periodic, so every arrival of the
@@ -12,11 +14,17 @@ the recent state arrivals (local receive times) against the *current* grid:
 - margin = ``margin_min_s`` + (p50 - p10 of phi): the measured arrival jitter on the
   late side (how much later than the typical state a late one arrives), so that a
   slightly late state still makes its tick;
-- phase error = p50(phi) - margin (> 0: the deadlines come later than needed and the
-  state ages meanwhile);
+- phase error = p50(phi) - margin, wrapped into [-T/2, T/2) (> 0: the deadlines come
+  later than needed and the state ages meanwhile; < 0: the state comes just after
+  them, and the grid moves later, the short way round);
 - slew = -clamp(GAIN x error, +-max per tick): the grid moves earlier (or later) by at
   most ``slew_max_s_per_s`` x T per tick and never so far that two ticks come closer
   than ``min_gap_fraction`` x T (no burst; the rate is unchanged over time).
+
+While locked, a tick whose state has not come by its deadline may wait for it up to
+:attr:`PhaseLock.hold_max_s` (the app's hold: (1 - ``min_gap_fraction``) x T minus
+one slew cap, so that even then no two ticks come closer than the gap): a state a
+little late then still makes its own tick instead of the next one, a period later.
 
 It locks only while the state stream allows it; otherwise the grid free-runs (no
 slew) and :attr:`PhaseLock.reason` says why (after a fall-back it locks again only
@@ -61,6 +69,9 @@ class PhaseLock:
         # per tick: the documented slew rate, and never two ticks closer than the gap
         self.slew_max_per_tick_s = min(slew_max_s_per_s * period_s,
                                        (1.0 - min_gap_fraction) * period_s)  # fmt: skip
+        # a tick whose state is late may wait for it this long past its deadline: the
+        # next deadline (slewed at most one cap earlier) stays min_gap_fraction x T away
+        self.hold_max_s = max(0.0, (1.0 - min_gap_fraction) * period_s - self.slew_max_per_tick_s)
         self.locked = False
         self.reason = "measuring the state arrivals"
         self.phase_error_s = float("nan")  # of the last update (nan: not measured)
@@ -124,7 +135,9 @@ class PhaseLock:
         self.spread_s = p90 - p10
         # a late state is one with a small phi: how far below the median the late tail is
         self.margin_s = self.margin_min_s + (p50 - p10)
-        self.phase_error_s = p50 - self.margin_s
+        # the grid moves the short way round: a state that comes just after a deadline
+        # (phi near T) is caught by moving the grid a little later, not a period earlier
+        self.phase_error_s = (p50 - self.margin_s + h) % T - h
 
     def _set(self, locked: bool, reason: str) -> None:
         kind = reason.split(" (")[0]  # a new kind of reason, not a new figure in it
@@ -141,6 +154,7 @@ class PhaseLock:
             "arrival_spread_ms": self.spread_s * 1e3,
             "phase_error_ms": self.phase_error_s * 1e3,
             "slew_max_per_tick_us": self.slew_max_per_tick_s * 1e6,
+            "hold_max_us": self.hold_max_s * 1e6,
             "slew_total_ms": self.slew_total_s * 1e3,
             "changes": len(self.changes),
         }

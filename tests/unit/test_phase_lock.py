@@ -151,3 +151,68 @@ def test_a_marginal_stream_does_not_make_it_hunt():
         relocks = [i for i in flips if ticks[i][3]]
         assert all(b - a > RELOCK_TICKS for a, b in zip(flips, flips[1:], strict=False)
                    if b in relocks)  # fmt: skip
+
+
+def test_a_state_just_after_the_deadlines_is_caught_the_short_way_round():
+    """States that come 0.02 T after each deadline wait 0.98 T: the grid moves later by
+    0.02 T + the margin (the short way, ~23 ticks at the slew bound), not 0.98 T
+    earlier (~490 ticks)."""
+    lock, ticks = simulate(phase_s=0.02 * T, n=300)
+    ages = [a for _, a, _, _ in ticks]
+    assert ages[10] == pytest.approx(0.98 * T, abs=1e-6)
+    assert lock.locked
+    slews = [s for _, _, s, _ in ticks]
+    assert all(s >= -1e-12 for s in slews)  # never earlier
+    assert sum(slews) == pytest.approx(0.02 * T + MARGIN, abs=1e-6)
+    assert max(ages[100:]) <= MARGIN + 1e-6  # locked within 100 ticks
+    gaps = [b[0] - a[0] for a, b in zip(ticks, ticks[1:], strict=False)]
+    assert min(gaps) >= T - 1e-12 and max(gaps) <= T + SLEW * T + 1e-12
+
+
+def test_a_late_state_is_held_for_within_the_gap():
+    """Locked on the memory transport, the state of one tick comes after its deadline:
+    the tick waits for it (and answers it) instead of resending for the old one; a
+    state that is not there at all is not waited for beyond the bound. The hold bound
+    keeps the next tick at least the gap fraction of a period away."""
+    app, veh_end, vehicle, clock, k = fly(5)
+    lock = app.phase_lock
+    period = app.period_s
+    assert lock.hold_max_s == pytest.approx((1 - 0.95) * period - 0.002 * period)
+    sched = TickScheduler(period, clock.now_s())
+    t_state = clock.now_s() + 0.55 * period
+    held, answered = [], []
+    for i in range(400):
+        kk, d = sched.next_tick(clock.now_s())
+        late = i >= 300 and i % 10 == 0 and lock.locked  # this tick's state is late
+        while t_state <= d + (0.0 if not late else 0.5 * period):
+            if late and t_state > d - 0.5 * period:
+                break  # it comes during the hold (below)
+            clock.t = t_state
+            for data in vehicle.telemetry(t_state, k):
+                veh_end.send(data)
+            app.pump.receive()
+            t_state += period
+        clock.t = d
+        for data, _addr in veh_end.recv_all():
+            for reply in vehicle.handle(data, d):
+                veh_end.send(reply)
+        app.pump.receive()
+        if late:  # it is in the socket now: the hold finds it
+            for data in vehicle.telemetry(t_state, k):
+                veh_end.send(data)
+            t_state += period
+        before = app.session.latest.time_usec
+        hold = app._hold_for_late_state(d)
+        app.realtime_tick(sched, kk, d, d, hold)
+        rec_usec = app.session.latest.time_usec
+        if late:
+            held.append((before, rec_usec))
+        answered.append(app._last_tick_usec)
+        k += 1
+    assert lock.locked and held
+    # each late tick answered the late state (one period newer), not the old one
+    assert all(after - before == round(period * 1e6) for before, after in held)
+    assert all(b - a == round(period * 1e6) for a, b in zip(answered[300:], answered[301:],
+                                                           strict=False))  # fmt: skip
+    # no state in the socket: no hold at all
+    assert app._hold_for_late_state(clock.now_s()) == 0.0
