@@ -15,6 +15,7 @@ from typing import Any
 
 from quadcore.config import ConfigError, from_mapping, load_yaml, resolve_path, shipped_config
 from quadcore.io.keyfile import SigningKeyError
+from quadcore.io.sockets import signal_wakeup
 from sim_bridge.config import SimBridgeConfig
 
 DEFAULT_CONFIG = shipped_config("sim_bridge/default.yaml")
@@ -177,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if cfg.backend == "mavlink":
+        runner.signal_wake = signal_wakeup()
     print(runner.describe(), flush=True)
     code = EXIT_OK
     try:

@@ -16,6 +16,7 @@ import gc
 import json
 import math
 import random
+import socket
 import time
 from collections import deque
 from collections.abc import Callable
@@ -148,6 +149,9 @@ class Runner:
         self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
         self.lateness_s: deque[float] = deque(maxlen=120_000)
         self.overruns = 0
+        # lockstep: a signal (SIGINT, SIGTERM) ends the wait for the client at once
+        # (quadcore.io.sockets.signal_wakeup; None: at the wait's timeout, <= 0.1 s)
+        self.signal_wake: socket.socket | None = None
         self.scheduling = "SCHED_OTHER"  # real time: what set_fifo_priority gave the loop
         self.rx_shed = 0  # datagrams dropped by the receive budget (load)
         self._directed: list[tuple[M.MAVLink_message, tuple]] = []  # replies to one peer
@@ -631,7 +635,9 @@ class Runner:
             self._last_hb = now
         tr = self.transport
         if tr.wait_readable(
-            min(0.1, max(0.0, self._last_hb + 1.0 - now)), self.cfg.lockstep.spin_s
+            min(0.1, max(0.0, self._last_hb + 1.0 - now)),
+            self.cfg.lockstep.spin_s,
+            self.signal_wake,
         ):
             for data, addr in tr.recv_all(1):  # one: no empty read after it
                 self._lockstep_rx.extend((m, addr) for m in self._decode(data, t_k, addr))

@@ -82,9 +82,11 @@ class UdpTransport:
             out.append((data, addr))
         return out
 
-    def wait_readable(self, timeout_s: float, spin_s: float = 0.0) -> bool:
+    def wait_readable(
+        self, timeout_s: float, spin_s: float = 0.0, wake: socket.socket | None = None
+    ) -> bool:
         """quadcore.io.sockets.wait_readable on this socket."""
-        return wait_readable(self.sock, timeout_s, spin_s)
+        return wait_readable(self.sock, timeout_s, spin_s, wake)
 
     def send(self, data: bytes, to: Address | None = None) -> None:
         """To every peer, or only to ``to``."""
