@@ -211,6 +211,10 @@ def comparisons(sections: dict) -> dict:
             meas = g(rt, "e2e_vehicle_measured_ms", "p50")
             out["e2e_floor"][f"estimate_p50_over_floor_{rate}"] = est / floor_ms if est else None
             out["e2e_floor"][f"measured_p50_over_floor_{rate}"] = meas / floor_ms if meas else None
+    for rate in ("250hz", "500hz"):
+        where = e2e_where(off.get(f"realtime_{rate}", {}))
+        if where:
+            out[f"e2e_where_{rate}"] = where
     lk = off.get("lockstep_whole_command", {})
     rtf_in = g(cl, "rtf_physics_1000Hz", "median")
     if rtf_in and lk.get("flight_real_time_factor"):
@@ -219,6 +223,33 @@ def comparisons(sections: dict) -> dict:
     if rtf_in and mini:
         out["vehicle lockstep RTF (minimal client) / in-process RTF"] = mini / rtf_in
     return out
+
+
+def e2e_where(rt: dict) -> dict | None:
+    """Where a real-time flight's e2e p50 (measured at the vehicle) goes, from the
+    medians of its parts (medians of different distributions: they add up only
+    roughly): the vehicle's wake-up lateness at the published step; the state's way
+    to offboard (publish, loopback hop, offboard's wake-up and decode: the state age
+    less the others); the phase lock's margin; the tick (controller, encode, send);
+    the way back (hop, the vehicle's wake-up, decode and apply: the measured e2e less
+    the state age and the tick). The state age is TIMESYNC-mapped: an error of the
+    offset moves a part between the first and the last row."""
+    age = rt.get("state_age_p50_ms")
+    meas = get_path(rt, ("e2e_vehicle_measured_ms", "p50"))
+    late = get_path(rt, ("vehicle_physics_lateness_ms", "p50"))
+    margin = rt.get("phase_lock_margin_ms")
+    tick = get_path(rt, ("controller_plus_io_us", "p50"))
+    if None in (age, meas, late, margin, tick) or not rt.get("phase_locked"):
+        return None
+    tick_ms = tick * 1e-3
+    return {
+        "vehicle_wake_up_late_ms": late,
+        "state_to_offboard_ms": age - margin - late,
+        "phase_lock_margin_ms": margin,
+        "tick_ms": tick_ms,
+        "setpoint_to_effect_ms": meas - age - tick_ms,
+        "e2e_vehicle_measured_p50_ms": meas,
+    }
 
 
 # ------------------------------------------------------------------ one run

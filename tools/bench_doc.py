@@ -298,7 +298,43 @@ def _latency(page: Page) -> list[str]:
             "the part of it a state waits for offboard's next tick; the rest above the",
             "floor is the processes waking from their sleeps and being scheduled.",
         ]
-    return [*out, ""]
+    return [*out, "", *_e2e_where(page)]
+
+
+WHERE_ROWS = (
+    ("vehicle_wake_up_late_ms", "the vehicle wakes late for the published step"),
+    ("state_to_offboard_ms", "publish, loopback hop, offboard wakes and decodes"),
+    ("phase_lock_margin_ms", "the phase lock's margin (wait for the tick)"),
+    ("tick_ms", "the tick: controller, encode, send"),
+    ("setpoint_to_effect_ms", "hop back, the vehicle wakes, decodes, applies"),
+    ("e2e_vehicle_measured_p50_ms", "e2e measured at the vehicle (p50)"),
+)
+
+
+def _e2e_where(page: Page) -> list[str]:
+    """The e2e p50 split into its parts, per real-time rate (tools/bench.py e2e_where)."""
+    rates = [r for r in ("250hz", "500hz") if get_path(page.data, ("aggregate", "comparisons",
+                                                                   f"e2e_where_{r}"))]  # fmt: skip
+    if not rates:
+        return []
+    out = [
+        "Where the measured e2e p50 goes, from the same flights' medians (they add up",
+        "only roughly; the state age is TIMESYNC-mapped, so an offset error moves time",
+        "between the second and the fifth row; `python -m tools.bench` e2e_where), ms:",
+        "",
+        "| part | " + " | ".join(f"`realtime_{r}`" for r in rates) + " |",
+        "|---|" + "---|" * len(rates),
+    ]
+    for key, text in WHERE_ROWS:
+        cells = [page.agg(("aggregate", "comparisons", f"e2e_where_{r}", key)) for r in rates]
+        out.append(f"| {text} | " + " | ".join(cells) + " |")
+    out += [
+        "",
+        "Each part runs after a sleep on this VM, several times its back-to-back cost",
+        "(the section on what a sleep costs, below).",
+        "",
+    ]
+    return out
 
 
 FREE = "realtime_250hz_free_running"
@@ -322,9 +358,9 @@ def _wakeup(page: Page) -> list[str]:
         "wait instead of sleeping (its CPU share is the column below);",
         "`realtime_250hz_spin_1ms` (when measured) spins for the last millisecond instead:",
         "what hiding this machine's wake-up tail costs in CPU. `realtime_250hz_normal_scheduler`",
-        "runs both loops under the normal scheduler (`--fifo-priority 0`); the others under",
-        "the scheduling their row names. Held ticks waited (at most the hold bound) past",
-        "their deadline for a late state (docs/offboard.md, phase lock).",
+        "runs both loops under the normal scheduler (`scheduler.fifo_priority` off); the",
+        "others under the scheduling their row names. Held ticks waited (at most the",
+        "hold bound) past their deadline for a late state (docs/offboard.md, phase lock).",
         "",
         "| run | scheduling | state age p50, ms | tick lateness p99, ms |"
         " e2e at the vehicle p50, ms | e2e at the vehicle p99, ms | held ticks |"
