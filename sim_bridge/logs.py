@@ -39,7 +39,7 @@ stats.json: the vehicle's statistics (Runner.statistics) when it stops.
 
 The CSV and tlog writers queue their records and format them in ``drain()``,
 which the runner calls off the control path (lockstep: while the client computes
-its answer); ``flush()`` and ``close()`` drain first.
+its answer; real time: after each step); ``flush()`` and ``close()`` drain first.
 """
 
 from __future__ import annotations
@@ -66,6 +66,9 @@ TRUTH_COLUMNS = (
     + ["U1_cmd_N", "U2_cmd_N_m", "U3_cmd_N_m", "U4_cmd_N_m", "mixer_saturated"]
 )
 SETPOINT_COLUMNS = SetpointRecord._fields
+# one truth row: t_s, mode, armed, landed, then the floats (repr: %r), mixer_saturated;
+# one %-format of the whole row costs a third less than joining 35 repr() calls
+_TRUTH_ROW = "%r,%s,%d,%d," + ",".join(["%r"] * (len(TRUTH_COLUMNS) - 5)) + ",%d\n"
 
 
 class _CsvWriter:
@@ -104,17 +107,16 @@ class TruthWriter(_CsvWriter):
     def drain(self) -> None:
         q = self._queued
         if q:
-            fwd = self.mixer.forward
+            fwd, row = self.mixer.forward, _TRUTH_ROW
             self.f.write(
                 "".join(
                     [
-                        f"{t_s!r},{mode},{int(armed)},{int(landed)},"
-                        f"{','.join(map(repr, (*vals, *fwd(vals[13:17]), *fwd(vals[17:21]))))},"
-                        f"{int(sat)}\n"
+                        row % (t_s, mode, armed, landed, *vals, *fwd(vals[13:17]),
+                               *fwd(vals[17:21]), sat)
                         for t_s, mode, armed, landed, vals, sat in q
                     ]
                 )
-            )
+            )  # fmt: skip
             q.clear()
 
 

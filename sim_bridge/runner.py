@@ -149,9 +149,7 @@ class Runner:
         self.fail_at_s: float | None = None  # fault injection (--fail-at-s)
         self.lateness_s: deque[float] = deque(maxlen=120_000)
         self.overruns = 0
-        # lockstep: a signal (SIGINT, SIGTERM) ends the wait for the client at once
-        # (quadcore.io.sockets.signal_wakeup; None: at the wait's timeout, <= 0.1 s)
-        self.signal_wake: socket.socket | None = None
+        self.signal_wake: socket.socket | None = None  # lockstep: a signal ends the wait
         self.scheduling = "SCHED_OTHER"  # real time: what set_fifo_priority gave the loop
         self.rx_shed = 0  # datagrams dropped by the receive budget (load)
         self._directed: list[tuple[M.MAVLink_message, tuple]] = []  # replies to one peer
@@ -354,6 +352,7 @@ class Runner:
     def close(self) -> None:
         if self.logs:
             try:
+                self.logs.ulog.texts(self.server, round(self.vehicle.t_s * 1e6))
                 self.logs.write_stats(self.statistics())
             finally:
                 self.logs.close()

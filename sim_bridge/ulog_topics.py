@@ -166,7 +166,12 @@ class VehicleULog:
         self._published(server.last_snapshot, t_us)
         self._actuators(v, t_us)
         self._vehicle_status(v, server, t_us)
-        if server.log_texts:  # STATUSTEXTs as logged strings
+        self.texts(server, t_us)
+
+    def texts(self, server, t_us: int) -> None:  # noqa: ANN001 - VehicleServer
+        """The STATUSTEXTs said since the last sample, as logged strings (also at the
+        end: what the FC said after the last step, e.g. "Disarmed" before a stop)."""
+        if server.log_texts:
             for severity, text in server.drain_log_texts():
                 self.writer.write_raw(logged_string(severity, t_us, text))
 
