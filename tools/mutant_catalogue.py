@@ -1342,6 +1342,19 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_phase_lock.py",),
     ),
     Mutant(
+        "phase_lock_margin_ignores_the_hold",
+        "timing",
+        "phase lock: the margin covers the whole late-side jitter, the hold's part too",
+        (
+            E(
+                "offboard/timing/phase_lock.py",
+                "self.margin_s = self.margin_min_s + max(0.0, (p50 - p10) - self.hold_max_s)",
+                "self.margin_s = self.margin_min_s + (p50 - p10)",
+            ),
+        ),
+        ("tests/unit/test_phase_lock.py",),
+    ),
+    Mutant(
         "phase_lock_no_hold",
         "timing",
         "phase lock: a tick whose state is late does not wait for it (answers the old one)",

@@ -11,9 +11,9 @@ so a tick placed after one does not start late for the decoding) against the
 - arrival phase phi_i = (next deadline - arrival_i) mod T: how long before a
   deadline state i arrived (state arrivals are T-periodic, so every arrival of the
   window measures the same phase whatever the grid did meanwhile);
-- margin = ``margin_min_s`` + (p50 - p10 of phi): the measured arrival jitter on the
-  late side (how much later than the typical state a late one arrives), so that a
-  slightly late state still makes its tick;
+- margin = ``margin_min_s`` + the part of the late-side arrival jitter (p50 - p10 of
+  phi: how much later than the typical state a late one arrives) that the hold
+  (below) does not cover, so that a slightly late state still makes its tick;
 - phase error = p50(phi) - margin, wrapped into [-T/2, T/2) (> 0: the deadlines come
   later than needed and the state ages meanwhile; < 0: the state comes just after
   them, and the grid moves later, the short way round);
@@ -133,8 +133,9 @@ class PhaseLock:
         phi.sort()
         p10, p50, p90 = percentile(phi, 10), percentile(phi, 50), percentile(phi, 90)
         self.spread_s = p90 - p10
-        # a late state is one with a small phi: how far below the median the late tail is
-        self.margin_s = self.margin_min_s + (p50 - p10)
+        # a late state is one with a small phi: how far below the median the late tail is;
+        # the hold waits up to hold_max_s for it, the margin covers the rest
+        self.margin_s = self.margin_min_s + max(0.0, (p50 - p10) - self.hold_max_s)
         # the grid moves the short way round: a state that comes just after a deadline
         # (phi near T) is caught by moving the grid a little later, not a period earlier
         self.phase_error_s = (p50 - self.margin_s + h) % T - h

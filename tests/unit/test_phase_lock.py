@@ -23,29 +23,42 @@ GAP = 0.95
 
 def simulate(state_period_s=T, phase_s=0.6 * T, jitter_s=0.0, stall=None, n=1500, seed=1):  # noqa: ANN001
     """Ticks on a scheduler driven by the lock, states arriving at phase_s + i x period
-    (+ uniform jitter; none during ``stall`` = (from, to)): per tick (deadline, age of
-    the newest state at the deadline, slew, locked)."""
+    (+ uniform jitter; none during ``stall`` = (from, to)); while locked a tick whose
+    state has not come by its deadline waits for it up to the hold bound, as the app
+    does: per tick (deadline, age of the newest state at the tick, slew, locked)."""
     rng = random.Random(seed)
     lock = PhaseLock(T, MARGIN, SLEW, GAP)
     sched = TickScheduler(T, 0.0)
     arrivals: list[tuple[float, int]] = []
-    i, out, now = 0, [], 0.0
+    i, out, now, last_used = 0, [], 0.0, None
+    nxt = None  # the next state (arrival, time_usec), once drawn
+
+    def draw(i):  # noqa: ANN001, ANN202
+        t_state = i * state_period_s
+        a = t_state + phase_s + (rng.uniform(0.0, jitter_s) if jitter_s else 0.0)
+        return a, round(t_state * 1e6)
+
     for _ in range(n):
         k, d = sched.next_tick(now)
         now = d  # the loop wakes at its deadline
-        while True:  # the states that arrived before this deadline
-            t_state = i * state_period_s
-            a = t_state + phase_s + (rng.uniform(0.0, jitter_s) if jitter_s else 0.0)
-            if a > d:
+        until = d + (lock.hold_max_s if lock.locked else 0.0)
+        while True:  # the states that arrived before this deadline (or in the hold)
+            if nxt is None:
+                nxt = draw(i)
+            a, t_us = nxt
+            fresh = arrivals and arrivals[-1][1] != last_used
+            if a > d and (fresh or a > until):
                 break
             if stall is None or not (stall[0] <= a < stall[1]):
-                arrivals.append((a, round(t_state * 1e6)))
-            i += 1
+                arrivals.append((a, t_us))
+                now = max(now, a)  # held: the tick runs at the arrival
+            i, nxt = i + 1, None
         arrivals = arrivals[-50:]
-        age = d - arrivals[-1][0] if arrivals else float("nan")
-        slew = lock.update(arrivals, sched.deadline_s(k + 1), d)
+        age = now - arrivals[-1][0] if arrivals else float("nan")
+        last_used = arrivals[-1][1] if arrivals else None
+        slew = lock.update(arrivals, sched.deadline_s(k + 1), now)
         sched.shift(slew)
-        out.append((d, age, slew, lock.locked))
+        out.append((now, age, slew, lock.locked))
     return lock, out
 
 
@@ -65,13 +78,20 @@ def test_the_lock_converges_state_age_falls_rate_unchanged():
     assert sum(gaps[-200:]) / 200 == pytest.approx(T, rel=1e-6)
 
 
-def test_a_late_side_jitter_widens_the_margin():
+def test_a_late_side_jitter_widens_the_margin_by_what_the_hold_does_not_cover():
     lock, ticks = simulate(jitter_s=0.2 * T)  # spread 0.16 T: still locked
     assert lock.locked
-    assert lock.margin_s > MARGIN + 0.05 * T
-    # most ticks find the state of their period (age below the jitter band)
+    # uniform jitter of 0.2 T: p50 - p10 of the phases is 0.08 T (of 50 arrivals)
+    assert lock.margin_s == pytest.approx(MARGIN + 0.08 * T - lock.hold_max_s, abs=0.03 * T)
+    assert lock.margin_s > MARGIN
+    # nearly every tick finds the state of its period (age below the jitter band)
     settled = [a for _, a, _, _ in ticks[-300:]]
-    assert sum(a <= 0.25 * T for a in settled) / len(settled) > 0.8
+    assert sum(a <= 0.25 * T for a in settled) / len(settled) > 0.95
+    # held ticks included, no two ticks closer than the gap
+    times = [t for t, _, _, _ in ticks]
+    assert min(b - a for a, b in zip(times, times[1:], strict=False)) >= GAP * T - 1e-12
+    # no jitter: the margin is the least one
+    assert simulate()[0].margin_s == pytest.approx(MARGIN)
 
 
 def test_jitter_falls_back_to_free_running_and_says_so():
