@@ -116,6 +116,27 @@ def test_a_stall_unlocks_then_relocks():
     assert lock.changes[-1].startswith("phase lock: locked")
 
 
+def deliver_states(app, veh_end, vehicle, clock, t_state, until, k):  # noqa: ANN001, ANN201
+    """The scripted vehicle's states from ``t_state`` on that are due by ``until``, each
+    received by the app at its own time; the time of the next state."""
+    while t_state <= until:
+        clock.t = t_state
+        for data in vehicle.telemetry(t_state, k):
+            veh_end.send(data)
+        app.pump.receive()
+        t_state += app.period_s
+    return t_state
+
+
+def answer_requests(app, veh_end, vehicle, clock, d):  # noqa: ANN001, ANN201
+    """At the deadline ``d``: the vehicle answers what the app sent, the app reads it."""
+    clock.t = d
+    for data, _addr in veh_end.recv_all():
+        for reply in vehicle.handle(data, d):
+            veh_end.send(reply)
+    app.pump.receive()
+
+
 def test_the_app_phase_locks_its_ticks_on_the_memory_transport():
     """offboard's real-time tick routine with the scripted vehicle streaming states at
     its own phase: the tick grid locks on, the state age falls, the rate is kept."""
@@ -127,17 +148,8 @@ def test_the_app_phase_locks_its_ticks_on_the_memory_transport():
     deadlines, ages, rx_ages = [], [], []
     for _ in range(1200):
         kk, d = sched.next_tick(clock.now_s())
-        while t_state <= d:
-            clock.t = t_state
-            for data in vehicle.telemetry(t_state, k):
-                veh_end.send(data)
-            app.pump.receive()
-            t_state += period
-        clock.t = d
-        for data, _addr in veh_end.recv_all():
-            for reply in vehicle.handle(data, d):
-                veh_end.send(reply)
-        app.pump.receive()
+        t_state = deliver_states(app, veh_end, vehicle, clock, t_state, d, k)
+        answer_requests(app, veh_end, vehicle, clock, d)
         app.pump.poll_session()
         app.realtime_tick(sched, kk, d, d)
         deadlines.append(d)
@@ -204,19 +216,10 @@ def test_a_late_state_is_held_for_within_the_gap():
     for i in range(400):
         kk, d = sched.next_tick(clock.now_s())
         late = i >= 300 and i % 10 == 0 and lock.locked  # this tick's state is late
-        while t_state <= d + (0.0 if not late else 0.5 * period):
-            if late and t_state > d - 0.5 * period:
-                break  # it comes during the hold (below)
-            clock.t = t_state
-            for data in vehicle.telemetry(t_state, k):
-                veh_end.send(data)
-            app.pump.receive()
-            t_state += period
-        clock.t = d
-        for data, _addr in veh_end.recv_all():
-            for reply in vehicle.handle(data, d):
-                veh_end.send(reply)
-        app.pump.receive()
+        # a late state is not there by the deadline: it comes during the hold (below)
+        until = d - 0.5 * period if late else d
+        t_state = deliver_states(app, veh_end, vehicle, clock, t_state, until, k)
+        answer_requests(app, veh_end, vehicle, clock, d)
         if late:  # it is in the socket now: the hold finds it
             for data in vehicle.telemetry(t_state, k):
                 veh_end.send(data)
