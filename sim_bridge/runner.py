@@ -611,16 +611,26 @@ class Runner:
 
     def _await_answer(self, t_k: float) -> bool:
         """Handle what arrives (commands are answered at once: time stands still)
-        until the setpoint that answers the state of ``t_k``; False if stopped."""
+        until the setpoint that answers the state of ``t_k``; False if stopped.
+
+        A stop ends the waiting, not what already came: the datagrams in the socket
+        are still handled, so a client's last answer, sent before it stopped us,
+        is integrated (its period reaches truth.csv) whatever the signal's timing."""
         pending = self._lockstep_rx
-        while not self.stop:
+        while True:
             if not pending:
-                self._lockstep_receive(t_k)
+                if not self.stop:
+                    self._lockstep_receive(t_k)
+                    continue
+                came = self.transport.recv_all()
+                if not came:
+                    return False
+                for data, addr in came:
+                    pending.extend((m, addr) for m in self._decode(data, t_k, addr))
                 continue
             msg, addr = pending.popleft()
             if self._lockstep_handle(msg, addr, t_k):
                 return True
-        return False
 
     def _lockstep_receive(self, t_k: float) -> None:
         """Wait (at most until the next one-per-wall-second HEARTBEAT) for one

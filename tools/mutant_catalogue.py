@@ -1394,6 +1394,19 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_realtime_scheduling.py",),
     ),
     Mutant(
+        "lockstep_stop_drops_the_answer",
+        "timing",
+        "a stop ends the lockstep wait without reading the answer already in the socket",
+        (
+            E(
+                "sim_bridge/runner.py",
+                "                came = self.transport.recv_all()",
+                "                came = []",
+            ),
+        ),
+        ("tests/unit/test_lockstep_stop.py",),
+    ),
+    Mutant(
         "lockstep_spin_pair_not_counted",
         "timing",
         "lockstep polls when the pinned pair is all the machine has (2 CPUs)",
