@@ -48,7 +48,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from tools import bench_sections as micro  # noqa: E402
 from tools.bench_doc import FULL_ONLY  # noqa: E402
 from tools.bench_fastpath import bench_codec_fastpath  # noqa: E402
-from tools.bench_procs import interrupt_on_sigterm, run_bounded  # noqa: E402
+from tools.bench_procs import interrupt_on_signals, run_bounded  # noqa: E402
 from tools.bench_report import aggregate, finite_or_none, get_path, judge  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -73,7 +73,8 @@ def bench_vehicle(q: bool) -> dict:
 
 def bench_offboard(q: bool) -> dict:
     """Whole ``offboard`` runs against the bundled vehicle (tools/bench_offboard.py):
-    real time at 250 and 500 Hz (IBS-CF, motors level, flight phase only; quick
+    real time at 250 and 500 Hz (IBS-CF, motors level, flight phase only, after a
+    prestream, the switch and a settle at the helix start; quick
     mode flies 5 s of the paper scenario instead of 20 s), at 250 Hz once more
     free-running without the spin (the scheduler before issue 16) and once with a
     1 ms spin instead of the configured one, and the whole command
@@ -457,5 +458,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    interrupt_on_sigterm()  # SIGTERM ends it as Ctrl-C does: every child with it
+    interrupt_on_signals()  # SIGINT, SIGTERM: KeyboardInterrupt, every child ends with it
     sys.exit(main())

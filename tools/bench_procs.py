@@ -17,8 +17,9 @@ can be ended together:
 Groups nest: a benchmark run is one group, and each offboard run inside it
 another, ended by the run_bounded of that run (and with it, if it is killed).
 
-:func:`interrupt_on_sigterm` makes SIGTERM end this process as Ctrl-C does, so
-the same clean-up runs (tests/unit/test_bench_procs.py).
+:func:`interrupt_on_signals` makes SIGTERM end this process as Ctrl-C does, and
+Ctrl-C end it even where it was started with SIGINT ignored, so the same clean-up
+runs (tests/unit/test_bench_procs.py).
 
 :func:`stop_vehicle` stops one ``sim_bridge`` child the way the tools that drive
 a vehicle from a GCS end their session (SIGINT, then SIGKILL if it hangs).
@@ -117,7 +118,7 @@ def run_bounded(
         )
         try:
             p.wait(timeout=timeout_s)
-        except BaseException:  # timeout, Ctrl-C, SIGTERM (interrupt_on_sigterm): end it all
+        except BaseException:  # timeout, Ctrl-C, SIGTERM (interrupt_on_signals): end it all
             try:
                 _signal_group(p.pid, signal.SIGINT)
                 p.wait(timeout=grace_s)
@@ -164,11 +165,17 @@ def stop_vehicle(
     return proc.returncode, err if tail_chars is None else err[-tail_chars:]
 
 
-def interrupt_on_sigterm() -> None:
-    """SIGTERM raises KeyboardInterrupt here, as Ctrl-C does, so that every
-    ``finally`` and :func:`run_bounded` ends what this process started."""
+def interrupt_on_signals() -> dict[int, object]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt here, so that every ``finally`` and
+    :func:`run_bounded` ends what this process started. SIGINT too, explicitly: a
+    process that inherited it ignored (a background job of a non-interactive shell,
+    ``cmd &``, starts so, and Python then installs no handler) would otherwise run on
+    through a Ctrl-C to its group. Returns the handlers replaced."""
 
     def handler(signum: int, _frame: object) -> None:
         raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
-    signal.signal(signal.SIGTERM, handler)
+    return {
+        signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+        signal.SIGTERM: signal.signal(signal.SIGTERM, handler),
+    }

@@ -1407,6 +1407,19 @@ CATALOGUE: tuple[Mutant, ...] = (
         ("tests/unit/test_lockstep_stop.py",),
     ),
     Mutant(
+        "tools_keep_an_inherited_ignored_sigint",
+        "timing",
+        "bench and sweep keep SIGINT as inherited: started with it ignored, Ctrl-C does nothing",
+        (
+            E(
+                "tools/bench_procs.py",
+                "signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),",
+                "signal.SIGINT: signal.getsignal(signal.SIGINT),",
+            ),
+        ),
+        ("tests/unit/test_bench_procs.py",),
+    ),
+    Mutant(
         "lockstep_spin_pair_not_counted",
         "timing",
         "lockstep polls when the pinned pair is all the machine has (2 CPUs)",

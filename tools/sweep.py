@@ -38,6 +38,7 @@ from pathlib import Path
 
 from quadcore.config import ConfigError
 from tools.batched_loop import batch_plan, run_many
+from tools.bench_procs import interrupt_on_signals
 from tools.paper_study import disturbance_steps, metrics
 from tools.sweep_spec import PARAMETERS, Sweep, build_run, load_sweep
 
@@ -440,10 +441,7 @@ def _main_run(sweep: Sweep, args: argparse.Namespace, out: Path) -> int:
     )
     progress = Progress(sweep.n_runs, n_done)
 
-    def on_term(_sig, _frame):
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, on_term)
+    old = interrupt_on_signals()  # Ctrl-C even if started with SIGINT ignored; SIGTERM too
     t0 = time.monotonic()
     try:
         failed = execute(
@@ -465,7 +463,8 @@ def _main_run(sweep: Sweep, args: argparse.Namespace, out: Path) -> int:
         print(f"sweep: {exc}", file=sys.stderr)
         return 2
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     progress.close()
     wall = time.monotonic() - t0
     print(f"sweep: {len(todo)} chunks in {wall:.1f} s", flush=True)

@@ -93,8 +93,8 @@ def descendants(root: int) -> list[int]:
 BENCH_LIKE = textwrap.dedent(
     """
     import sys
-    from tools.bench_procs import interrupt_on_sigterm, run_bounded
-    interrupt_on_sigterm()
+    from tools.bench_procs import interrupt_on_signals, run_bounded
+    interrupt_on_signals()
     try:
         run_bounded([sys.executable, "-c", sys.argv[1], "60"], capture=False, grace_s=0.5)
     except KeyboardInterrupt:
@@ -118,6 +118,20 @@ def test_the_benchmark_stopped_by_sigterm_ends_what_it_measures():
     bench.send_signal(signal.SIGTERM)
     assert bench.wait(timeout=10) == 130
     assert gone_soon(grandchild) and not [pid for pid in child if alive(pid)]
+
+
+def test_ctrl_c_ends_the_benchmark_started_with_sigint_ignored():
+    """A background job of a non-interactive shell (``cmd &``) starts with SIGINT
+    ignored, and Python then installs no handler: interrupt_on_signals installs one,
+    so a Ctrl-C to the group still ends the benchmark and what it measures."""
+    bench = subprocess.Popen(
+        [sys.executable, "-c", BENCH_LIKE, SPAWNER], cwd=REPO, stdout=subprocess.PIPE,
+        text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )  # fmt: skip
+    grandchild = int(bench.stdout.readline())
+    bench.send_signal(signal.SIGINT)
+    assert bench.wait(timeout=10) == 130
+    assert gone_soon(grandchild)
 
 
 def test_the_benchmark_killed_outright_takes_its_command_with_it():

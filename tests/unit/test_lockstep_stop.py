@@ -8,7 +8,7 @@ from __future__ import annotations
 import socket
 
 import pytest
-from pymavlink.dialects.v20 import common as M
+from pymavlink.dialects.v20 import common as mavlink
 
 from sim_bridge.cli import build_parser, load
 from sim_bridge.runner import Runner
@@ -23,7 +23,7 @@ def runner():
 
 
 def _send_attitude_target(r: Runner, times: int) -> None:
-    mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     frame = mav.set_attitude_target_encode(
         0, 1, 1, 0b00000111, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5
     ).pack(mav)
