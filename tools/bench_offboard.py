@@ -1,8 +1,10 @@
 """offboard measurements for tools/bench.py (section ``offboard``): whole
 ``offboard`` runs against the bundled vehicle, each a fresh pair of processes.
 
-- real time at 250 and 500 Hz: the vehicle started airborne in OFFBOARD at the
-  helix start (no takeoff), so the figures are those of the flight phase
+- real time at 250 and 500 Hz: the vehicle started airborne in Hold at the
+  helix start; offboard prestreams, switches to OFFBOARD and settles there (no
+  climb) as a deployment does, so the phase lock has converged before the
+  flight, and the figures are those of the flight phase
   (``timing_flight`` of the run's summary.json): rate, tick lateness, state
   age, controller + I/O, end-to-end latency (offboard's estimate and, where the
   vehicle reports it, the vehicle's own measurement), and both processes' CPU
@@ -27,7 +29,10 @@ from pathlib import Path
 from tools.bench_procs import run_bounded
 
 REPO = Path(__file__).resolve().parent.parent
-FLIGHT_ONLY = ["--start", "hover", "--start-mode", "offboard", "--end", "hold", "--no-figures"]
+# airborne at the helix start in Hold: prestream, switch, settle, then the flight (a
+# start in OFFBOARD would fly before the phase lock has its arrivals: ~40 ticks of a
+# 5 s flight's 1250 unlocked, more than its p99)
+FLIGHT_ONLY = ["--start", "hover", "--end", "hold", "--no-figures"]
 
 
 def free_port() -> int:
