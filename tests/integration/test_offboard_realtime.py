@@ -71,10 +71,16 @@ def test_short_real_time_flight(tmp_path):
     # arrival. So no OFFBOARD setpoint takes effect after it arrived (waiting for a
     # physics step would put it up to 1 ms after). The setpoints streamed outside
     # OFFBOARD (before the switch, during the landing) do wait for a step, hence
-    # the property is checked on those applied in OFFBOARD only.
+    # the property is checked on those that arrived in OFFBOARD. in_offboard says
+    # where a setpoint took effect, and the first to take effect in OFFBOARD may have
+    # arrived just before the DO_SET_MODE that switched (offboard streams the
+    # transfer setpoints with the request; seen in CI: the setpoint at 1.32020 s, the
+    # command after it, effect at the 1.321 s step, in OFFBOARD), so a row counts
+    # only if the setpoint before it took effect in OFFBOARD too.
     sps = read_columns(r.run_dir / "vehicle" / "setpoints.csv")
     rows = list(zip(sps["rx_vehicle_s"], sps["effect_vehicle_s"], sps["in_offboard"], strict=True))
-    offboard = [(rx, eff) for rx, eff, off in rows if off == 1.0]
+    offboard = [(rx, eff) for (rx, eff, off), (*_, before) in zip(rows[1:], rows, strict=False)
+                if off == 1.0 and before == 1.0]  # fmt: skip
     assert len(offboard) > 900 and len(rows) - len(offboard) > 250  # > 1 s of prestream
     late = [(rx, eff) for rx, eff in offboard if eff > rx + 1e-9]
     assert not late, late[:5]
