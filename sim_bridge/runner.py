@@ -614,18 +614,20 @@ class Runner:
         until the setpoint that answers the state of ``t_k``; False if stopped.
 
         A stop ends the waiting, not what already came: the datagrams in the socket
-        are still handled, so a client's last answer, sent before it stopped us,
-        is integrated (its period reaches truth.csv) whatever the signal's timing."""
+        (one read of at most 256: a sender that keeps sending cannot hold the stop
+        off) are still handled, so a client's last answer, sent before it stopped
+        us, is integrated (its period reaches truth.csv) whatever the signal's timing."""
         pending = self._lockstep_rx
+        drained = False
         while True:
             if not pending:
                 if not self.stop:
                     self._lockstep_receive(t_k)
                     continue
-                came = self.transport.recv_all()
-                if not came:
+                if drained:
                     return False
-                for data, addr in came:
+                drained = True
+                for data, addr in self.transport.recv_all():
                     pending.extend((m, addr) for m in self._decode(data, t_k, addr))
                 continue
             msg, addr = pending.popleft()

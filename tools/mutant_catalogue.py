@@ -1400,8 +1400,8 @@ CATALOGUE: tuple[Mutant, ...] = (
         (
             E(
                 "sim_bridge/runner.py",
-                "                came = self.transport.recv_all()",
-                "                came = []",
+                "                for data, addr in self.transport.recv_all():",
+                "                for data, addr in ():",
             ),
         ),
         ("tests/unit/test_lockstep_stop.py",),
